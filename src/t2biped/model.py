@@ -1,0 +1,245 @@
+"""Pinocchio models of the biped and the few dynamics helpers built on them.
+
+Two models of one robot (see :mod:`t2biped.urdf`):
+
+* :func:`stance_model` -- single support, stance (left) foot welded to the
+  world, 6 DoF, q = [stance ankle, knee, hip, swing hip, knee, ankle] as in
+  the paper's Figure 3, q = 0 standing straight. State x = [q, qd] (12):
+  the paper writes R^14, but with the stance foot flat its 7th angle (the
+  foot's pitch) is fixed, not a coordinate.
+* :func:`floating_model` -- trunk-rooted tree on a sagittal floating base,
+  a composite joint PX, PZ, RY named ``base``: q = [x, z, pitch, l_hip,
+  l_knee, l_ankle, r_hip, r_knee, r_ankle] (9).
+
+The dynamics helpers are free functions over (model, data), like
+Pinocchio's own, so they work on any Pinocchio model.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ShapeError, URDFError
+from .params import BipedParams, DEFAULT_PARAMS
+from .urdf import generate
+
+#: Joint names of the stance-rooted model, in configuration order.
+STANCE_JOINTS = ("stance_ankle", "stance_knee", "stance_hip", "swing_hip", "swing_knee", "swing_ankle")
+#: Joint names of the trunk-rooted model's legs, in configuration order.
+FLOATING_JOINTS = ("l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
+#: Link of the stance-rooted model -> same link of the trunk-rooted model
+#: (stance = left, swing = right).
+STANCE_TO_TRUNK_LINKS = {
+    "stance_foot": "l_foot", "stance_shank": "l_shank", "stance_thigh": "l_thigh", "trunk": "trunk",
+    "swing_thigh": "r_thigh", "swing_shank": "r_shank", "swing_foot": "r_foot",
+    "stance_heel": "l_heel", "stance_toe": "l_toe", "swing_heel": "r_heel", "swing_toe": "r_toe",
+}
+
+
+def load_urdf(source: str | Path, root_joint: pin.JointModel | None = None,
+              root_joint_name: str = "root_joint") -> pin.Model:
+    """Build a Pinocchio model from a URDF file path or URDF text.
+
+    The XML is parsed first so that a malformed file gives a
+    :class:`URDFError` naming the problem rather than a crash deep in the
+    C++ parser.
+    """
+    text: str
+    if isinstance(source, Path) or (isinstance(source, str) and not source.lstrip().startswith("<")):
+        path = Path(source)
+        if not path.is_file():
+            raise URDFError(f"URDF file not found: {path}")
+        text = path.read_text()
+        where = str(path)
+    else:
+        text, where = source, "URDF text"
+    try:
+        robot = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise URDFError(f"{where} is not well-formed XML: {exc}") from exc
+    if robot.tag != "robot":
+        raise URDFError(f"{where}: root element is <{robot.tag}>, expected <robot>")
+    if robot.find("link") is None:
+        raise URDFError(f"{where}: a URDF needs at least one <link>")
+    try:
+        if root_joint is None:
+            return pin.buildModelFromXML(text)
+        return pin.buildModelFromXML(text, root_joint, root_joint_name)
+    except (RuntimeError, ValueError) as exc:
+        raise URDFError(f"{where}: Pinocchio cannot build a model: {exc}") from exc
+
+
+def sagittal_base() -> pin.JointModel:
+    """The planar floating base in the x-z plane: PX, then PZ, then RY.
+
+    ``pin.JointModelPlanar`` moves in x-y about z, hence the composite.
+    """
+    joint = pin.JointModelComposite()
+    joint.addJoint(pin.JointModelPX())
+    joint.addJoint(pin.JointModelPZ())
+    joint.addJoint(pin.JointModelRY())
+    return joint
+
+
+def _gravity(model: pin.Model, params: BipedParams) -> pin.Model:
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -params.gravity]), np.zeros(3))
+    return model
+
+
+def stance_model(params: BipedParams | None = None) -> pin.Model:
+    """Single-support model rooted at the stance foot (6 DoF, see module doc)."""
+    p = DEFAULT_PARAMS if params is None else params
+    return _gravity(load_urdf(generate(p, root="stance")), p)
+
+
+def floating_model(params: BipedParams | None = None) -> pin.Model:
+    """Trunk-rooted model on the sagittal floating base ``base`` (9 DoF)."""
+    p = DEFAULT_PARAMS if params is None else params
+    return _gravity(load_urdf(generate(p, root="trunk"), sagittal_base(), "base"), p)
+
+
+@lru_cache(maxsize=8)
+def _cached_stance(params: BipedParams) -> tuple[pin.Model, pin.Data]:
+    model = stance_model(params)
+    return model, model.createData()
+
+
+def as_vector(x: np.ndarray | list[float], size: int, name: str) -> np.ndarray:
+    """``x`` as a finite float vector of length ``size``, or a ShapeError/ValueError."""
+    arr = np.asarray(x, dtype=float)
+    if arr.shape != (size,):
+        raise ShapeError(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf: {arr}")
+    return arr
+
+
+# --- dynamics --------------------------------------------------------------
+
+def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """Joint-space inertia M(q) from CRBA, symmetrized (C++ fills the upper triangle)."""
+    q = as_vector(q, model.nq, "q")
+    M = pin.crba(model, data, q)
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def nonlinear_effects(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """h(q, qd) = C(q, qd) qd + G(q), from RNEA with zero acceleration."""
+    q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
+    return pin.rnea(model, data, q, v, np.zeros(model.nv))
+
+
+def inverse_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                     a: np.ndarray) -> np.ndarray:
+    """tau = M(q) a + h(q, qd) by RNEA."""
+    q, v, a = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(a, model.nv, "a")
+    return pin.rnea(model, data, q, v, a)
+
+
+def forward_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                     tau: np.ndarray) -> np.ndarray:
+    """qdd = M(q)^-1 (tau - h(q, qd)) by ABA."""
+    q, v, tau = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(tau, model.nv, "tau")
+    return pin.aba(model, data, q, v, tau)
+
+
+def mechanical_energy(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray) -> float:
+    """Kinetic plus potential energy (J); bodies welded to the world add a constant."""
+    q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
+    return float(pin.computeKineticEnergy(model, data, q, v) + pin.computePotentialEnergy(model, data, q))
+
+
+# --- kinematics ------------------------------------------------------------
+
+def total_com(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[float, np.ndarray]:
+    """(mass, CoM) of the whole robot, including bodies welded to the world.
+
+    ``pin.centerOfMass`` leaves out ``model.inertias[0]`` (what the URDF
+    welds to the universe: the stance foot, or a fixed root link).
+    """
+    q = as_vector(q, model.nq, "q")
+    com = pin.centerOfMass(model, data, q)
+    m_moving = data.mass[0]
+    fixed = model.inertias[0]
+    mass = m_moving + fixed.mass
+    return float(mass), (m_moving * com + fixed.mass * fixed.lever) / mass
+
+
+def frame_position(model: pin.Model, data: pin.Data, q: np.ndarray, frame: str) -> np.ndarray:
+    """World position (m) of a named frame (link, joint or marker)."""
+    q = as_vector(q, model.nq, "q")
+    if not model.existFrame(frame):
+        raise ValueError(f"model {model.name!r} has no frame {frame!r}")
+    pin.framesForwardKinematics(model, data, q)
+    return data.oMf[model.getFrameId(frame)].translation.copy()
+
+
+def landmarks(model: pin.Model, data: pin.Data, q: np.ndarray) -> dict[str, np.ndarray]:
+    """World positions (m) the controllers use, for the stance-rooted model.
+
+    Keys: ``hip`` (the stance hip axis, which in the sagittal plane is also
+    the swing hip), ``swing_ankle``, ``trunk_com``, ``heel`` and ``toe`` (of
+    the stance sole), ``swing_heel``, ``swing_toe``.
+    """
+    q = as_vector(q, model.nq, "q")
+    pin.framesForwardKinematics(model, data, q)
+
+    def at(name: str) -> np.ndarray:
+        return data.oMf[model.getFrameId(name)].translation.copy()
+
+    trunk = model.getJointId("stance_hip")
+    return {
+        "hip": data.oMi[trunk].translation.copy(),
+        "swing_ankle": at("swing_ankle"),
+        "trunk_com": data.oMi[trunk].act(model.inertias[trunk].lever),
+        "heel": at("stance_heel"),
+        "toe": at("stance_toe"),
+        "swing_heel": at("swing_heel"),
+        "swing_toe": at("swing_toe"),
+    }
+
+
+def stance_to_floating(q: np.ndarray, v: np.ndarray | None = None,
+                       params: BipedParams | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Map a stance-rooted (q, qd) to the floating model's (q, qd).
+
+    The base pose is the trunk's placement found by forward kinematics up
+    the stance leg; the stance (left) leg's angles change sign (reversed
+    chain), the swing (right) leg's do not. Both models share one world
+    frame, so every link lands at the same place.
+    """
+    p = DEFAULT_PARAMS if params is None else params
+    model, data = _cached_stance(p)
+    q = as_vector(q, 6, "q")
+    v = np.zeros(6) if v is None else as_vector(v, 6, "v")
+    pin.forwardKinematics(model, data, q, v)
+    trunk = model.getJointId("stance_hip")
+    placement = data.oMi[trunk]
+    rotation = placement.rotation
+    pitch = np.arctan2(rotation[0, 2], rotation[0, 0])
+    twist = pin.getVelocity(model, data, trunk, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    legs_q = np.array([-q[2], -q[1], -q[0], q[3], q[4], q[5]])
+    legs_v = np.array([-v[2], -v[1], -v[0], v[3], v[4], v[5]])
+    q_float = np.concatenate([[placement.translation[0], placement.translation[2], pitch], legs_q])
+    v_float = np.concatenate([[twist.linear[0], twist.linear[2], twist.angular[1]], legs_v])
+    return q_float, v_float
+
+
+def summary(model: pin.Model) -> str:
+    """One line per joint: name, limits; plus the total mass."""
+    data = model.createData()
+    mass, _ = total_com(model, data, pin.neutral(model))
+    lines = [f"model {model.name}: nq={model.nq} nv={model.nv} mass={mass:.4f} kg"]
+    for j in range(1, model.njoints):
+        i = model.idx_qs[j]
+        nq = model.nqs[j]
+        lo = model.lowerPositionLimit[i:i + nq]
+        hi = model.upperPositionLimit[i:i + nq]
+        lines.append(f"  joint {j} {model.names[j]:<13} q[{i}:{i + nq}] limits "
+                     + ", ".join(f"[{a:+.2f}, {b:+.2f}]" for a, b in zip(lo, hi)))
+    return "\n".join(lines)

@@ -1,0 +1,47 @@
+"""Shared fixtures: models, seeded generators, a peer robot from example-robot-data."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from t2biped.model import floating_model, stance_model
+
+
+def example_robot_data_dir() -> Path:
+    """``robots/`` of example-robot-data >= 6 (URDFs only, no Python module)."""
+    for entry in sys.path:
+        candidate = Path(entry) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError("example-robot-data robots/ folder not found on sys.path")
+
+
+@pytest.fixture(scope="session")
+def stance():
+    model = stance_model()
+    return model, model.createData()
+
+
+@pytest.fixture(scope="session")
+def floating():
+    model = floating_model()
+    return model, model.createData()
+
+
+@pytest.fixture(scope="session")
+def bolt():
+    """Bolt (a small biped) on a free-flyer base, from example-robot-data."""
+    robots = example_robot_data_dir()
+    urdf = robots / "bolt_description" / "robots" / "bolt.urdf"
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    return model, model.createData()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20131201)

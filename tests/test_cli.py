@@ -1,0 +1,38 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from t2biped.cli import main
+from t2biped.urdf import generate
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "t2biped", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_urdf_command_writes_generator_output(tmp_path, capsys):
+    assert main(["urdf", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "biped7.urdf").read_text() == generate(root="trunk")
+    assert (tmp_path / "biped7_stance.urdf").read_text() == generate(root="stance")
+
+
+def test_info_prints_summary_and_zmp_trace(capsys):
+    assert main(["info", "--samples", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "mass=1.4800 kg" in out and "x_zmp" in out
+    assert len([line for line in out.splitlines() if line.strip().startswith(("0.", "1."))]) == 3
+
+
+@pytest.mark.parametrize("args, message", [
+    (["info", "--samples", "1"], "--samples"),
+    (["info", "--samples", "many"], "invalid int"),
+    (["walk"], "invalid choice"),
+    ([], "required"),
+])
+def test_user_mistakes_exit_2_without_traceback(args, message):
+    result = run_cli(*args)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
