@@ -1,0 +1,583 @@
+"""One walking step as in the paper, and the inverse kinematics behind it.
+
+Single support of ``Tc = 1 s`` sampled every ``T = 0.025 s`` (41 samples),
+stance foot flat on the ground. Positions are in the world frame of the
+stance-rooted model (:func:`t2biped.model.stance_model`): x forward, z up,
+origin on the ground under the stance ankle, pitch about +y with positive
+pitch turning +z toward +x.
+
+The plan
+--------
+With tau = t / Tc in [0, 1] and a rest-to-rest profile s(tau) (s(0) = 0,
+s(1) = 1, s'(0) = s'(1) = 0):
+
+* hip:          x_h = hip_start + (hip_end - hip_start) s(tau),  z_h = hip_height
+* swing ankle:  x_a = swing_start + (swing_end - swing_start) s(tau),
+                z_a = ankle_height + swing_height b(tau)
+* trunk pitch = trunk_pitch (0: upright), swing-foot pitch = 0 (sole
+  parallel to the ground, so it lands flat).
+
+``s`` is the minimum-jerk quintic 10 tau^3 - 15 tau^4 + 6 tau^5 by default
+(zero velocity and acceleration at both ends: the robot starts and ends at
+rest, as the paper's zero initial rates require) or the cubic
+3 tau^2 - 2 tau^3 (zero velocity only). The lift ``b`` is a bump with
+b(0) = b(1) = 0, b(1/2) = 1 and zero velocity at both ends: by default the
+sextic 64 tau^3 (1 - tau)^3, which also has zero acceleration at both ends,
+so that with the quintic the whole reference (angles, rates, accelerations)
+is continuous at lift-off and touch-down; the quartic 16 tau^2 (1 - tau)^2
+is the alternative (it starts with a jump of 32 swing_height / Tc^2 in the
+vertical acceleration).
+
+Both feet are then placed on the ground at both ends: the swing ankle at
+(swing_start, h) and (swing_end, h), that is 0.1 m behind and ahead of the
+stance ankle with the defaults, a 0.2 m step; the hip travels 0.1 m, from
+above the stance heel (x = -0.03) to above the stance toe (x = +0.07) of the
+default sole [-0.03, +0.07]. These are the travels the paper's fuzzy
+universes imply (hip sets span about 0.1 m, swing-ankle sets 0.2 m). With
+the defaults the step is periodic: at touch-down the hip is 0.03 m behind
+the new stance ankle and the old one 0.1 m behind it, exactly the lift-off
+geometry with the legs swapped, so the final q is the initial q mirrored
+(q_end = -q_start reversed).
+
+Joint angles (analytic two-link IK, knee forward)
+-------------------------------------------------
+Describe a leg hanging from the hip by the absolute pitches phi1 of its
+thigh and phi2 of its shank, with u(phi) = (-sin phi, -cos phi) the unit
+vector a link of pitch phi points along, hip to distal end:
+
+    ankle - hip = L1 u(phi1) + L2 u(phi2),   knee flexion kappa = phi2 - phi1 >= 0.
+
+For d = ankle - hip with r = |d|:  cos kappa = (r^2 - L1^2 - L2^2) / (2 L1 L2),
+psi = atan2(-d_x, -d_z) (pitch of the hip-to-ankle line),
+alpha = atan2(L2 sin kappa, L1 + L2 cos kappa),  phi1 = psi - alpha,
+phi2 = phi1 + kappa. The minus sign on alpha puts the knee ahead of the
+hip-ankle line (human-like). With trunk pitch theta, the joints of the
+stance-rooted model are (reversed stance chain: its shank pitch is q0, its
+thigh pitch q0 + q1, the trunk's q0 + q1 + q2):
+
+    q0 = phi2_st, q1 = phi1_st - phi2_st (< 0), q2 = theta - phi1_st,
+    q3 = phi1_sw - theta, q4 = phi2_sw - phi1_sw (> 0), q5 = -phi2_sw.
+
+Rates and accelerations are analytic, not finite differences: with
+J = [L1 u'(phi1), L2 u'(phi2)], u'(phi) = (-cos phi, sin phi), u'' = -u,
+
+    phid = J^-1 dd,   phidd = J^-1 (ddd + L1 u(phi1) phid1^2 + L2 u(phi2) phid2^2),
+
+and det J = -L1 L2 sin kappa, so the knee must stay bent.
+
+The trunk (the IK box of the paper's Figure 2)
+----------------------------------------------
+The fuzzy controller outputs a trunk-centroid position x_tc. The trunk CoM
+sits l_c = trunk_com_fraction * trunk_length above the hip along the trunk,
+so x_tc = x_hip + l_c sin theta and :func:`trunk_reference` returns
+theta = asin((x_tc - x_hip) / l_c), saturated at +/- max_lean.
+:func:`set_trunk_pitch` puts theta into a planned joint vector so that the
+legs keep their planned absolute link pitches (hip and swing ankle stay on
+the plan) and only the trunk leans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from .errors import ParameterError, ShapeError
+from .params import BipedParams, DEFAULT_PARAMS
+
+Profile = Literal["quintic", "cubic"]
+LiftProfile = Literal["sextic", "quartic"]
+
+PROFILES: tuple[str, ...] = ("quintic", "cubic")
+LIFT_PROFILES: tuple[str, ...] = ("sextic", "quartic")
+
+#: Default saturation of the trunk lean (rad), see :attr:`GaitParams.max_lean`.
+DEFAULT_MAX_LEAN = 0.5
+
+#: Relative tolerance for step_time / dt to count as an integer.
+_SAMPLE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Every number of one single-support step (SI units; positions in the
+    stance-rooted world frame, relative to the stance ankle)."""
+
+    step_time: float = 1.0
+    """Tc, duration of the single support phase (s). Paper: 1 s."""
+    dt: float = 0.025
+    """T, sampling period (s). Paper: 0.025 s; step_time / dt must be an
+    integer, giving round(Tc / T) + 1 = 41 samples including both ends."""
+    hip_start: float = -0.03
+    """Hip x at t = 0 (m): above the stance heel of the default sole."""
+    hip_end: float = 0.07
+    """Hip x at t = Tc (m): above the stance toe; a 0.10 m hip travel, as the
+    paper's hip universe (sets 0.028 to 0.129 m) implies."""
+    hip_height: float = 0.265
+    """Constant hip-axis height above the ground (m). With Table 1 legs
+    (0.28 m hip to sole) the knees bend by at least 0.40 rad at the furthest
+    reach (stance leg at t = Tc, swing leg at t = 0) and at most 0.68 rad
+    (stance, hip above the ankle) and 1.04 rad (swing, mid-step lift): the
+    leg Jacobians stay well away from the straight-knee singularity while
+    the hip stays high (a deeper crouch costs knee torque). 0.2674 m would
+    be the highest hip with a 0.3 rad minimum bend."""
+    swing_start: float = -0.10
+    """Swing-ankle x at lift-off (m): 0.1 m behind the stance ankle."""
+    swing_end: float = 0.10
+    """Swing-ankle x at touch-down (m): 0.1 m ahead; a 0.2 m travel, as the
+    paper's swing-ankle universe (sets 0 to 0.2 m) implies."""
+    swing_height: float = 0.02
+    """Lift of the swing ankle above its ground height at mid-step (m); with
+    the foot kept flat it is also the sole's clearance."""
+    trunk_pitch: float = 0.0
+    """Planned absolute trunk pitch (rad); 0 is upright. A controller changes
+    it sample by sample through :func:`set_trunk_pitch`."""
+    profile: str = "quintic"
+    """Horizontal timing s(tau): "quintic" (minimum jerk, zero velocity and
+    acceleration at both ends) or "cubic" (zero velocity only)."""
+    lift_profile: str = "sextic"
+    """Swing lift b(tau): "sextic" 64 tau^3 (1-tau)^3 (zero velocity and
+    acceleration at both ends, matches the quintic) or "quartic"
+    16 tau^2 (1-tau)^2 (zero velocity only)."""
+    max_lean: float = DEFAULT_MAX_LEAN
+    """Saturation of the trunk lean |theta| (rad) in :func:`trunk_reference`:
+    0.5 rad moves the trunk CoM up to l_c sin 0.5 = 0.042 m off the hip
+    vertical, more than the paper's trunk sets ask of it relative to the
+    hip, while the trunk stays clear of the thighs."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("profile", "lift_profile"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f"GaitParams.{f.name} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ParameterError(f"GaitParams.{f.name} must be finite, got {value!r}")
+        for name in ("step_time", "dt", "hip_height"):
+            if getattr(self, name) <= 0:
+                raise ParameterError(f"GaitParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.swing_height < 0:
+            raise ParameterError(f"GaitParams.swing_height must be >= 0, got {self.swing_height!r}")
+        if self.dt > self.step_time:
+            raise ParameterError(f"GaitParams.dt must be <= step_time ({self.step_time!r}), got {self.dt!r}")
+        ratio = self.step_time / self.dt
+        if abs(ratio - round(ratio)) > _SAMPLE_TOL * max(1.0, ratio):
+            # Otherwise the last sample would miss t = Tc (the touch-down).
+            raise ParameterError(f"GaitParams.dt must divide step_time ({self.step_time!r}) "
+                                 f"a whole number of times, got {self.dt!r} (ratio {ratio:.6g})")
+        if not 0 < self.max_lean < math.pi / 2:
+            raise ParameterError(f"GaitParams.max_lean must lie in (0, pi/2), got {self.max_lean!r}")
+        if not abs(self.trunk_pitch) < math.pi / 2:
+            raise ParameterError(f"GaitParams.trunk_pitch must lie in (-pi/2, pi/2), got {self.trunk_pitch!r}")
+        if self.profile not in PROFILES:
+            raise ParameterError(f"GaitParams.profile must be one of {PROFILES}, got {self.profile!r}")
+        if self.lift_profile not in LIFT_PROFILES:
+            raise ParameterError(f"GaitParams.lift_profile must be one of {LIFT_PROFILES}, "
+                                 f"got {self.lift_profile!r}")
+
+    @property
+    def samples(self) -> int:
+        """Number of samples of one step, both ends included: round(Tc / T) + 1."""
+        return int(round(self.step_time / self.dt)) + 1
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times k T, k = 0 .. samples - 1 (s); the last one is exactly Tc."""
+        return np.linspace(0.0, self.step_time, self.samples)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON headers of run records."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "GaitParams":
+        """Inverse of :meth:`to_dict`; unknown keys raise ParameterError."""
+        unknown = set(values) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ParameterError(f"unknown GaitParams field(s): {sorted(unknown)}")
+        return cls(**values)
+
+    def replace(self, **changes: Any) -> "GaitParams":
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+DEFAULT_GAIT = GaitParams()
+
+
+# --- time profiles -----------------------------------------------------------
+
+def timing_profile(tau: np.ndarray, profile: str = "quintic") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s, ds/dtau, d2s/dtau2) of the rest-to-rest profile at tau in [0, 1].
+
+    quintic: s = 10 tau^3 - 15 tau^4 + 6 tau^5 (minimum jerk);
+    cubic:   s = 3 tau^2 - 2 tau^3.
+    """
+    tau = np.asarray(tau, dtype=float)
+    if profile == "quintic":
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        ds = 30.0 * tau**2 * (1.0 - tau) ** 2
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
+    elif profile == "cubic":
+        s = tau**2 * (3.0 - 2.0 * tau)
+        ds = 6.0 * tau * (1.0 - tau)
+        dds = 6.0 - 12.0 * tau
+    else:
+        raise ParameterError(f"profile must be one of {PROFILES}, got {profile!r}")
+    return s, ds, dds
+
+
+def lift_profile(tau: np.ndarray, profile: str = "sextic") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(b, db/dtau, d2b/dtau2) of the unit swing bump at tau in [0, 1]; b(1/2) = 1.
+
+    sextic:  b = 64 tau^3 (1 - tau)^3;  quartic: b = 16 tau^2 (1 - tau)^2.
+    """
+    tau = np.asarray(tau, dtype=float)
+    w = tau * (1.0 - tau)  # b is a power of w; dw = 1 - 2 tau, ddw = -2
+    dw = 1.0 - 2.0 * tau
+    if profile == "sextic":
+        b = 64.0 * w**3
+        db = 192.0 * w**2 * dw
+        ddb = 384.0 * w * dw**2 - 384.0 * w**2
+    elif profile == "quartic":
+        b = 16.0 * w**2
+        db = 32.0 * w * dw
+        ddb = 32.0 * dw**2 - 64.0 * w
+    else:
+        raise ParameterError(f"lift_profile must be one of {LIFT_PROFILES}, got {profile!r}")
+    return b, db, ddb
+
+
+# --- two-link inverse kinematics -------------------------------------------
+
+def _u(phi: np.ndarray) -> np.ndarray:
+    """Unit vector (x, z) along a hanging link of absolute pitch phi; shape (..., 2)."""
+    return np.stack([-np.sin(phi), -np.cos(phi)], axis=-1)
+
+
+def _du(phi: np.ndarray) -> np.ndarray:
+    """d u / d phi = (-cos phi, sin phi); shape (..., 2)."""
+    return np.stack([-np.cos(phi), np.sin(phi)], axis=-1)
+
+
+def leg_fk(phi1: np.ndarray, phi2: np.ndarray, L1: float, L2: float) -> np.ndarray:
+    """Ankle minus hip (x, z) in metres of a leg with absolute link pitches
+    phi1 (thigh) and phi2 (shank): L1 u(phi1) + L2 u(phi2); shape (..., 2)."""
+    return L1 * _u(np.asarray(phi1, dtype=float)) + L2 * _u(np.asarray(phi2, dtype=float))
+
+
+def leg_ik(dx: np.ndarray | float, dz: np.ndarray | float, L1: float, L2: float,
+           what: str = "target") -> tuple[np.ndarray, np.ndarray]:
+    """Absolute thigh and shank pitches (rad) putting the ankle at hip + (dx, dz), knee forward.
+
+    Vectorized over broadcastable ``dx``, ``dz`` (m). Returns (phi1, phi2)
+    with knee flexion phi2 - phi1 in [0, pi] (see the module docstring).
+    Raises ValueError naming the first point that lies outside the annulus
+    |L1 - L2| <= r <= L1 + L2 (``what`` says whose point it is).
+    """
+    if not (L1 > 0 and L2 > 0):
+        raise ValueError(f"link lengths must be > 0, got L1={L1!r}, L2={L2!r}")
+    dx, dz = np.broadcast_arrays(np.asarray(dx, dtype=float), np.asarray(dz, dtype=float))
+    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dz))):
+        raise ValueError(f"{what}: dx, dz contain NaN or inf")
+    r2 = dx * dx + dz * dz
+    r = np.sqrt(r2)
+    # A few ulps of slack so that a point computed at full stretch by FK is
+    # still accepted; beyond that the leg cannot reach.
+    slack = 1e-12 * (L1 + L2)
+    bad = (r > L1 + L2 + slack) | (r < abs(L1 - L2) - slack)
+    if np.any(bad):
+        i = np.unravel_index(int(np.flatnonzero(bad.ravel())[0]), bad.shape) if bad.ndim else ()
+        where = f" at index {tuple(int(k) for k in i)}" if bad.ndim else ""
+        raise ValueError(
+            f"{what}{where}: point (dx={float(dx[i]):.6g}, dz={float(dz[i]):.6g}) m is out of reach "
+            f"of a {L1:g} + {L2:g} m leg: distance {float(r[i]):.6g} m not in "
+            f"[{abs(L1 - L2):.6g}, {L1 + L2:.6g}]")
+    cos_k = np.clip((r2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2), -1.0, 1.0)
+    kappa = np.arccos(cos_k)
+    psi = np.arctan2(-dx, -dz)
+    alpha = np.arctan2(L2 * np.sin(kappa), L1 + L2 * cos_k)
+    phi1 = psi - alpha  # minus: knee ahead of the hip-ankle line
+    return phi1, phi1 + kappa
+
+
+def leg_ik_derivatives(phi1: np.ndarray, phi2: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                       L1: float, L2: float, what: str = "target",
+                       min_sin_knee: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Link-pitch rates and accelerations from the ankle's velocity and
+    acceleration relative to the hip.
+
+    ``phi1``, ``phi2``: shape (...); ``vel``, ``acc``: (..., 2) in m/s and
+    m/s^2. Returns (phid, phidd), each (..., 2) = [thigh, shank] in rad/s,
+    rad/s^2: phid = J^-1 v and phidd = J^-1 (a + L1 u1 phid1^2 + L2 u2 phid2^2)
+    with J = [L1 u'(phi1), L2 u'(phi2)]. Raises ValueError near the
+    straight-knee singularity (|sin kappa| < min_sin_knee), where J^-1 blows up.
+    """
+    phi1, phi2 = np.asarray(phi1, dtype=float), np.asarray(phi2, dtype=float)
+    vel, acc = np.asarray(vel, dtype=float), np.asarray(acc, dtype=float)
+    if vel.shape[-1:] != (2,) or acc.shape[-1:] != (2,):
+        raise ShapeError(f"vel and acc need a last axis of 2 (x, z), got {vel.shape} and {acc.shape}")
+    c1, c2 = _du(phi1), _du(phi2)
+    a11, a21 = L1 * c1[..., 0], L1 * c1[..., 1]
+    a12, a22 = L2 * c2[..., 0], L2 * c2[..., 1]
+    det = a11 * a22 - a12 * a21  # = L1 L2 sin(phi1 - phi2) = -L1 L2 sin(kappa)
+    if np.any(np.abs(det) < min_sin_knee * L1 * L2):
+        raise ValueError(f"{what}: knee (nearly) straight, the leg Jacobian is singular")
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        # 2x2 inverse in closed form, vectorized over the leading axes.
+        return np.stack([(a22 * b[..., 0] - a12 * b[..., 1]) / det,
+                         (-a21 * b[..., 0] + a11 * b[..., 1]) / det], axis=-1)
+
+    phid = solve(vel)
+    centripetal = (L1 * _u(phi1) * phid[..., 0:1] ** 2 + L2 * _u(phi2) * phid[..., 1:2] ** 2)
+    return phid, solve(acc + centripetal)
+
+
+def joints_from_links(stance: np.ndarray, swing: np.ndarray, trunk: np.ndarray | float) -> np.ndarray:
+    """Joint vector(s) q (..., 6) of the stance-rooted model from absolute pitches.
+
+    ``stance`` and ``swing``: (..., 2) = [thigh, shank] pitches in the
+    hanging-leg convention; ``trunk``: trunk pitch. The map is linear, so it
+    turns rates into rates and accelerations into accelerations as well.
+    The swing foot is kept at pitch 0 (flat).
+    """
+    stance, swing = np.asarray(stance, dtype=float), np.asarray(swing, dtype=float)
+    trunk = np.broadcast_to(np.asarray(trunk, dtype=float), stance.shape[:-1])
+    return np.stack([
+        stance[..., 1],                    # q0: stance shank pitch
+        stance[..., 0] - stance[..., 1],   # q1: stance knee (< 0 when bent)
+        trunk - stance[..., 0],            # q2: stance hip
+        swing[..., 0] - trunk,             # q3: swing hip
+        swing[..., 1] - swing[..., 0],     # q4: swing knee (> 0 when bent)
+        -swing[..., 1],                    # q5: swing ankle, foot flat
+    ], axis=-1)
+
+
+# --- the step plan -----------------------------------------------------------
+
+@dataclass(frozen=True)
+class GaitPlan:
+    """Joint and Cartesian references of one step at times ``t`` (N samples).
+
+    Positions are (x, z) in metres in the stance-rooted world frame; joint
+    arrays follow the stance model's order [stance ankle, knee, hip, swing
+    hip, knee, ankle] (rad, rad/s, rad/s^2).
+    """
+
+    t: np.ndarray
+    """(N,) times (s)."""
+    q: np.ndarray
+    """(N, 6) joint angles q_d."""
+    qd: np.ndarray
+    """(N, 6) joint rates qd_d (analytic)."""
+    qdd: np.ndarray
+    """(N, 6) joint accelerations qdd_d (analytic)."""
+    hip: np.ndarray
+    """(N, 2) hip position."""
+    hip_d: np.ndarray
+    """(N, 2) hip velocity."""
+    hip_dd: np.ndarray
+    """(N, 2) hip acceleration."""
+    swing_ankle: np.ndarray
+    """(N, 2) swing-ankle position."""
+    swing_ankle_d: np.ndarray
+    """(N, 2) swing-ankle velocity."""
+    swing_ankle_dd: np.ndarray
+    """(N, 2) swing-ankle acceleration."""
+    gait: GaitParams = field(default=DEFAULT_GAIT)
+    params: BipedParams = field(default=DEFAULT_PARAMS)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def trunk_pitch(self) -> np.ndarray:
+        """(N,) absolute trunk pitch q0 + q1 + q2 (rad)."""
+        return self.q[:, :3].sum(axis=1)
+
+    @property
+    def swing_foot_pitch(self) -> np.ndarray:
+        """(N,) absolute swing-foot pitch, the sum of all six angles (rad)."""
+        return self.q.sum(axis=1)
+
+    @property
+    def knee_bend(self) -> np.ndarray:
+        """(N, 2) knee flexion (rad) of [stance, swing] legs, both >= 0."""
+        return np.stack([-self.q[:, 1], self.q[:, 4]], axis=1)
+
+
+def cartesian_plan(t: np.ndarray | float, gait: GaitParams | None = None,
+                   params: BipedParams | None = None) -> dict[str, np.ndarray]:
+    """Hip and swing-ankle (x, z) positions, velocities, accelerations at times t.
+
+    Keys ``hip``, ``hip_d``, ``hip_dd``, ``swing_ankle``, ``swing_ankle_d``,
+    ``swing_ankle_dd``; each of shape t.shape + (2,). Times must lie in
+    [0, step_time] (s).
+    """
+    g = DEFAULT_GAIT if gait is None else gait
+    p = DEFAULT_PARAMS if params is None else params
+    t = np.asarray(t, dtype=float)
+    if not np.all(np.isfinite(t)):
+        raise ValueError("t contains NaN or inf")
+    eps = 1e-12 * g.step_time
+    if np.any(t < -eps) or np.any(t > g.step_time + eps):
+        raise ValueError(f"t must lie in [0, step_time = {g.step_time:g}] s, got [{t.min():g}, {t.max():g}]")
+    Tc = g.step_time
+    tau = np.clip(t / Tc, 0.0, 1.0)
+    s, ds, dds = timing_profile(tau, g.profile)
+    b, db, ddb = lift_profile(tau, g.lift_profile)
+    # Chain rule d/dt = (1/Tc) d/dtau.
+    s_d, s_dd = ds / Tc, dds / Tc**2
+    zeros = np.zeros_like(tau)
+    hx = g.hip_end - g.hip_start
+    ax = g.swing_end - g.swing_start
+    az = g.swing_height
+    return {
+        "hip": np.stack([g.hip_start + hx * s, zeros + g.hip_height], axis=-1),
+        "hip_d": np.stack([hx * s_d, zeros], axis=-1),
+        "hip_dd": np.stack([hx * s_dd, zeros], axis=-1),
+        "swing_ankle": np.stack([g.swing_start + ax * s, p.ankle_height + az * b], axis=-1),
+        "swing_ankle_d": np.stack([ax * s_d, az * db / Tc], axis=-1),
+        "swing_ankle_dd": np.stack([ax * s_dd, az * ddb / Tc**2], axis=-1),
+    }
+
+
+def plan_at(t: np.ndarray | float, gait: GaitParams | None = None,
+            params: BipedParams | None = None) -> GaitPlan:
+    """The step's references at arbitrary times t in [0, step_time] (vectorized).
+
+    ``t`` is flattened to (N,). Raises ValueError (naming the leg and time)
+    if the hip height or step makes a point unreachable or a knee straight.
+    """
+    g = DEFAULT_GAIT if gait is None else gait
+    p = DEFAULT_PARAMS if params is None else params
+    if not isinstance(g, GaitParams):
+        raise ParameterError(f"gait must be a GaitParams, got {type(g).__name__}")
+    if not isinstance(p, BipedParams):
+        raise ParameterError(f"params must be a BipedParams, got {type(p).__name__}")
+    t = np.atleast_1d(np.asarray(t, dtype=float)).ravel()
+    c = cartesian_plan(t, g, p)
+    L1, L2 = p.thigh_length, p.shank_length
+    stance_ankle = np.array([0.0, p.ankle_height])
+    # Each leg as a chain hanging from the hip: target = its ankle - hip.
+    legs = {
+        "stance": (stance_ankle - c["hip"], -c["hip_d"], -c["hip_dd"]),
+        "swing": (c["swing_ankle"] - c["hip"], c["swing_ankle_d"] - c["hip_d"],
+                  c["swing_ankle_dd"] - c["hip_dd"]),
+    }
+    links: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for name, (d, dd, ddd) in legs.items():
+        try:
+            phi1, phi2 = leg_ik(d[:, 0], d[:, 1], L1, L2, what=f"{name} leg")
+            phid, phidd = leg_ik_derivatives(phi1, phi2, dd, ddd, L1, L2, what=f"{name} leg")
+        except ValueError as exc:
+            raise ValueError(f"{exc} (t = {t.min():g} .. {t.max():g} s; "
+                             f"check GaitParams.hip_height and the step lengths)") from exc
+        links[name] = (np.stack([phi1, phi2], axis=-1), phid, phidd)
+    theta = np.full_like(t, g.trunk_pitch)
+    zero = np.zeros_like(t)  # the planned trunk pitch is constant
+    q = joints_from_links(links["stance"][0], links["swing"][0], theta)
+    qd = joints_from_links(links["stance"][1], links["swing"][1], zero)
+    qdd = joints_from_links(links["stance"][2], links["swing"][2], zero)
+    return GaitPlan(t=t, q=q, qd=qd, qdd=qdd, gait=g, params=p, **c)
+
+
+def plan_step(gait: GaitParams | None = None, params: BipedParams | None = None) -> GaitPlan:
+    """The step at its sample times k T, k = 0 .. N - 1 (N = 41 by default)."""
+    g = DEFAULT_GAIT if gait is None else gait
+    if not isinstance(g, GaitParams):
+        raise ParameterError(f"gait must be a GaitParams, got {type(g).__name__}")
+    return plan_at(g.times, g, params)
+
+
+# --- trunk: the IK box of Figure 2 -----------------------------------------
+
+def trunk_com_height(params: BipedParams | None = None) -> float:
+    """l_c: distance from the hip axis to the trunk CoM along the trunk (m)."""
+    p = DEFAULT_PARAMS if params is None else params
+    return p.trunk_com_fraction * p.trunk_length
+
+
+def trunk_reference(x_trunk_com: np.ndarray | float, hip_x: np.ndarray | float,
+                    params: BipedParams | None = None,
+                    max_lean: float = DEFAULT_MAX_LEAN) -> np.ndarray:
+    """Absolute trunk pitch (rad) that puts the trunk CoM at x = x_trunk_com.
+
+    theta = asin((x_tc - x_hip) / l_c), l_c = trunk_com_fraction * trunk_length,
+    saturated to [-max_lean, max_lean]. The saturation keeps the reference
+    physical: a request farther than l_c from the hip has no solution at
+    all, and large leans (trunk toward the thighs) are not walking; inside
+    the band the inverse is exact. Broadcasts over its inputs (m).
+    """
+    p = DEFAULT_PARAMS if params is None else params
+    if not 0 < max_lean < math.pi / 2:
+        raise ParameterError(f"max_lean must lie in (0, pi/2), got {max_lean!r}")
+    x_tc, x_h = np.asarray(x_trunk_com, dtype=float), np.asarray(hip_x, dtype=float)
+    for name, v in (("x_trunk_com", x_tc), ("hip_x", x_h)):
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} contains NaN or inf")
+    l_c = trunk_com_height(p)
+    if l_c <= 0:
+        raise ParameterError("params.trunk_com_fraction is 0: the trunk CoM is on the hip axis and "
+                             "leaning cannot move it")
+    # Clipping the sine to +/- sin(max_lean) equals clipping the angle (asin
+    # is monotone) and never hands asin a value outside [-1, 1].
+    limit = math.sin(max_lean)
+    return np.arcsin(np.clip((x_tc - x_h) / l_c, -limit, limit))
+
+
+def set_trunk_pitch(q: np.ndarray, theta: np.ndarray | float) -> np.ndarray:
+    """Joint vector(s) with the trunk at absolute pitch theta and the legs unchanged.
+
+    q (..., 6); theta broadcasts over the leading axes. With the current
+    trunk pitch theta0 = q0 + q1 + q2 and delta = theta - theta0:
+    q2 += delta (stance hip) and q3 -= delta (swing hip), so the swing thigh
+    keeps its absolute pitch (for the plan, theta0 = 0 and q3 = q3_plan -
+    theta) and every other absolute link pitch is unchanged: hip, swing
+    ankle and swing foot stay on the plan, only the trunk leans. The map is
+    affine with unit linear part, so it applies equally to rates (pass qd
+    and theta_d) and accelerations (qdd and theta_dd).
+    """
+    q = np.array(q, dtype=float)  # a copy: the caller's array is left alone
+    if q.shape[-1:] != (6,):
+        raise ShapeError(f"q needs a last axis of 6, got {q.shape}")
+    delta = np.asarray(theta, dtype=float) - q[..., :3].sum(axis=-1)
+    q[..., 2] += delta
+    q[..., 3] -= delta
+    return q
+
+
+def planar_fk(q: np.ndarray, params: BipedParams | None = None) -> dict[str, np.ndarray]:
+    """Closed-form sagittal FK of the stance-rooted model (vectorized).
+
+    q (..., 6). Returns (x, z) arrays (..., 2) in metres: ``hip``,
+    ``swing_ankle``, ``trunk_com``; and ``trunk_pitch``, ``swing_foot_pitch``
+    (...,) in rad. With a_i the absolute pitches: knee = (0, h) + L2 (sin a0,
+    cos a0), hip = knee + L1 (sin a1, cos a1), trunk CoM = hip + l_c (sin a2,
+    cos a2), swing ankle = hip + L1 u(a3) + L2 u(a4).
+    """
+    p = DEFAULT_PARAMS if params is None else params
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (6,):
+        raise ShapeError(f"q needs a last axis of 6, got {q.shape}")
+    a = np.cumsum(q, axis=-1)  # absolute pitches of shank, thigh, trunk, thigh, shank, foot
+    up = lambda phi: -_u(phi)  # noqa: E731 - a link pointing up has -u
+    hip = (np.array([0.0, p.ankle_height]) + p.shank_length * up(a[..., 0])
+           + p.thigh_length * up(a[..., 1]))
+    return {
+        "hip": hip,
+        "trunk_com": hip + trunk_com_height(p) * up(a[..., 2]),
+        "swing_ankle": hip + leg_fk(a[..., 3], a[..., 4], p.thigh_length, p.shank_length),
+        "trunk_pitch": a[..., 2],
+        "swing_foot_pitch": a[..., 5],
+    }
+
+
+def trunk_com_x(q: np.ndarray, params: BipedParams | None = None) -> np.ndarray:
+    """Trunk-CoM x (m) of joint vector(s) q (..., 6), closed form (the inverse
+    of :func:`trunk_reference` when the lean is not saturated)."""
+    return planar_fk(q, params)["trunk_com"][..., 0]

@@ -1,0 +1,659 @@
+"""Run records of the biped walking loop, and their files.
+
+A *run record* (:class:`RunRecord`) holds every signal of every sample of one
+closed-loop run -- true, measured, estimated a priori and a posteriori,
+references, torques, true and believed ZMP, margins -- together with the
+full configuration and the seed that produced it. Plots, tables and the
+Meshcat replay read records; they never re-simulate.
+
+File format (``SCHEMA_VERSION`` 1)
+----------------------------------
+One ``.npz`` archive (a zip of ``.npy`` members, deflate-compressed) with
+
+* one member per array, under the array's name, and
+* one member ``__header__``: the UTF-8 bytes of a JSON object, stored as a
+  1-D ``uint8`` array so that nothing in the file needs pickle (files are
+  always read with ``allow_pickle=False``; a run file from a stranger cannot
+  execute code). Its keys:
+
+  ``format``          ``"t2biped-run"``
+  ``schema_version``  ``1``
+  ``config``          the run's configuration (a JSON object)
+  ``seed``            the run's seed (a non-negative integer)
+  ``meta``            free JSON (heel/toe x, summary metrics, versions, ...)
+  ``arrays``          ``[{"name", "shape", "dtype"}, ...]``, one per member
+  ``writer``          versions of t2biped, numpy and Python that wrote it
+                      (informative only; not returned by :func:`load_run`)
+
+The header's ``arrays`` list lets :func:`load_run` tell a complete file from
+one that lost or damaged members, and lets :func:`read_header` describe a
+file without decompressing its arrays.
+
+Writes are atomic: :func:`save_run` writes a temporary file in the target's
+directory, ``fsync``\\ s it and renames it onto the target, so a crash or an
+exception mid-save leaves either the old file or the new one, never half of
+one. :func:`load_run` turns every way a file can be wrong (missing,
+truncated, corrupt, not ours, another schema version, missing or
+inconsistent arrays, invalid values) into a :class:`RunFileError` whose
+message names the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import re
+import tempfile
+import types
+import zipfile
+import zlib
+from collections.abc import Iterator, Mapping
+from contextlib import suppress
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from . import __version__
+from .errors import T2BipedError
+
+__all__ = [
+    "SCHEMA_VERSION", "FORMAT", "HEADER_KEY", "REQUIRED_ARRAYS", "N_STATE", "N_JOINTS",
+    "RunRecordError", "RunFileError", "RunRecord",
+    "save_run", "load_run", "read_header", "records_equal", "record_differences",
+]
+
+#: Version of the file layout this module writes and reads. Bump it when the
+#: meaning or layout of a file changes, so old readers refuse new files
+#: loudly instead of misreading them.
+SCHEMA_VERSION = 1
+#: Value of the header's ``format`` key: tells a run file from any other .npz.
+FORMAT = "t2biped-run"
+#: Name of the archive member holding the JSON header.
+HEADER_KEY = "__header__"
+#: State size of the stance-rooted model, x = [q, qd] with 6 joints.
+N_STATE = 12
+#: Actuated joints (stance ankle, knee, hip; swing hip, knee, ankle).
+N_JOINTS = 6
+
+#: Required arrays and the shape of one row (``None``: any positive size).
+#: Every array has N rows, one per sample k of the loop.
+REQUIRED_ARRAYS: dict[str, tuple[int | None, ...]] = {
+    "t": (),                     # time of sample k (s), strictly increasing
+    "x_true": (N_STATE,),        # true state x(k) = [q, qd]
+    "y_meas": (None,),           # measurement y(k) (m = 12 when y = x + v)
+    "x_est": (N_STATE,),         # a posteriori estimate x^(k|k), after y(k)
+    "x_prior": (N_STATE,),       # a priori estimate x^(k|k-1), before y(k)
+    "x_ref": (N_STATE,),         # reference state [q_ref, qd_ref]
+    "tau": (N_JOINTS,),          # joint torques tau(k) (N m), held over [t_k, t_k + T)
+    "zmp_true": (2,),            # ZMP (x, y) of the true motion (m)
+    "zmp_believed": (2,),        # ZMP (x, y) the controller believes, from the estimate (m)
+    "margin": (),                # ZMP stability margin of the true motion (m)
+}
+
+# Array names become zip member names and attribute names: keep them plain
+# identifiers so that neither a path separator nor a dunder can sneak in.
+_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_ZIP_MAGIC = b"PK\x03\x04"
+# Exceptions numpy and zipfile raise on damaged archives (truncated members,
+# bad CRC, bad deflate stream, bad .npy headers, members listed but absent).
+_READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, ValueError, OSError, KeyError)
+
+
+class RunRecordError(T2BipedError, ValueError):
+    """A run record's contents are invalid (names the array, key or field)."""
+
+
+class RunFileError(RunRecordError):
+    """A run file is missing, unreadable, corrupt, truncated, not a t2biped
+    run file, of another schema version, or holds an invalid record. The
+    message names the file and what is wrong with it."""
+
+
+# --------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------
+
+def _json_value(obj: Any, where: str) -> Any:
+    """Return a JSON-native copy of ``obj`` (dicts, lists, str, int, float,
+    bool, None), or raise naming the offending entry.
+
+    Normalizing once, at construction, is what makes a record compare equal
+    to itself after a round trip through a file: tuples would come back as
+    lists and numpy scalars as Python numbers anyway, so convert them now.
+    Non-finite floats and non-string keys are refused rather than silently
+    rewritten (JSON has no NaN, and ``json`` would turn ``{1: x}`` into
+    ``{"1": x}``).
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        if not math.isfinite(value):
+            raise RunRecordError(f"{where} is {value!r}; JSON holds only finite numbers")
+        return value
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.hasobject:
+            raise RunRecordError(f"{where} is an object array, which JSON cannot hold")
+        obj = obj.tolist()
+    if isinstance(obj, (list, tuple)):
+        return [_json_value(item, f"{where}[{i}]") for i, item in enumerate(obj)]
+    if isinstance(obj, Mapping):
+        out: dict[str, Any] = {}
+        for key, value in obj.items():
+            if not isinstance(key, str):
+                raise RunRecordError(
+                    f"{where} has key {key!r} of type {type(key).__name__}; JSON keys must be str")
+            out[key] = _json_value(value, f"{where}[{key!r}]")
+        return out
+    raise RunRecordError(f"{where} is a {type(obj).__name__} ({obj!r:.60}), which JSON cannot hold")
+
+
+def _json_object(obj: Any, what: str) -> dict[str, Any]:
+    """A JSON-native copy of a mapping (``config`` or ``meta``)."""
+    if not isinstance(obj, Mapping):
+        raise RunRecordError(f"{what} must be a dict, got {type(obj).__name__}")
+    return _json_value(obj, what)
+
+
+def _check_seed(seed: Any) -> int:
+    """The seed as a Python int; bools are refused (``True`` is no seed)."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise RunRecordError(f"seed must be a non-negative int, got {type(seed).__name__} {seed!r}")
+    if seed < 0:
+        raise RunRecordError(f"seed must be a non-negative int, got {seed}")
+    return int(seed)
+
+
+def _describe_bad(arr: np.ndarray, bad: np.ndarray) -> str:
+    """'3 non-finite values, first nan at index (17, 4)' for an error message."""
+    first = tuple(int(i) for i in np.argwhere(bad)[0])
+    index = first[0] if len(first) == 1 else first
+    return f"{int(bad.sum())} non-finite value(s), first {arr[first]!r} at index {index}"
+
+
+def _reserved_names() -> set[str]:
+    """Names an array may not take because attribute access would hide it."""
+    return set(dir(RunRecord)) | {"arrays", "config", "seed", "meta"}
+
+
+def _check_arrays(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """Validated, read-only copies of the arrays; raises naming the array.
+
+    Copies, because a simulator that passes views of its work buffers and
+    keeps writing to them would otherwise change the record behind its back;
+    read-only, so that the checks made here stay true for the record's life.
+    """
+    if not isinstance(arrays, Mapping):
+        raise RunRecordError(f"arrays must be a dict of name -> array, got {type(arrays).__name__}")
+    missing = [name for name in REQUIRED_ARRAYS if name not in arrays]
+    if missing:
+        raise RunRecordError(f"run record is missing required array(s): {', '.join(missing)}")
+    reserved = _reserved_names()
+    out: dict[str, np.ndarray] = {}
+    n_samples: int | None = None
+    # Required arrays first, in a fixed order, so t sets N for every message.
+    names = list(REQUIRED_ARRAYS) + [name for name in arrays if name not in REQUIRED_ARRAYS]
+    for name in names:
+        if not isinstance(name, str) or not _NAME_RE.match(name):
+            raise RunRecordError(f"array name {name!r} is not a plain identifier "
+                                 "(letters, digits, underscores; starting with a letter)")
+        if name in reserved:
+            raise RunRecordError(f"array name {name!r} is reserved (attribute of RunRecord)")
+        try:
+            arr = np.array(arrays[name], copy=True)
+        except (TypeError, ValueError) as exc:
+            raise RunRecordError(f"array {name!r} cannot be made an ndarray: {exc}") from exc
+        if arr.dtype.hasobject:
+            # Object arrays need pickle, and files are read with allow_pickle=False.
+            raise RunRecordError(f"array {name!r} has object dtype; run records hold plain data only")
+        if arr.ndim == 0:
+            raise RunRecordError(f"array {name!r} is a scalar; every array needs one row per sample")
+        if name in REQUIRED_ARRAYS:
+            if arr.dtype.kind in "iu":
+                arr = arr.astype(np.float64)
+            elif arr.dtype.kind != "f":
+                raise RunRecordError(f"array {name!r} must hold real floats, got dtype {arr.dtype}")
+            row = REQUIRED_ARRAYS[name]
+            if arr.ndim != 1 + len(row) or any(
+                    want is not None and got != want for got, want in zip(arr.shape[1:], row)) \
+                    or any(got < 1 for got in arr.shape[1:]):
+                dims = ["N"] + ["m" if w is None else str(w) for w in row]
+                want = f"({dims[0]},)" if len(dims) == 1 else f"({', '.join(dims)})"
+                raise RunRecordError(f"array {name!r} has shape {arr.shape}, expected {want}")
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                # NaN is how a diverged filter or an undefined ZMP shows up;
+                # refuse it here rather than let it poison a mean downstream.
+                raise RunRecordError(f"array {name!r} has {_describe_bad(arr, bad)}")
+        if n_samples is None:
+            n_samples = arr.shape[0]
+            if n_samples < 1:
+                raise RunRecordError(f"array {name!r} has no samples; a run record needs N >= 1")
+        elif arr.shape[0] != n_samples:
+            raise RunRecordError(f"array {name!r} has {arr.shape[0]} rows but t has {n_samples}: "
+                                 "every array needs one row per sample")
+        arr.flags.writeable = False
+        out[name] = arr
+    steps = np.diff(out["t"])
+    if steps.size and not (steps > 0).all():
+        k = int(np.argmax(~(steps > 0))) + 1
+        raise RunRecordError(f"array 't' must be strictly increasing, but t[{k}] = {out['t'][k]!r} "
+                             f"<= t[{k - 1}] = {out['t'][k - 1]!r}")
+    return out
+
+
+# --------------------------------------------------------------------------
+# the record
+# --------------------------------------------------------------------------
+
+class RunRecord:
+    """Every signal of every sample of one run, plus its configuration and seed.
+
+    Parameters
+    ----------
+    arrays:
+        name -> array, one row per sample. Must contain :data:`REQUIRED_ARRAYS`
+        (finite real floats of the listed row shapes; integer input is
+        converted to float64); may contain any other plain-identifier name
+        (e.g. ``a_true``, ``qdd_ref``, ``margin_believed``, ``trunk_target``,
+        ``flc_inputs``) of any non-object dtype and any values, as long as its
+        first dimension is N.
+    config:
+        The full configuration of the run, JSON-serializable. Stored as a
+        JSON-native copy: tuples and numpy arrays become lists, numpy scalars
+        Python numbers, so the record equals itself after a round trip.
+    seed:
+        The non-negative integer seed of the run's ``numpy.random.Generator``.
+    meta:
+        Free JSON-serializable facts about the run (heel/toe x, summary
+        metrics, software versions, ...). Normalized like ``config``.
+
+    Arrays are copied and made read-only. Read them as ``record.x_true`` or
+    ``record["x_true"]``; ``record.arrays`` is a read-only mapping of all of
+    them. Raises :class:`RunRecordError` (a ``ValueError``) naming the
+    array, key or field that is invalid.
+    """
+
+    def __init__(self, arrays: Mapping[str, Any], config: Mapping[str, Any], seed: int,
+                 meta: Mapping[str, Any] | None = None) -> None:
+        checked = _check_arrays(arrays)
+        self._arrays = checked
+        # A read-only view: adding an array after construction would skip
+        # the checks above.
+        self.arrays: Mapping[str, np.ndarray] = types.MappingProxyType(checked)
+        self.config: dict[str, Any] = _json_object(config, "config")
+        self.seed: int = _check_seed(seed)
+        self.meta: dict[str, Any] = _json_object({} if meta is None else meta, "meta")
+
+    # -- access --------------------------------------------------------------
+    def __getattr__(self, name: str) -> np.ndarray:
+        # Only called when normal lookup fails. Reading _arrays through
+        # __dict__ keeps copy/pickle (which probe attributes before __init__
+        # has run) from recursing into here forever.
+        arrays = self.__dict__.get("_arrays")
+        if arrays is not None and name in arrays:
+            return arrays[name]
+        known = ", ".join(arrays) if arrays is not None else "none yet"
+        raise AttributeError(f"RunRecord has no attribute or array {name!r} (arrays: {known})")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self._arrays[name]
+        except KeyError:
+            raise KeyError(f"run record has no array {name!r} (arrays: {', '.join(self._arrays)})") \
+                from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._arrays
+
+    def __iter__(self) -> Iterator[str]:
+        """Iterate over array names (required ones first)."""
+        return iter(self._arrays)
+
+    def __dir__(self) -> list[str]:
+        # So that tab completion offers record.x_true and friends.
+        return sorted(set(super().__dir__()) | set(self._arrays))
+
+    @property
+    def n_samples(self) -> int:
+        """N, the number of samples (rows of every array)."""
+        return int(self._arrays["t"].shape[0])
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """All array names, required ones first."""
+        return tuple(self._arrays)
+
+    @property
+    def extras(self) -> tuple[str, ...]:
+        """Names of the optional arrays (those beyond :data:`REQUIRED_ARRAYS`)."""
+        return tuple(name for name in self._arrays if name not in REQUIRED_ARRAYS)
+
+    def __repr__(self) -> str:
+        t = self._arrays["t"]
+        return (f"RunRecord(n_samples={self.n_samples}, t=[{t[0]:.6g}, {t[-1]:.6g}] s, "
+                f"seed={self.seed}, arrays={list(self._arrays)})")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # MappingProxyType cannot be pickled; rebuild through __init__ so a
+        # record sent back from a worker process is re-validated and read-only.
+        return (RunRecord, (dict(self._arrays), self.config, self.seed, self.meta))
+
+
+# --------------------------------------------------------------------------
+# comparison (determinism tests)
+# --------------------------------------------------------------------------
+
+def record_differences(a: RunRecord, b: RunRecord, *, compare_meta: bool = False) -> list[str]:
+    """Human-readable list of the ways ``a`` and ``b`` differ (empty if none).
+
+    Arrays must be bit-identical: same names, dtypes, shapes and bytes (so
+    0.0 and -0.0 differ, and NaN in an extra array equals the same NaN).
+    ``config`` and ``seed`` must be equal. ``meta`` is compared only when
+    ``compare_meta`` is true, because it may legitimately hold wall-clock
+    timings or host names that differ between otherwise identical runs.
+    """
+    diffs: list[str] = []
+    if set(a.names) != set(b.names):
+        only_a = sorted(set(a.names) - set(b.names))
+        only_b = sorted(set(b.names) - set(a.names))
+        diffs.append(f"array names differ: only in first {only_a}, only in second {only_b}")
+    for name in a.names:
+        if name not in b:
+            continue
+        x, y = a[name], b[name]
+        if x.dtype != y.dtype:
+            diffs.append(f"array {name!r}: dtype {x.dtype} != {y.dtype}")
+        elif x.shape != y.shape:
+            diffs.append(f"array {name!r}: shape {x.shape} != {y.shape}")
+        elif x.tobytes() != y.tobytes():
+            # Compare bytes element by element, so that NaN == NaN and
+            # 0.0 != -0.0: determinism means the same bits, not close values.
+            size = x.dtype.itemsize
+            xb = np.ascontiguousarray(x).view(np.uint8).reshape(x.shape + (size,))
+            yb = np.ascontiguousarray(y).view(np.uint8).reshape(y.shape + (size,))
+            ne = (xb != yb).any(axis=-1)
+            first = tuple(int(i) for i in np.argwhere(ne)[0])
+            diffs.append(f"array {name!r}: {int(np.sum(ne))} element(s) differ, first at {first}")
+    if a.seed != b.seed:
+        diffs.append(f"seed {a.seed} != {b.seed}")
+    if a.config != b.config:
+        keys = sorted(k for k in set(a.config) | set(b.config) if a.config.get(k) != b.config.get(k))
+        diffs.append(f"config differs at key(s) {keys}")
+    if compare_meta and a.meta != b.meta:
+        keys = sorted(k for k in set(a.meta) | set(b.meta) if a.meta.get(k) != b.meta.get(k))
+        diffs.append(f"meta differs at key(s) {keys}")
+    return diffs
+
+
+def records_equal(a: RunRecord, b: RunRecord, *, compare_meta: bool = False) -> bool:
+    """True when the arrays are bit-identical and config and seed are equal
+    (and meta too, if ``compare_meta``); see :func:`record_differences`."""
+    return not record_differences(a, b, compare_meta=compare_meta)
+
+
+# --------------------------------------------------------------------------
+# writing
+# --------------------------------------------------------------------------
+
+def _npz_path(path: str | os.PathLike[str]) -> Path:
+    """The file actually written: ``path`` with ``.npz`` appended unless it
+    already ends in ``.npz``. numpy does the same silently; doing it here
+    lets :func:`save_run` return the real name and :func:`load_run` accept
+    the name the user typed."""
+    p = Path(os.fspath(path))
+    return p if p.suffix == ".npz" else p.with_name(p.name + ".npz")
+
+
+def _header(record: RunRecord) -> dict[str, Any]:
+    return {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "config": record.config,
+        "seed": record.seed,
+        "meta": record.meta,
+        "arrays": [{"name": name, "shape": list(arr.shape), "dtype": arr.dtype.str}
+                   for name, arr in record.arrays.items()],
+        "writer": {"t2biped": __version__, "numpy": np.__version__,
+                   "python": platform.python_version()},
+    }
+
+
+def _write_npz(fileobj: IO[bytes], members: Mapping[str, np.ndarray]) -> None:
+    """Write ``members`` to ``fileobj`` as a compressed .npz archive.
+
+    Written member by member with ``numpy.lib.format.write_array`` -- which
+    is what ``np.savez_compressed`` does -- rather than by calling it, because
+    its keyword interface would collide with arrays named ``file`` or
+    ``allow_pickle``, and because it would pickle object arrays instead of
+    refusing them. The result is an ordinary .npz that ``np.load`` reads.
+    """
+    with zipfile.ZipFile(fileobj, mode="w", compression=zipfile.ZIP_DEFLATED,
+                         allowZip64=True) as archive:
+        for name, arr in members.items():
+            with archive.open(name + ".npy", mode="w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where the OS allows.
+
+    Needed because NamedTemporaryFile creates files with mode 0600: renamed
+    into place as is, every run file would be unreadable to the group (a
+    nuisance on a shared cluster disk). /proc avoids the set-and-restore
+    race of os.umask between threads; the fallback is the classic dance.
+    """
+    with suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def save_run(record: RunRecord, path: str | os.PathLike[str]) -> Path:
+    """Write ``record`` to ``path`` atomically and return the path written.
+
+    ``.npz`` is appended when ``path`` does not already end in it (``run1``
+    -> ``run1.npz``); the returned :class:`~pathlib.Path` is the file that
+    now exists. The parent directory must exist.
+
+    Atomic: the archive is written to a temporary file in the same
+    directory (same file system, so the rename cannot degrade to a copy),
+    flushed and ``fsync``\\ ed, then ``os.replace``\\ d onto the target. If
+    anything fails -- including ``KeyboardInterrupt`` -- the temporary file
+    is removed and an existing file at ``path`` is left untouched.
+    """
+    if not isinstance(record, RunRecord):
+        raise TypeError(f"save_run expects a RunRecord, got {type(record).__name__}")
+    target = _npz_path(path)
+    directory = target.parent
+    if not directory.is_dir():
+        raise RunFileError(f"cannot write {target}: directory {directory} does not exist")
+    if target.is_dir():
+        raise RunFileError(f"cannot write {target}: it is a directory")
+    header = json.dumps(_header(record), allow_nan=False, separators=(",", ":"))
+    # Header first, so read_header decompresses only the first member.
+    members: dict[str, np.ndarray] = {HEADER_KEY: np.frombuffer(header.encode("utf-8"), np.uint8)}
+    members.update(record.arrays)
+
+    tmp = tempfile.NamedTemporaryFile(dir=directory, prefix=f".{target.name}.", suffix=".tmp",
+                                      delete=False)
+    try:
+        with tmp:
+            _write_npz(tmp, members)
+            tmp.flush()
+            os.fsync(tmp.fileno())
+        os.chmod(tmp.name, 0o666 & ~_umask())
+        os.replace(tmp.name, target)
+    except BaseException:
+        with suppress(OSError):
+            os.unlink(tmp.name)
+        raise
+    # Persist the rename itself (POSIX); not possible, nor needed, everywhere.
+    with suppress(OSError, AttributeError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    return target
+
+
+# --------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------
+
+def _resolve_existing(path: str | os.PathLike[str]) -> Path:
+    """The file to read: ``path`` itself, or ``path.npz`` when ``path`` has
+    no .npz suffix and only the suffixed name exists (what save_run wrote)."""
+    p = Path(os.fspath(path))
+    if not p.exists():
+        alt = _npz_path(p)
+        if alt != p and alt.is_file():
+            return alt
+        raise RunFileError(f"run file {p} does not exist")
+    if p.is_dir():
+        raise RunFileError(f"run file {p} is a directory, not a file")
+    return p
+
+
+def _check_magic(path: Path) -> None:
+    """Refuse empty files and non-zip files before numpy guesses at them
+    (np.load would otherwise try .npy or pickle and complain about pickles)."""
+    try:
+        with open(path, "rb") as fh:
+            start = fh.read(4)
+    except OSError as exc:
+        raise RunFileError(f"cannot read run file {path}: {exc}") from exc
+    if not start:
+        raise RunFileError(f"run file {path} is empty (0 bytes): not a t2biped run file")
+    if start != _ZIP_MAGIC:
+        raise RunFileError(f"{path} is not a t2biped run file: not a .npz (zip) archive "
+                           f"(starts with {start!r}, expected {_ZIP_MAGIC!r})")
+
+
+def _open_npz(path: Path) -> Any:
+    """``np.load`` the archive (lazily), mapping damage to RunFileError."""
+    _check_magic(path)
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except _READ_ERRORS as exc:
+        raise RunFileError(f"run file {path} is truncated or corrupt "
+                           f"(cannot open it as a .npz archive: {exc})") from exc
+    if not isinstance(npz, np.lib.npyio.NpzFile):  # pragma: no cover - magic checked above
+        raise RunFileError(f"{path} is not a t2biped run file: not a .npz archive")
+    return npz
+
+
+def _read_member(npz: Any, name: str, path: Path) -> np.ndarray:
+    """Decompress one member fully (so CRC and truncation errors surface here)."""
+    try:
+        return npz[name]
+    except _READ_ERRORS as exc:
+        raise RunFileError(f"run file {path} is truncated or corrupt: cannot read array "
+                           f"{name!r} ({type(exc).__name__}: {exc})") from exc
+
+
+def _parse_header(npz: Any, path: Path) -> dict[str, Any]:
+    if HEADER_KEY not in npz.files:
+        raise RunFileError(f"{path} is not a t2biped run file: it has no {HEADER_KEY} member "
+                           "(a plain .npz?)")
+    raw = _read_member(npz, HEADER_KEY, path)
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise RunFileError(f"{path}: header must be a 1-D uint8 array of UTF-8 JSON, "
+                           f"got dtype {raw.dtype} shape {raw.shape}")
+    try:
+        header = json.loads(raw.tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunFileError(f"{path}: header is not valid UTF-8 JSON ({exc})") from exc
+    if not isinstance(header, dict):
+        raise RunFileError(f"{path}: header must be a JSON object, got {type(header).__name__}")
+    if header.get("format") != FORMAT:
+        raise RunFileError(f"{path} is not a t2biped run file: header format is "
+                           f"{header.get('format')!r}, expected {FORMAT!r}")
+    version = header.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise RunFileError(f"{path}: header schema_version is {version!r}, not an integer")
+    if version != SCHEMA_VERSION:
+        hint = ("upgrade t2biped to read it" if version > SCHEMA_VERSION
+                else "no converter from that version exists; re-run the simulation")
+        raise RunFileError(f"{path} was written by schema version {version}, this t2biped "
+                           f"(version {__version__}) reads schema version {SCHEMA_VERSION}: {hint}")
+    for key, kind in (("config", dict), ("meta", dict), ("arrays", list)):
+        if not isinstance(header.get(key), kind):
+            raise RunFileError(f"{path}: header key {key!r} must be a JSON "
+                               f"{'object' if kind is dict else 'array'}, got {header.get(key)!r:.60}")
+    if "seed" not in header:
+        raise RunFileError(f"{path}: header has no 'seed'")
+    for i, entry in enumerate(header["arrays"]):
+        if not (isinstance(entry, dict) and isinstance(entry.get("name"), str)
+                and isinstance(entry.get("shape"), list) and isinstance(entry.get("dtype"), str)):
+            raise RunFileError(f"{path}: header arrays[{i}] must be "
+                               f"{{'name': str, 'shape': list, 'dtype': str}}, got {entry!r:.80}")
+    return header
+
+
+def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The validated JSON header of a run file, without reading its arrays.
+
+    Cheap (only the header member is decompressed): use it to list or filter
+    runs by config, seed or meta. Raises :class:`RunFileError` as
+    :func:`load_run` does for every header-level problem.
+    """
+    p = _resolve_existing(path)
+    with _open_npz(p) as npz:
+        return _parse_header(npz, p)
+
+
+def load_run(path: str | os.PathLike[str]) -> RunRecord:
+    """Read a run file written by :func:`save_run`.
+
+    ``path`` may omit the ``.npz`` suffix that save_run appended. Always
+    read with ``allow_pickle=False``. Raises :class:`RunFileError` naming
+    the file and the problem when it is missing, empty, not a zip, truncated
+    or corrupt, has no or an unreadable header, is of another format or
+    schema version, lacks a required array, has arrays that disagree with
+    the header, or holds values a :class:`RunRecord` refuses (e.g. NaN).
+    """
+    p = _resolve_existing(path)
+    with _open_npz(p) as npz:
+        header = _parse_header(npz, p)
+        listed = {entry["name"]: entry for entry in header["arrays"]}
+        missing = [name for name in REQUIRED_ARRAYS if name not in listed]
+        if missing:
+            raise RunFileError(f"{p}: run file lacks required array(s) {', '.join(missing)}")
+        present = set(npz.files) - {HEADER_KEY}
+        absent = [name for name in listed if name not in present]
+        if absent:
+            raise RunFileError(f"{p} is truncated or corrupt: array(s) {', '.join(absent)} "
+                               "listed in the header are not in the archive")
+        unlisted = sorted(present - set(listed))
+        if unlisted:
+            raise RunFileError(f"{p}: archive holds array(s) {', '.join(unlisted)} that its "
+                               "header does not list; the file was altered after writing")
+        arrays: dict[str, np.ndarray] = {}
+        for name, entry in listed.items():
+            arr = _read_member(npz, name, p)
+            try:
+                want_dtype = np.dtype(entry["dtype"])
+            except TypeError as exc:
+                raise RunFileError(f"{p}: header gives array {name!r} the unknown dtype "
+                                   f"{entry['dtype']!r}") from exc
+            if list(arr.shape) != entry["shape"] or arr.dtype != want_dtype:
+                raise RunFileError(f"{p}: array {name!r} has shape {arr.shape} dtype {arr.dtype}, "
+                                   f"but the header says shape {tuple(entry['shape'])} dtype "
+                                   f"{want_dtype}")
+            arrays[name] = arr
+    try:
+        return RunRecord(arrays, header["config"], header["seed"], header["meta"])
+    except RunRecordError as exc:
+        raise RunFileError(f"{p} holds an invalid run record: {exc}") from exc
