@@ -75,10 +75,15 @@ def test_boundary_conditions(plan):
     mid = plan_at(0.5)
     assert mid.swing_ankle[0, 1] == pytest.approx(h + g.swing_height, abs=1e-15)
     assert np.all(plan.swing_ankle[1:-1, 1] > h)
-    # Quintic + sextic: rest to rest, with zero acceleration at both ends.
+    # Quintic + sextic swing: the foot is at rest at both ends, with zero
+    # acceleration; the hip walks through at constant speed.
     for k in (0, -1):
-        for name in ("qd", "qdd", "hip_d", "hip_dd", "swing_ankle_d", "swing_ankle_dd"):
+        for name in ("swing_ankle_d", "swing_ankle_dd", "hip_dd"):
             assert np.allclose(getattr(plan, name)[k], 0.0, atol=1e-12), (name, k)
+    rest = plan_step(g.replace(hip_profile="quintic"))
+    for k in (0, -1):
+        for name in ("qd", "qdd", "hip_d", "hip_dd"):
+            assert np.allclose(getattr(rest, name)[k], 0.0, atol=1e-12), (name, k)
 
 
 @pytest.mark.parametrize("profile,lift", PROFILES)
@@ -92,8 +97,18 @@ def test_profiles_are_rest_to_rest(profile, lift):
     # Only the quintic/sextic also start with zero acceleration.
     assert np.allclose(dds, 0) == (profile == "quintic")
     assert np.allclose(ddb, 0) == (lift == "sextic")
-    plan = plan_step(GaitParams(profile=profile, lift_profile=lift))
+    plan = plan_step(GaitParams(profile=profile, hip_profile=profile, lift_profile=lift))
     assert np.allclose(plan.qd[[0, -1]], 0.0, atol=1e-12)
+
+
+def test_linear_hip_walks_at_constant_speed():
+    gait = GaitParams()  # default: hip "linear", swing ankle "quintic"
+    plan = plan_step(gait)
+    speed = (gait.hip_end - gait.hip_start) / gait.step_time
+    assert np.allclose(plan.hip_d[:, 0], speed) and np.allclose(plan.hip_dd, 0.0)
+    assert np.allclose(plan.swing_ankle_d[[0, -1]], 0.0)  # the flat foot lifts off and lands at rest
+    s, ds, dds = timing_profile(np.array([0.0, 0.3, 1.0]), "linear")
+    assert np.allclose(s, [0, 0.3, 1]) and np.allclose(ds, 1) and np.allclose(dds, 0)
 
 
 def _fd(f, t, h):
@@ -221,7 +236,7 @@ def test_planar_fk_matches_pinocchio(stance, rng):
 BAD_FIELDS = [
     ("step_time", 0.0), ("step_time", -1.0), ("dt", 0.0), ("dt", -0.025), ("dt", 2.0), ("dt", 0.03),
     ("hip_height", 0.0), ("swing_height", -0.01), ("max_lean", 0.0), ("max_lean", 2.0),
-    ("trunk_pitch", 1.6), ("profile", "linear"), ("lift_profile", "sine"),
+    ("trunk_pitch", 1.6), ("profile", "steps"), ("hip_profile", "jump"), ("lift_profile", "sine"),
     ("hip_start", float("nan")), ("swing_end", float("inf")), ("hip_end", "0.07"), ("dt", True),
 ]
 

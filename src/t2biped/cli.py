@@ -55,6 +55,36 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    """One step of the Figure 2 loop, saved as a run record."""
+    from .io import save_run
+    from .sim import SimConfig, parse_noise, simulate, summarize
+
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    variance = parse_noise(args.noise)
+    config = SimConfig(controller=args.controller, estimator=args.estimator, preset=args.preset,
+                       process_noise=variance, measurement_noise=variance)
+    record = simulate(config, args.seed)
+    path = save_run(record, args.out)
+    s = summarize(record)
+    print(f"controller={config.controller} estimator={config.estimator} preset={config.preset} "
+          f"noise={variance:g} seed={args.seed}")
+    print(f"MZSM                      {s['mzsm']:+.4f} m  (true ZMP, eq. 34)")
+    print(f"minimum margin            {s['min_margin']:+.4f} m")
+    print(f"samples with ZMP outside  {s['samples_outside']} of {record.n_samples}")
+    print(f"estimation MSE            {s['mse']:.3e}  (mean over samples of the squared joint-angle error)")
+    print(f"saved {path}")
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibrate import write_calibrated
+
+    print(f"wrote {write_calibrated(args.out)}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "fuzzy":
         from .fuzzy import bench
@@ -77,6 +107,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=11, help="samples in the trace (default 11)")
     p.add_argument("--period", type=float, default=1.0, help="sway period in s (default 1)")
     p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
+    p.add_argument("--controller", choices=["pid", "ctc", "t1flc", "t2flc"], default="t2flc")
+    p.add_argument("--estimator", choices=["none", "srukf", "ukf", "ekf", "pf"], default="srukf")
+    p.add_argument("--preset", choices=["paper", "calibrated"], default="paper",
+                   help="fuzzy preset (t1flc/t2flc only)")
+    p.add_argument("--noise", default="paper",
+                   help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("run.npz"), help="record file (default run.npz)")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("calibrate", help="rewrite the calibrated fuzzy preset from our model")
+    p.add_argument("--out", type=Path, default=None, help="output file (default: the shipped preset)")
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
     p.add_argument("what", choices=["fuzzy", "estimators"])

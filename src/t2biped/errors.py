@@ -20,3 +20,7 @@ class URDFError(T2BipedError, ValueError):
 
 class ShapeError(T2BipedError, ValueError):
     """An array argument has the wrong shape."""
+
+
+class SimulationError(T2BipedError, RuntimeError):
+    """A simulated run left the model's validity (fall, lift-off, divergence)."""

@@ -90,7 +90,7 @@ from .params import BipedParams, DEFAULT_PARAMS
 Profile = Literal["quintic", "cubic"]
 LiftProfile = Literal["sextic", "quartic"]
 
-PROFILES: tuple[str, ...] = ("quintic", "cubic")
+PROFILES: tuple[str, ...] = ("quintic", "cubic", "linear")
 LIFT_PROFILES: tuple[str, ...] = ("sextic", "quartic")
 
 #: Default saturation of the trunk lean (rad), see :attr:`GaitParams.max_lean`.
@@ -135,8 +135,18 @@ class GaitParams:
     """Planned absolute trunk pitch (rad); 0 is upright. A controller changes
     it sample by sample through :func:`set_trunk_pitch`."""
     profile: str = "quintic"
-    """Horizontal timing s(tau): "quintic" (minimum jerk, zero velocity and
-    acceleration at both ends) or "cubic" (zero velocity only)."""
+    """Horizontal timing s(tau) of the swing ankle: "quintic" (minimum jerk,
+    zero velocity and acceleration at both ends: the flat foot lifts off and
+    lands at rest), "cubic" (zero velocity only) or "linear"."""
+    hip_profile: str = "linear"
+    """Horizontal timing of the hip: "linear" (default) moves it at the
+    constant walking speed (hip_end - hip_start) / step_time = 0.1 m/s, as
+    in steady walking, where the hip does not stop at every step; the
+    trunk's inertia then adds no horizontal acceleration and the ZMP
+    follows the CoM across the sole. "quintic" or "cubic" give a
+    rest-to-rest step (a start or a stop): their 0.58 m/s^2 (quintic) peak
+    hip acceleration moves the ZMP by about z/g * 0.58 = 0.016 m, behind
+    the heel at the start and past the toe at the end of this 0.10 m sole."""
     lift_profile: str = "sextic"
     """Swing lift b(tau): "sextic" 64 tau^3 (1-tau)^3 (zero velocity and
     acceleration at both ends, matches the quintic) or "quartic"
@@ -150,7 +160,7 @@ class GaitParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("profile", "lift_profile"):
+            if f.name in ("profile", "hip_profile", "lift_profile"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"GaitParams.{f.name} must be a number, got {value!r}")
@@ -172,8 +182,9 @@ class GaitParams:
             raise ParameterError(f"GaitParams.max_lean must lie in (0, pi/2), got {self.max_lean!r}")
         if not abs(self.trunk_pitch) < math.pi / 2:
             raise ParameterError(f"GaitParams.trunk_pitch must lie in (-pi/2, pi/2), got {self.trunk_pitch!r}")
-        if self.profile not in PROFILES:
-            raise ParameterError(f"GaitParams.profile must be one of {PROFILES}, got {self.profile!r}")
+        for name in ("profile", "hip_profile"):
+            if getattr(self, name) not in PROFILES:
+                raise ParameterError(f"GaitParams.{name} must be one of {PROFILES}, got {getattr(self, name)!r}")
         if self.lift_profile not in LIFT_PROFILES:
             raise ParameterError(f"GaitParams.lift_profile must be one of {LIFT_PROFILES}, "
                                  f"got {self.lift_profile!r}")
@@ -214,13 +225,16 @@ def timing_profile(tau: np.ndarray, profile: str = "quintic") -> tuple[np.ndarra
     """(s, ds/dtau, d2s/dtau2) of the rest-to-rest profile at tau in [0, 1].
 
     quintic: s = 10 tau^3 - 15 tau^4 + 6 tau^5 (minimum jerk);
-    cubic:   s = 3 tau^2 - 2 tau^3.
+    cubic:   s = 3 tau^2 - 2 tau^3;
+    linear:  s = tau (constant speed; not rest-to-rest).
     """
     tau = np.asarray(tau, dtype=float)
     if profile == "quintic":
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
         ds = 30.0 * tau**2 * (1.0 - tau) ** 2
         dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
+    elif profile == "linear":
+        s, ds, dds = tau.copy(), np.ones_like(tau), np.zeros_like(tau)
     elif profile == "cubic":
         s = tau**2 * (3.0 - 2.0 * tau)
         ds = 6.0 * tau * (1.0 - tau)
@@ -429,17 +443,19 @@ def cartesian_plan(t: np.ndarray | float, gait: GaitParams | None = None,
     Tc = g.step_time
     tau = np.clip(t / Tc, 0.0, 1.0)
     s, ds, dds = timing_profile(tau, g.profile)
+    h, dh, ddh = timing_profile(tau, g.hip_profile)
     b, db, ddb = lift_profile(tau, g.lift_profile)
     # Chain rule d/dt = (1/Tc) d/dtau.
     s_d, s_dd = ds / Tc, dds / Tc**2
+    h_d, h_dd = dh / Tc, ddh / Tc**2
     zeros = np.zeros_like(tau)
     hx = g.hip_end - g.hip_start
     ax = g.swing_end - g.swing_start
     az = g.swing_height
     return {
-        "hip": np.stack([g.hip_start + hx * s, zeros + g.hip_height], axis=-1),
-        "hip_d": np.stack([hx * s_d, zeros], axis=-1),
-        "hip_dd": np.stack([hx * s_dd, zeros], axis=-1),
+        "hip": np.stack([g.hip_start + hx * h, zeros + g.hip_height], axis=-1),
+        "hip_d": np.stack([hx * h_d, zeros], axis=-1),
+        "hip_dd": np.stack([hx * h_dd, zeros], axis=-1),
         "swing_ankle": np.stack([g.swing_start + ax * s, p.ankle_height + az * b], axis=-1),
         "swing_ankle_d": np.stack([ax * s_d, az * db / Tc], axis=-1),
         "swing_ankle_dd": np.stack([ax * s_dd, az * ddb / Tc**2], axis=-1),

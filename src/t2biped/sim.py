@@ -1,0 +1,325 @@
+"""The closed loop of the paper's Figure 2, one single-support step.
+
+Sample k (T = 0.025 s, k = 0 .. N-1):
+
+1. measurement y(k) = x(k) + v(k)
+2. estimator update with y(k) -> x^(k|k) (without an estimator the
+   controllers read y(k) itself)
+3. joint reference at k: the planned legs, the trunk lean decided at k-1
+4. joint controller (computed torque, eq. 33, or PID) on x^(k|k) -> tau(k)
+5. true acceleration a(k) = ABA(x(k), tau(k)), true ZMP and margin from it;
+   the believed ZMP from x^(k|k) and ABA at the belief, recorded apart
+6. estimator time update with tau(k) -> a priori x^-(k+1) ("predictable":
+   the fuzzy controller reads this prediction of the next sample)
+7. fuzzy controller on the hip and swing-ankle x of x^-(k+1) (or of y(k)
+   without an estimator) -> trunk-centroid target for k+1 -> IK -> lean
+8. plant: integrate the true dynamics over T with tau(k) held, add w(k)
+
+Noise is drawn up front from the run's seed, so every configuration sees
+the same w and v for the same seed (common random numbers), and the true
+ZMP is never computed from anything but the true state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .control import PID, ComputedTorqueGains, PIDGains, computed_torque
+from .errors import ParameterError, SimulationError
+from .gait import GaitParams, plan_step, set_trunk_pitch, trunk_reference
+from .io import RunRecord
+from .model import landmarks, stance_model, total_com
+from .params import BipedParams
+from .zmp import ground_wrench, margin, zmp
+
+CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
+ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf")
+PRESETS = ("paper", "calibrated")
+#: Named noise levels (variance of every component of w and v).
+NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
+
+
+def parse_noise(value: str | float) -> float:
+    """'none' -> 0, 'paper' -> 1e-3, or a non-negative variance."""
+    if isinstance(value, str) and value in NOISE_LEVELS:
+        return NOISE_LEVELS[value]
+    try:
+        variance = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"noise must be 'none', 'paper' or a variance >= 0, got {value!r}") from None
+    if not math.isfinite(variance) or variance < 0:
+        raise ParameterError(f"noise variance must be finite and >= 0, got {value!r}")
+    return variance
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything that defines a run besides its seed (all SI units)."""
+
+    controller: str = "t2flc"
+    """'pid', 'ctc' (computed torque, trunk upright), 't1flc' or 't2flc'."""
+    estimator: str = "srukf"
+    """'none' (controllers read the noisy measurement), 'srukf', 'ukf', 'ekf', 'pf'."""
+    preset: str = "paper"
+    """Fuzzy preset: 'paper' (Table 2, mapped by a FrameMap) or 'calibrated'."""
+    process_noise: float = 1e-3
+    """Variance of w(k) on each joint angle (rad^2). Paper: 1e-3."""
+    process_noise_rates: float | None = None
+    """Variance of w(k) on each joint rate ((rad/s)^2); None = process_noise
+    (the paper's w ~ N(0, 1e-3 I) on the whole state, read literally)."""
+    measurement_noise: float = 1e-3
+    """Variance of v(k) on each state component. Paper: 1e-3."""
+    kp: float = ComputedTorqueGains.kp
+    kv: float = ComputedTorqueGains.kv
+    pid: PIDGains = field(default_factory=PIDGains)
+    plant_substeps: int = 10
+    """RK4 substeps per sample of the true plant."""
+    filter_substeps: int | None = None
+    """RK4 substeps of the estimators' process model; None = the dynamics default."""
+    initial_std: float = 1e-3
+    """S(0) = initial_std I (the paper's S(0) = diag(1e-3)), so P(0) = 1e-6 I."""
+    noise_floor: float = 1e-9
+    """Variance given to the estimators' Q and R when a noise level is 0,
+    so that their square roots exist."""
+    n_particles: int = 200
+    gait: GaitParams = field(default_factory=GaitParams)
+    biped: BipedParams = field(default_factory=BipedParams)
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ParameterError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
+        if self.estimator not in ESTIMATORS:
+            raise ParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.preset not in PRESETS:
+            raise ParameterError(f"preset must be one of {PRESETS}, got {self.preset!r}")
+        for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
+        if self.process_noise_rates is not None:
+            parse_noise(self.process_noise_rates)
+        for name in ("plant_substeps", "n_particles"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise ParameterError(f"SimConfig.{name} must be an integer >= 1, got {getattr(self, name)!r}")
+
+    @property
+    def uses_flc(self) -> bool:
+        return self.controller in ("t1flc", "t2flc")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["pid"] = asdict(self.pid)
+        out["gait"] = asdict(self.gait)
+        out["biped"] = self.biped.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "SimConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ParameterError(f"unknown SimConfig field(s): {sorted(unknown)}")
+        kwargs = dict(values)
+        if isinstance(kwargs.get("pid"), dict):
+            kwargs["pid"] = PIDGains(**kwargs["pid"])
+        if isinstance(kwargs.get("gait"), dict):
+            kwargs["gait"] = GaitParams.from_dict(kwargs["gait"])
+        if isinstance(kwargs.get("biped"), dict):
+            kwargs["biped"] = BipedParams.from_dict(kwargs["biped"])
+        return cls(**kwargs)
+
+
+def _noise_covariances(config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
+    rates = config.process_noise if config.process_noise_rates is None else config.process_noise_rates
+    q_diag = np.concatenate([np.full(6, config.process_noise), np.full(6, rates)])
+    r_diag = np.full(12, config.measurement_noise)
+    return q_diag, r_diag
+
+
+def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.random.SeedSequence):
+    """The configured estimator on the biped process model, or None."""
+    from . import estimation
+
+    if config.estimator == "none":
+        return None
+    q_diag, r_diag = _noise_covariances(config)
+    Q = np.diag(np.maximum(q_diag, config.noise_floor))
+    R = np.diag(np.maximum(r_diag, config.noise_floor))
+    P0 = np.eye(12) * config.initial_std**2
+
+    def h(X: np.ndarray) -> np.ndarray:
+        return X
+
+    if config.estimator == "srukf":
+        return estimation.SRUKF(process, h, Q, R, x0, P0)
+    if config.estimator == "ukf":
+        return estimation.UKF(process, h, Q, R, x0, P0)
+    if config.estimator == "ekf":
+        return estimation.EKF(process, h, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
+    return estimation.ParticleFilter(process, h, Q, R, x0, P0, n_particles=config.n_particles,
+                                     seed=int(rng_seed.generate_state(1)[0]))
+
+
+def make_flc(config: SimConfig):
+    """The trunk compensator of the configuration (None for pid/ctc)."""
+    from .fuzzy import T1FLC, T2FLC, load_preset
+    from .trunk import FrameMap, TrunkCompensator, paper_frame_map
+
+    if not config.uses_flc:
+        return None
+    cls = T2FLC if config.controller == "t2flc" else T1FLC
+    flc = cls.from_preset(config.preset)
+    if config.preset == "paper":
+        g = config.gait
+        frame_map = paper_frame_map((g.hip_start, g.hip_end), (g.swing_start, g.swing_end), load_preset("paper"))
+    else:
+        frame_map = FrameMap()
+    return TrunkCompensator(flc, frame_map)
+
+
+def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
+                 acceleration: np.ndarray) -> tuple[np.ndarray, bool]:
+    """ZMP the controller believes in, from its state estimate (m).
+
+    A noisy belief can imply a vertical ground reaction <= 0, where no ZMP
+    exists; the record then holds the believed CoM's ground projection and
+    ``zmp_believed_valid`` is False for that sample (never a NaN).
+    """
+    q, v = belief[:6], belief[6:]
+    force, _ = ground_wrench(model, data, q, v, acceleration)
+    if force[2] > 0:
+        return zmp(model, data, q, v, acceleration), True
+    return total_com(model, data, q)[1][:2], False
+
+
+def simulate(config: SimConfig | None = None, seed: int = 0) -> RunRecord:
+    """Run one step of the Figure 2 loop; returns the full record (no disk I/O)."""
+    from .dynamics import BipedProcess
+
+    config = SimConfig() if config is None else config
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    p = config.biped
+    model = stance_model(p)
+    data = model.createData()
+    plan = plan_step(config.gait, p)
+    n_samples = plan.t.shape[0]
+    dt = config.gait.dt
+    plant = BipedProcess(model, dt=dt, substeps=config.plant_substeps)
+    filter_kwargs = {} if config.filter_substeps is None else {"substeps": config.filter_substeps}
+    process = BipedProcess(stance_model(p), dt=dt, **filter_kwargs)
+
+    noise_seq, filter_seq = np.random.SeedSequence(int(seed)).spawn(2)
+    noise_rng = np.random.default_rng(noise_seq)
+    q_diag, r_diag = _noise_covariances(config)
+    w = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(q_diag)
+    v = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
+
+    flc = make_flc(config)
+    lean = np.zeros(n_samples)
+    trunk_target = plan.hip[:, 0].copy()  # upright: trunk CoM over the hip
+    if flc is not None:
+        # The step starts from the pose the trunk controller held at the end
+        # of the previous step, not upright: otherwise its first command
+        # would be a jump of the trunk reference.
+        trunk_target[0] = float(flc(plan.hip[0, 0], plan.swing_ankle[0, 0]))
+        lean[0] = trunk_reference(trunk_target[0], plan.hip[0, 0], p, max_lean=config.gait.max_lean)
+    x_true = np.zeros((n_samples, 12))
+    x_true[0, :6], x_true[0, 6:] = set_trunk_pitch(plan.q[0], lean[0]), plan.qd[0]
+    estimator = make_estimator(config, process, x_true[0].copy(), filter_seq)
+    pid = PID.from_model(model, plan.q[0], dt, config.pid) if config.controller == "pid" else None
+    gains = ComputedTorqueGains(config.kp, config.kv)
+    heel, toe = landmarks(model, data, plan.q[0])["heel"][0], landmarks(model, data, plan.q[0])["toe"][0]
+
+    rec = {name: np.zeros((n_samples, width)) for name, width in (
+        ("y_meas", 12), ("x_est", 12), ("x_prior", 12), ("x_ref", 12), ("qdd_ref", 6), ("tau", 6),
+        ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("flc_inputs", 2))}
+    believed_valid = np.ones(n_samples, dtype=bool)
+    x_prior = x_true[0].copy()
+
+    for k in range(n_samples):
+        x = x_true[k]
+        y = x + v[k]
+        rec["y_meas"][k] = y
+        rec["x_prior"][k] = x_prior
+        if estimator is None:
+            belief = y
+        else:
+            estimator.update(y)
+            belief = np.asarray(estimator.x, dtype=float).copy()
+        rec["x_est"][k] = belief
+
+        q_ref = set_trunk_pitch(plan.q[k], lean[k])
+        rec["x_ref"][k, :6], rec["x_ref"][k, 6:] = q_ref, plan.qd[k]
+        rec["qdd_ref"][k] = plan.qdd[k]
+        if pid is not None:
+            tau = pid(belief[:6], belief[6:], q_ref, plan.qd[k])
+        else:
+            tau = computed_torque(model, data, belief[:6], belief[6:], q_ref, plan.qd[k], plan.qdd[k], gains)
+        rec["tau"][k] = tau
+
+        a_true = pin.aba(model, data, x[:6], x[6:], tau)
+        rec["a_true"][k] = a_true
+        force, _ = ground_wrench(model, data, x[:6], x[6:], a_true)
+        if not force[2] > 0:
+            raise SimulationError(f"sample {k} (t = {plan.t[k]:.3f} s): the vertical ground reaction is "
+                                  f"{force[2]:.3g} N, the stance foot would leave the ground: the robot "
+                                  "has fallen and single support no longer holds")
+        rec["zmp_true"][k] = zmp(model, data, x[:6], x[6:], a_true)
+        a_believed = pin.aba(model, data, belief[:6], belief[6:], tau)
+        rec["zmp_believed"][k], believed_valid[k] = believed_zmp(model, data, belief, a_believed)
+
+        if k + 1 == n_samples:
+            break
+        if estimator is not None:
+            estimator.predict(tau)
+            x_prior = np.asarray(estimator.x_prior, dtype=float).copy()
+            flc_source = x_prior
+        else:
+            x_prior = y
+            flc_source = y
+        if flc is not None:
+            marks = landmarks(model, data, flc_source[:6])
+            x_hip, x_ankle = marks["hip"][0], marks["swing_ankle"][0]
+            rec["flc_inputs"][k + 1] = (x_hip, x_ankle)
+            target = float(flc(x_hip, x_ankle))
+            trunk_target[k + 1] = target
+            lean[k + 1] = trunk_reference(target, plan.hip[k + 1, 0], p, max_lean=config.gait.max_lean)
+        x_true[k + 1] = plant(x[None, :], tau)[0] + w[k]
+        if not np.all(np.isfinite(x_true[k + 1])):
+            raise SimulationError(f"sample {k + 1}: the plant state diverged (NaN or inf)")
+
+    x_margin = margin(rec["zmp_true"][:, 0], heel, toe)
+    arrays = dict(rec, t=plan.t.copy(), x_true=x_true, margin=x_margin,
+                  margin_believed=margin(rec["zmp_believed"][:, 0], heel, toe),
+                  trunk_target=trunk_target, lean_ref=lean, zmp_believed_valid=believed_valid)
+    meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": dt,
+            "estimator_recoveries": int(getattr(estimator, "n_recoveries", 0) or 0)}
+    meta.update(run_metrics(arrays, heel, toe))
+    return RunRecord(arrays=arrays, config=config.to_dict(), seed=int(seed), meta=meta)
+
+
+def run_metrics(arrays, heel: float, toe: float) -> dict[str, Any]:
+    """Margins from the true ZMP and the estimation error of one run.
+
+    MSE: the paper's (1/Nr) sum_r sum_k [x(k) - x^_r(k)]^2 is read per
+    sample, (1/N) sum_k, since its Figure 4 values (~4e-4 rad^2) are below
+    the 1e-3 measurement variance; ``mse_per_joint`` is that for each joint
+    angle and ``mse`` their mean over the six joints.
+    """
+    m = margin(arrays["zmp_true"][:, 0], heel, toe)
+    err2 = (arrays["x_true"][:, :6] - arrays["x_est"][:, :6]) ** 2
+    per_joint = err2.mean(axis=0)
+    return {"mzsm": float(m.mean()), "min_margin": float(m.min()),
+            "samples_outside": int(np.count_nonzero(m < 0)),
+            "mse": float(per_joint.mean()), "mse_per_joint": per_joint.tolist()}
+
+
+def summarize(record: RunRecord) -> dict[str, Any]:
+    """The numbers a user looks at first, recomputed from the record's arrays."""
+    return run_metrics(record, record.meta["heel_x"], record.meta["toe_x"])
