@@ -22,6 +22,12 @@ shipped file equals what the procedure gives):
    c0 are the paper's centres moved by the FrameMap (the prior for labels
    the nominal gait barely fires). Each set keeps the paper's interval
    half-width.
+4. Closed-loop refinement (REFINEMENTS passes): simulate the noise-free
+   T2FLC loop with the fitted preset, and move each sample's target by
+   half the remaining ZMP error scaled by the robot's mass over the
+   trunk's, x*(k) -= 0.5 (m / m_trunk) (x_zmp(k) - goal(k)), then refit;
+   keep the pass with the largest minimum margin (then MZSM). Step 1 holds
+   the lean still; the loop's lean rate and tracking lag move the ZMP too.
 """
 
 from __future__ import annotations
@@ -43,6 +49,9 @@ from .zmp import zmp
 RIDGE = 1e-2
 #: Margin d (m) the calibration asks the nominal gait's ZMP to keep.
 TARGET_MARGIN = 0.02
+#: Closed-loop refinement passes (step 4) and the damping of each.
+REFINEMENTS = 8
+REFINEMENT_GAIN = 0.5
 
 
 def trunk_targets(gait: GaitParams | None = None, params: BipedParams | None = None,
@@ -58,11 +67,12 @@ def trunk_targets(gait: GaitParams | None = None, params: BipedParams | None = N
     heel, toe = marks["heel"][0], marks["toe"][0]
     l_c = params.trunk_com_fraction * params.trunk_length
     targets = np.empty(plan.t.shape[0])
+    goals = np.empty(plan.t.shape[0])
     for k in range(plan.t.shape[0]):
         def zmp_x(lean: float) -> float:
             return zmp(model, data, set_trunk_pitch(plan.q[k], lean), plan.qd[k], plan.qdd[k])[0]
 
-        goal = float(np.clip(zmp_x(0.0), heel + target_margin, toe - target_margin))
+        goal = goals[k] = float(np.clip(zmp_x(0.0), heel + target_margin, toe - target_margin))
         lo, hi = -gait.max_lean, gait.max_lean
         f_lo, f_hi = zmp_x(lo) - goal, zmp_x(hi) - goal
         if f_lo * f_hi < 0:
@@ -70,7 +80,8 @@ def trunk_targets(gait: GaitParams | None = None, params: BipedParams | None = N
         else:  # out of reach: lean as far as helps
             lean = lo if abs(f_lo) < abs(f_hi) else hi
         targets[k] = plan.hip[k, 0] + l_c * np.sin(lean)
-    return {"x_hip": plan.hip[:, 0].copy(), "x_ankle": plan.swing_ankle[:, 0].copy(), "x_trunk": targets}
+    return {"x_hip": plan.hip[:, 0].copy(), "x_ankle": plan.swing_ankle[:, 0].copy(), "x_trunk": targets,
+            "zmp_goal": goals}
 
 
 def _shifted(var, shift: float) -> dict:
@@ -78,17 +89,9 @@ def _shifted(var, shift: float) -> dict:
             "sets": {label: [m1 + shift, m2 + shift] for label, m1, m2 in var.sets}}
 
 
-def calibrated_preset_dict(gait: GaitParams | None = None, params: BipedParams | None = None,
-                           ridge: float = RIDGE) -> dict:
-    """The calibrated preset as a dict in the fuzzy preset schema (our frames)."""
-    gait = GaitParams() if gait is None else gait
-    paper = load_preset("paper")
-    fm: FrameMap = paper_frame_map((gait.hip_start, gait.hip_end), (gait.swing_start, gait.swing_end), paper)
-    hip = _shifted(paper.hip, -fm.hip_shift)
-    ankle = _shifted(paper.ankle, -fm.ankle_shift)
-    target = trunk_targets(gait, params)
-    hip_labels = list(hip["sets"])
-    ankle_labels = list(ankle["sets"])
+def _fit_consequents(target: dict, hip: dict, ankle: dict, paper, c0: np.ndarray,
+                     ridge: float) -> np.ndarray:
+    """Step 3: non-decreasing consequent centres by bounded ridge least squares."""
     out_labels = [label for label, _, _ in paper.trunk.sets]
     table = paper.rule_table()
 
@@ -98,11 +101,10 @@ def calibrated_preset_dict(gait: GaitParams | None = None, params: BipedParams |
     fh = np.exp(-0.5 * ((target["x_hip"][:, None] - mids(hip)[None, :]) / hip["sigma"]) ** 2)
     fa = np.exp(-0.5 * ((target["x_ankle"][:, None] - mids(ankle)[None, :]) / ankle["sigma"]) ** 2)
     A = np.zeros((target["x_hip"].shape[0], len(out_labels)))
-    for a, ankle_label in enumerate(ankle_labels):
-        for h, _ in enumerate(hip_labels):
+    for a, ankle_label in enumerate(ankle["sets"]):
+        for h in range(len(hip["sets"])):
             A[:, out_labels.index(table[ankle_label][h])] += fh[:, h] * fa[:, a]
     A /= A.sum(axis=1, keepdims=True)
-    c0 = set_centres(paper, "trunk") + fm.trunk_shift
     # c = L delta with L lower-triangular ones: delta_0 free, delta_i >= 0
     # makes c non-decreasing; ridge rows pull c toward c0.
     n = len(out_labels)
@@ -110,22 +112,58 @@ def calibrated_preset_dict(gait: GaitParams | None = None, params: BipedParams |
     design = np.vstack([A @ L, np.sqrt(ridge) * L])
     rhs = np.concatenate([target["x_trunk"], np.sqrt(ridge) * c0])
     lower = np.r_[-np.inf, np.zeros(n - 1)]
-    centres = L @ lsq_linear(design, rhs, bounds=(lower, np.full(n, np.inf)), tol=1e-12).x
+    return L @ lsq_linear(design, rhs, bounds=(lower, np.full(n, np.inf)), tol=1e-12).x
+
+
+def _preset(hip: dict, ankle: dict, paper, fm: FrameMap, centres: np.ndarray) -> dict:
     half = np.array([(m2 - m1) / 2 for _, m1, m2 in paper.trunk.sets])
+    labels = [label for label, _, _ in paper.trunk.sets]
     lo_u, hi_u = paper.trunk.universe
     trunk = {"sigma": paper.trunk.sigma,
              "universe": [float(min(lo_u + fm.trunk_shift, centres[0] - half[0])),
                           float(max(hi_u + fm.trunk_shift, centres[-1] + half[-1]))],
-             "sets": {label: [float(c - w), float(c + w)] for label, c, w in zip(out_labels, centres, half)}}
+             "sets": {label: [float(c - w), float(c + w)] for label, c, w in zip(labels, centres, half)}}
+    table = paper.rule_table()
     return {
         "name": "calibrated",
-        "description": "Table 2's rules, consequents fitted so the nominal gait keeps a ZMP margin (t2biped.calibrate)",
+        "description": "Table 2's rules, consequents fitted so the nominal gait keeps a ZMP margin "
+                       "(t2biped.calibrate)",
         "frames": {"hip": "stance hip x from the stance ankle", "ankle": "swing ankle x from the stance ankle",
                    "trunk": "trunk centroid x from the stance ankle"},
         "inputs": {"hip": hip, "ankle": ankle},
         "output": {"trunk": trunk},
-        "rules": {label: list(table[label]) for label in ankle_labels},
+        "rules": {label: list(table[label]) for label in ankle["sets"]},
     }
+
+
+def calibrated_preset_dict(gait: GaitParams | None = None, params: BipedParams | None = None,
+                           ridge: float = RIDGE, refinements: int = REFINEMENTS) -> dict:
+    """The calibrated preset as a dict in the fuzzy preset schema (our frames)."""
+    from .fuzzy import T2FLC
+    from .sim import SimConfig, simulate
+
+    gait = GaitParams() if gait is None else gait
+    params = BipedParams() if params is None else params
+    paper = load_preset("paper")
+    fm: FrameMap = paper_frame_map((gait.hip_start, gait.hip_end), (gait.swing_start, gait.swing_end), paper)
+    hip = _shifted(paper.hip, -fm.hip_shift)
+    ankle = _shifted(paper.ankle, -fm.ankle_shift)
+    c0 = set_centres(paper, "trunk") + fm.trunk_shift
+    target = trunk_targets(gait, params)
+    preset = _preset(hip, ankle, paper, fm, _fit_consequents(target, hip, ankle, paper, c0, ridge))
+    config = SimConfig(controller="t2flc", estimator="none", process_noise=0.0, measurement_noise=0.0,
+                       gait=gait, biped=params)
+    gain = REFINEMENT_GAIN * params.total_mass / params.trunk_mass
+    best, best_score = preset, (-np.inf, -np.inf)
+    for _ in range(refinements + 1):
+        record = simulate(config, 0, compensator=T2FLC.from_dict(preset))
+        margins = record.margin
+        score = (float(margins.min()), float(margins.mean()))
+        if score > best_score:
+            best, best_score = preset, score
+        target["x_trunk"] = target["x_trunk"] - gain * (record.zmp_true[:, 0] - target["zmp_goal"])
+        preset = _preset(hip, ankle, paper, fm, _fit_consequents(target, hip, ankle, paper, c0, ridge))
+    return best
 
 
 def _toml_value(value) -> str:

@@ -197,8 +197,12 @@ def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
     return total_com(model, data, q)[1][:2], False
 
 
-def simulate(config: SimConfig | None = None, seed: int = 0) -> RunRecord:
-    """Run one step of the Figure 2 loop; returns the full record (no disk I/O)."""
+def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None) -> RunRecord:
+    """Run one step of the Figure 2 loop; returns the full record (no disk I/O).
+
+    ``compensator`` (a callable (x_hip, x_ankle) -> trunk-centroid x, m)
+    replaces the configured fuzzy controller, e.g. a preset being fitted.
+    """
     from .dynamics import BipedProcess
 
     config = SimConfig() if config is None else config
@@ -220,7 +224,7 @@ def simulate(config: SimConfig | None = None, seed: int = 0) -> RunRecord:
     w = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(q_diag)
     v = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
 
-    flc = make_flc(config)
+    flc = make_flc(config) if compensator is None else compensator
     lean = np.zeros(n_samples)
     trunk_target = plan.hip[:, 0].copy()  # upright: trunk CoM over the hip
     if flc is not None:
