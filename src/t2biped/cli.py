@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .errors import T2BipedError
+from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
 
@@ -135,6 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
+    except SimulationError as exc:  # not the user's mistake: the simulated robot fell
+        print(f"t2biped {args.command}: simulation failed: {exc}", file=sys.stderr)
+        return 1
     except (T2BipedError, ValueError, FileNotFoundError, ImportError) as exc:
         print(f"t2biped {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

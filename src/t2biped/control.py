@@ -63,40 +63,39 @@ class PIDGains:
 
     Each joint j gets Kp_j = I_j wn^2, Kd_j = 2 zeta wn I_j, Ki_j = Kp_j wi,
     where I_j = 1 / (M(q0)^-1)_jj at the initial planned pose: the inertia
-    the joint sees when the others move freely. No model term (gravity,
-    coupling) enters the law as it runs, only the integrator's initial
-    value (see ``preload_gravity``): that makes it the paper's plain "PID
-    controller" baseline. wn = 10 rad/s and zeta = 1 match the computed
-    torque loop; the integral corner wi = 2 rad/s. Measured finding: no
-    independent-joint PID we tried keeps this robot's ZMP on the sole at
-    T = 0.025 s. Its joints see very different inertias with the others
-    locked (M_jj) and free (1 / (M^-1)_jj, up to 17x smaller at the stance
-    ankle): gains high enough to hold the heavy trunk up on the stance
-    ankle (an inverted pendulum, m g l ~ 4 N m/rad) make the light-side
+    the joint sees when the others move freely. wn = 10 rad/s and zeta = 1
+    match the computed-torque loop; the integral corner is wi = 2 rad/s.
+
+    ``feedforward``: add the plan's inverse-dynamics torque
+    tau_ff(k) = RNEA(q_d(k), qd_d(k), qdd_d(k)), computed once from the
+    plan, never from the measured state; the feedback itself uses no model.
+    Why: measured, no feedback-only independent-joint PID we tried keeps
+    this robot up at T = 0.025 s. Its joints see very different inertias
+    with the others locked (M_jj) and free (1 / (M^-1)_jj, 17x smaller at
+    the stance ankle): gains stiff enough to hold the heavy trunk up on the
+    stance ankle (an inverted pendulum, m g l ~ 4 N m/rad) make the light
     modes unstable under the zero-order hold, and gains the hold tolerates
-    let the robot sag. See the README.
+    let the robot fall.
     """
 
     natural_frequency: float = 10.0
     damping_ratio: float = 1.0
     integral_frequency: float = 2.0
-    preload_gravity: bool = True
-    """Start the integrator holding the gravity torque of the initial pose,
-    as a PID does that has been standing there (a bumpless start). Without
-    it the robot first sags under its own weight, which says nothing about
-    walking."""
+    feedforward: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("natural_frequency", "damping_ratio", "integral_frequency"):  # noqa: B007
+        for name in ("natural_frequency", "damping_ratio", "integral_frequency"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ParameterError(f"PIDGains.{name} must be finite and >= 0, got {value!r}")
+        if not isinstance(self.feedforward, bool):
+            raise ParameterError(f"PIDGains.feedforward must be a bool, got {self.feedforward!r}")
 
 
 class PID:
     """Independent-joint PID on the tracking error, integral by the rectangle rule.
 
-    tau_j = Kp_j e_j + Ki_j sum_k e_j(k) T + Kd_j (qd_d,j - qd_j),  e = q_d - q.
+    tau_j = tau_ff,j + Kp_j e_j + Ki_j sum_k e_j(k) T + Kd_j (qd_d,j - qd_j),  e = q_d - q.
     """
 
     def __init__(self, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, dt: float):
@@ -113,24 +112,24 @@ class PID:
     def from_model(cls, model: pin.Model, q0: np.ndarray, dt: float,
                    gains: PIDGains = PIDGains()) -> "PID":
         """Gains scaled by the joints' effective inertias at q0 (see :class:`PIDGains`)."""
-        # 1 / (M^-1)_jj: the inertia joint j drives when the others are free.
-        # It is up to 17x smaller than M_jj here (the stance ankle), and gains
-        # scaled by M_jj make the sampled loop unstable.
         inertia = 1.0 / np.diag(np.linalg.inv(mass_matrix(model, model.createData(), q0)))
         wn, zeta, wi = gains.natural_frequency, gains.damping_ratio, gains.integral_frequency
         kp = inertia * wn**2
-        pid = cls(kp=kp, ki=kp * wi, kd=inertia * 2 * zeta * wn, dt=dt)
-        if gains.preload_gravity:
-            data = model.createData()
-            gravity = pin.computeGeneralizedGravity(model, data, np.asarray(q0, dtype=float))
-            pid.integral = np.divide(gravity, pid.ki, out=np.zeros_like(gravity), where=pid.ki > 0)
-        return pid
+        return cls(kp=kp, ki=kp * wi, kd=inertia * 2 * zeta * wn, dt=dt)
 
     def reset(self) -> None:
         self.integral[:] = 0.0
 
-    def __call__(self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray) -> np.ndarray:
+    def __call__(self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
+                 tau_ff: np.ndarray | float = 0.0) -> np.ndarray:
         n = self.kp.shape[0]
         error = as_vector(q_d, n, "q_d") - as_vector(q, n, "q")
         self.integral += error * self.dt
-        return self.kp * error + self.ki * self.integral + self.kd * (as_vector(v_d, n, "v_d") - as_vector(v, n, "v"))
+        rate_error = as_vector(v_d, n, "v_d") - as_vector(v, n, "v")
+        return tau_ff + self.kp * error + self.ki * self.integral + self.kd * rate_error
+
+
+def feedforward_torques(model: pin.Model, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray) -> np.ndarray:
+    """Inverse-dynamics torque of a planned trajectory, one row per sample (N m)."""
+    data = model.createData()
+    return np.array([pin.rnea(model, data, q, v, a) for q, v, a in zip(q_d, v_d, a_d)])

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .control import PID, ComputedTorqueGains, PIDGains, computed_torque
+from .control import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from .errors import ParameterError, SimulationError
 from .gait import GaitParams, plan_step, set_trunk_pitch, trunk_reference
 from .io import RunRecord
@@ -237,6 +237,8 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
     x_true[0, :6], x_true[0, 6:] = set_trunk_pitch(plan.q[0], lean[0]), plan.qd[0]
     estimator = make_estimator(config, process, x_true[0].copy(), filter_seq)
     pid = PID.from_model(model, plan.q[0], dt, config.pid) if config.controller == "pid" else None
+    tau_ff = (feedforward_torques(model, plan.q, plan.qd, plan.qdd) if pid is not None and config.pid.feedforward
+              else np.zeros((n_samples, 6)))
     gains = ComputedTorqueGains(config.kp, config.kv)
     heel, toe = landmarks(model, data, plan.q[0])["heel"][0], landmarks(model, data, plan.q[0])["toe"][0]
 
@@ -262,7 +264,7 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         rec["x_ref"][k, :6], rec["x_ref"][k, 6:] = q_ref, plan.qd[k]
         rec["qdd_ref"][k] = plan.qdd[k]
         if pid is not None:
-            tau = pid(belief[:6], belief[6:], q_ref, plan.qd[k])
+            tau = pid(belief[:6], belief[6:], q_ref, plan.qd[k], tau_ff[k])
         else:
             tau = computed_torque(model, data, belief[:6], belief[6:], q_ref, plan.qd[k], plan.qdd[k], gains)
         rec["tau"][k] = tau
