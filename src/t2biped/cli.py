@@ -123,6 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="output file (default: the shipped preset)")
     p.set_defaults(func=_cmd_calibrate)
 
+    from .viz import add_replay_parser  # light: meshcat loads only when used
+
+    add_replay_parser(sub)
+
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
     p.add_argument("what", choices=["fuzzy", "estimators"])
     p.set_defaults(func=_cmd_bench)
