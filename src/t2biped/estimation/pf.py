@@ -1,0 +1,156 @@
+r"""Bootstrap (sequential importance resampling) particle filter.
+
+Gordon, Salmond and Smith (1993), with systematic resampling (Kitagawa
+1996) when the effective sample size falls low::
+
+    predict:  X_i <- f(X_i, u) + w_i,    w_i ~ N(0, Q)          (one batched call)
+    update:   log W_i <- log W_i - 1/2 |sqrt(R)^{-1} (y - h(X_i))|^2,  normalized
+              x = sum_i W_i X_i,   P = sum_i W_i (X_i - x)(X_i - x)^T
+              if ESS = 1 / sum_i W_i^2 < resample_threshold * N: systematic resampling
+
+The read-outs ``x``, ``P`` (and prior/posterior) are the weighted sample
+mean and covariance, computed before resampling. Randomness comes only
+from a :class:`numpy.random.Generator` (``seed``: an int, a Generator, or
+``None`` for fresh entropy); the same seed gives the same numbers.
+Weights are kept as logarithms so that they never underflow to an
+all-zero set.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import ParameterError
+from ._linalg import solve_lower
+from .base import Estimator, MeasurementFunction, ProcessModel
+
+__all__ = ["ParticleFilter", "systematic_resample"]
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices of a systematic resample of normalized ``weights`` (N,).
+
+    One uniform draw u ~ U[0, 1); the N positions (u + i) / N are located in
+    the cumulative weights. Each particle i is copied floor(N W_i) or
+    floor(N W_i) + 1 times (lowest variance of the standard schemes).
+    """
+    N = weights.shape[0]
+    positions = (rng.random() + np.arange(N)) / N
+    cdf = np.cumsum(weights)
+    cdf[-1] = 1.0  # guard against rounding: every position finds a particle
+    return np.searchsorted(cdf, positions, side="right")
+
+
+class ParticleFilter(Estimator):
+    """Bootstrap particle filter; see the module docstring.
+
+    Parameters
+    ----------
+    f, h, Q, R, x0, P0, S0, nonfinite_measurement
+        As for :class:`~t2biped.estimation.ukf.UKF`. The initial particles
+        are drawn from N(x0, P0).
+    n_particles : int
+        Number of particles N (paper: 200).
+    seed : int, numpy.random.Generator or None
+        Source of randomness.
+    resample_threshold : float
+        Resample when ESS < resample_threshold * N (in [0, 1]; 0 never, 1 always).
+
+    Attributes
+    ----------
+    particles : (N, n) array
+        Current particles (read-only).
+    weights : (N,) array
+        Current normalized weights.
+    ess : float
+        Effective sample size after the last update (before resampling).
+    n_resamples : int
+        Number of resampling steps so far.
+    """
+
+    name = "ParticleFilter"
+
+    def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
+                 P0: Any = None, n_particles: int = 200, seed: int | np.random.Generator | None = None, *,
+                 S0: Any = None, resample_threshold: float = 0.5,
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+        if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
+            raise ParameterError(f"n_particles must be an integer >= 2, got {n_particles!r}")
+        if not (0.0 <= float(resample_threshold) <= 1.0):
+            raise ParameterError(f"resample_threshold must be in [0, 1], got {resample_threshold}")
+        self.n_particles = int(n_particles)
+        self.resample_threshold = float(resample_threshold)
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.ess = float(self.n_particles)
+        self.n_resamples = 0
+        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+
+    def _init_state(self, x0: np.ndarray, P0: np.ndarray, S0: np.ndarray) -> None:
+        N, n = self.n_particles, x0.shape[0]
+        particles = x0 + self.rng.standard_normal((N, n)) @ S0.T
+        particles.flags.writeable = False
+        self._particles = particles
+        self._logw = np.full(N, -np.log(N))
+        x0.flags.writeable = False
+        P0.flags.writeable = False
+        self._x = self._x_prior = self._x_post = x0
+        self._cov = self._cov_prior = self._cov_post = P0
+
+    @property
+    def particles(self) -> np.ndarray:
+        """Current particles (N, n)."""
+        return self._particles
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Current normalized weights (N,)."""
+        w = np.exp(self._logw - self._logw.max())
+        return w / w.sum()
+
+    @staticmethod
+    def _moments(X: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = w @ X
+        D = X - x
+        P = D.T @ (w[:, None] * D)
+        return x, 0.5 * (P + P.T)
+
+    def predict(self, u: Any = None) -> None:
+        """Propagate every particle through f and add process noise N(0, Q)."""
+        Xf = self._eval_f(self._particles, u)
+        X = Xf + self.rng.standard_normal(Xf.shape) @ self._sqrtQ.T
+        x, P = self._moments(X, self.weights)
+        self._check_finite("ParticleFilter.predict", x, P)
+        X.flags.writeable = False
+        self._particles = X
+        self._commit_prior(x, P)
+
+    def update(self, y: Any) -> None:
+        """Reweight by the Gaussian likelihood of ``y``; resample on low ESS."""
+        y = self._measurement(y)
+        if y is None:
+            self._skip_update()
+            return
+        X = self._particles
+        Y = self._eval_h(X)
+        z = solve_lower(self._sqrtR, np.ascontiguousarray((y - Y).T))  # (m, N) whitened residuals
+        logw = self._logw - 0.5 * np.einsum("ij,ij->j", z, z)
+        logw = logw - logw.max()
+        w = np.exp(logw)
+        total = w.sum()
+        w /= total
+        logw -= np.log(total)
+        x, P = self._moments(X, w)
+        self._check_finite("ParticleFilter.update", x, P)
+        ess = 1.0 / float(w @ w)
+        if ess < self.resample_threshold * self.n_particles:
+            idx = systematic_resample(w, self.rng)
+            X = X[idx]
+            X.flags.writeable = False
+            logw = np.full(self.n_particles, -np.log(self.n_particles))
+            self.n_resamples += 1
+        self.ess = ess
+        self._particles = X
+        self._logw = logw
+        self._commit_post(x, P)

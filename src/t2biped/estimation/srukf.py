@@ -1,0 +1,245 @@
+r"""Square-root unscented Kalman filter (van der Merwe and Wan, 2001).
+
+R. van der Merwe and E. A. Wan, "The square-root unscented Kalman filter
+for state and parameter estimation", ICASSP 2001, Algorithm 3.1 (additive
+noise), as used by Wang et al. (2013), Section 3B. The filter propagates
+only a lower-triangular square root :math:`S` of the covariance
+(:math:`P = S S^T`); it never forms or factors :math:`P`.
+
+Time update (eq. 17-21 of van der Merwe and Wan; ``qr{A}`` is the
+triangular factor of the QR decomposition of ``A^T``)::
+
+    X    = [x, x + gamma S, x - gamma S]                      (sigma points, rows)
+    X*   = f(X, u)                                            (one batched call)
+    x^-  = sum_i Wm_i X*_i
+    S^-  = qr{ [ sqrt(W1c) (X*_{1:2n} - x^-),  sqrt(Q) ] }    (QR, one LAPACK call)
+    S^-  = cholupdate{ S^-, X*_0 - x^-, W0c }                 (rank-1, either sign)
+
+Measurement update (eq. 22-27). The sigma points are redrawn from
+(x^-, S^-) so that Q reaches Pyy and Pxy -- the same convention as
+:class:`~t2biped.estimation.ukf.UKF` (and filterpy), which makes the filter
+exact on linear-Gaussian models::
+
+    X    = [x^-, x^- + gamma S^-, x^- - gamma S^-],   Y = h(X)
+    y^-  = sum_i Wm_i Y_i
+    Sy   = qr{ [ sqrt(W1c) (Y_{1:2n} - y^-),  sqrt(R) ] }
+    Sy   = cholupdate{ Sy, Y_0 - y^-, W0c }
+    Pxy  = sum_i Wc_i (X_i - x^-)(Y_i - y^-)^T
+    K    = (Pxy / Sy^T) / Sy                                  (two triangular solves)
+    x    = x^- + K (y - y^-)
+    U    = K Sy                   (= Pxy / Sy^T: the first solve's result, not recomputed)
+    S    = cholupdate{ S^-, U, -1 }                           (downdate by U's m columns)
+
+``sqrt(Q)``, ``sqrt(R)`` are the lower Cholesky factors, computed once.
+The cholupdates are :func:`~t2biped.estimation.cholupdate.cholupdate`
+(vectorized rank-k modification, no loop over columns or vectors).
+
+Two exact shortcuts, both equal to the equations above in exact arithmetic:
+
+* ``w0_in_qr`` (default): when W0c >= 0 (the paper's alpha = 1, beta = 2
+  gives W0c = 2), the rank-1 *update* by sqrt(W0c)(X*_0 - x^-) is done by
+  appending that row to the QR's input, which the QR triangularizes anyway;
+  with ``w0_in_qr=False``, or whenever W0c < 0, the cholupdate is called.
+* Since X_i - x^- = +-gamma S^-[:, i] exactly, Pxy = S^- Z with
+  Z = sum_i Wc_i e_i (Y_i - y^-)^T; U = K Sy = Pxy Sy^-T is computed as
+  S^- (Z Sy^-T), and the downdate's V = (S^-)^-1 U = Z Sy^-T is handed to
+  the cholupdate, which so skips its own triangular solve.
+
+Positive definiteness. The unscented covariance is exactly
+sum_{i>=1} Wi a_i a_i^T + (beta - alpha^2) Delta Delta^T (a_i = X*_i - X*_0,
+Delta = x^- - X*_0), positive semidefinite whenever beta >= alpha^2, so
+with the usual parameters a downdate can fail only through rounding (a
+negative beta can make it genuinely indefinite). If a downdate would lose
+positive definiteness, the factor is recomputed from the full covariance
+projected onto the positive-definite cone, and ``n_recoveries`` counts
+it; NaN/inf raise and leave the filter unchanged.
+
+The root's column signs are a free gauge (QR leaves them arbitrary); the
+read-out :attr:`SRUKF.S` returns the root with a non-negative diagonal,
+i.e. the Cholesky factor of :attr:`P`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+
+from ._linalg import qr_upper, solve_lower, tril_sign_normalized
+from .base import Estimator, MeasurementFunction, ProcessModel
+from .cholupdate import CholeskyUpdateError, cholupdate_or_refactor
+from .sigma_points import merwe_weights, sigma_offsets, unscented_mean
+
+__all__ = ["SRUKF"]
+
+
+class SRUKF(Estimator):
+    """Square-root UKF; see the module docstring for the algorithm.
+
+    Parameters
+    ----------
+    f, h : callables
+        Batched process model ``f(X, u)`` (N, n) -> (N, n) and measurement
+        model ``h(X)`` (N, n) -> (N, m).
+    Q, R : (n, n), (m, m) arrays
+        Process and measurement noise covariances (symmetric positive definite).
+    x0 : (n,) array
+        Initial mean.
+    P0 : (n, n) array, optional
+        Initial covariance; or give ``S0`` instead (any square root,
+        ``P0 = S0 S0^T``; re-triangularized if not lower-triangular).
+    alpha, beta, kappa : float
+        Scaled-UT parameters (paper: 1, 2, 0; see :mod:`.sigma_points`).
+    w0_in_qr : bool
+        How the central point's covariance term W0c (X_0 - x)(X_0 - x)^T
+        enters the root when W0c >= 0. ``True`` (default): as one more row,
+        sqrt(W0c) (X_0 - x), of the QR input -- exactly the rank-1 update of
+        van der Merwe's cholupdate{S, X_0 - x, W0c}, done by the QR that is
+        computed anyway (two cholupdates fewer per step: ~57 -> ~45 us per
+        step at n = 12 in the benchmark). ``False``: the literal rank-1
+        :func:`.cholupdate` update (tested to give the same filter).
+        A negative W0c (small alpha) always uses the cholupdate *downdate*,
+        which no QR can do.
+    nonfinite_measurement : {"raise", "skip"}
+        What :meth:`update` does with a NaN/inf measurement.
+
+    Attributes
+    ----------
+    S, S_prior, S_post : (n, n) arrays
+        Lower-triangular roots of ``P``, ``P_prior``, ``P_post``.
+    K : (n, m) array or None
+        Kalman gain of the last update.
+    n_recoveries : int
+        Cholesky up/downdates that failed and were recomputed from the full
+        covariance (also available as ``n_cholupdate_recoveries``).
+    """
+
+    name = "SRUKF"
+
+    def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
+                 P0: Any = None, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0, *,
+                 S0: Any = None, w0_in_qr: bool = True,
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+        self.weights = w = merwe_weights(self._n, alpha, beta, kappa)
+        self.w0_in_qr = bool(w0_in_qr)
+        self._fold_w0 = self.w0_in_qr and w.Wc0 >= 0.0
+        self._Wc0 = w.Wc0
+        self._E = sigma_offsets(self._n, w.gamma)
+        # Pxy = sum_i Wc_i (X_i - x)(Y_i - y^)^T = S (M Dy), M = E^T diag(Wc): X_i - x = (E S^T)_i
+        self._M_xy = np.ascontiguousarray(self._E.T * w.Wc)
+        # Row scales of the QR input: sqrt(W0c) for the centre row when folded, sqrt(Wi) for the rest.
+        scale = np.full(2 * self._n + 1, math.sqrt(w.Wi))
+        scale[0] = math.sqrt(w.Wc0) if self._fold_w0 else 0.0
+        self._qr_scale = scale[:, None] if self._fold_w0 else scale[1:, None]
+        self.K: np.ndarray | None = None
+        self._noise_changed()
+
+    def _noise_changed(self) -> None:
+        # QR inputs [sqrt(W) D; sqrt(N)^T] with the constant noise block filled in once.
+        rows = 2 * self._n + (1 if getattr(self, "_fold_w0", False) else 0)
+        self._rows = rows
+        self._A_x = np.empty((rows + self._n, self._n))
+        self._A_x[rows:] = self._sqrtQ.T
+        self._A_y = np.empty((rows + self._m, self._m))
+        self._A_y[rows:] = self._sqrtR.T
+
+    def _init_state(self, x0: np.ndarray, P0: np.ndarray, S0: np.ndarray) -> None:
+        S0 = np.ascontiguousarray(S0)
+        x0.flags.writeable = False
+        S0.flags.writeable = False
+        self._x = self._x_prior = self._x_post = x0
+        self._cov = self._cov_prior = self._cov_post = S0
+
+    def _to_P(self, S: np.ndarray) -> np.ndarray:
+        return S @ S.T
+
+    @property
+    def S(self) -> np.ndarray:
+        """Lower-triangular root of :attr:`P` (non-negative diagonal), P = S S^T."""
+        return tril_sign_normalized(self._cov)
+
+    @property
+    def S_prior(self) -> np.ndarray:
+        """Lower-triangular root of :attr:`P_prior`."""
+        return tril_sign_normalized(self._cov_prior)
+
+    @property
+    def S_post(self) -> np.ndarray:
+        """Lower-triangular root of :attr:`P_post`."""
+        return tril_sign_normalized(self._cov_post)
+
+    @property
+    def n_cholupdate_recoveries(self) -> int:
+        """Alias of ``n_recoveries``: cholupdates redone from the full covariance."""
+        return self.n_recoveries
+
+    def _sqrt_cov(self, D: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, int]:
+        """Root of sum_i Wc_i D_i D_i^T + N from deviations D (2n+1, d).
+
+        ``A`` is the QR buffer whose last d rows hold sqrt(N)^T. QR of
+        [sqrt(Wi) D_{1:2n}; sqrt(N)^T] (eq. 19/24), then cholupdate with
+        W0c D_0 (eq. 20/25) -- or, if W0c >= 0 and ``w0_in_qr``, QR of
+        [sqrt(W0c) D_0; sqrt(Wi) D_{1:2n}; sqrt(N)^T] alone.
+        """
+        if self._fold_w0:
+            np.multiply(D, self._qr_scale, out=A[:self._rows])
+            return qr_upper(A).T, 0
+        np.multiply(D[1:], self._qr_scale, out=A[:self._rows])
+        S = qr_upper(A).T
+        S, rec = cholupdate_or_refactor(S, D[0], self._Wc0)
+        return S, int(rec)
+
+    def predict(self, u: Any = None) -> None:
+        """Time update (module doc); sets ``x_prior``, ``S_prior`` (and ``x``, ``S``)."""
+        X = self._E @ self._cov.T                            # sigma points (2n+1, n) ...
+        X += self._x                                         # ... x + gamma [0, S, -S]^T
+        Xf = self._eval_f(X, u, check_finite=False)          # one batched model call
+        try:
+            x = unscented_mean(Xf, self.weights.Wm)
+            S, rec = self._sqrt_cov(Xf - x, self._A_x)
+        except CholeskyUpdateError:
+            self._diagnose("predict", Xf, "f(X, u)")         # NaN from the model: say so
+            raise
+        self._check_result("predict", x, S, Xf, "f(X, u)")   # S = R^T: Fortran-ordered, fine
+        self.n_recoveries += rec
+        self._commit_prior(x, S)
+
+    def update(self, y: Any) -> None:
+        """Measurement update with ``y`` (m,); ``None`` (or NaN under "skip") skips it."""
+        y = self._measurement(y)
+        if y is None:
+            self._skip_update()
+            return
+        x, S = self._x, self._cov
+        X = self._E @ S.T                                    # sigma points, redrawn from (x^-, S^-)
+        X += x
+        Y = self._eval_h(X, check_finite=False)
+        try:
+            x_new, S_new, K, rec = self._correct(x, S, Y, y)
+        except CholeskyUpdateError:
+            self._diagnose("update", Y, "h(X)")
+            raise
+        self._check_result("update", x_new, S_new, Y, "h(X)")
+        self.n_recoveries += rec
+        self.K = K
+        self._commit_post(x_new, S_new)
+
+    def _correct(self, x: np.ndarray, S: np.ndarray, Y: np.ndarray,
+                 y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """Measurement-update arithmetic (eq. 22-27); returns (x, S, K, recoveries)."""
+        y_hat = unscented_mean(Y, self.weights.Wm)
+        Dy = Y - y_hat
+        Sy, rec_y = self._sqrt_cov(Dy, self._A_y)
+        # Pxy = sum_i Wc_i (X_i - x)(Y_i - y^)^T = S Z, since X_i - x = (E S^T)_i exactly.
+        Z = self._M_xy @ Dy
+        # K = (Pxy / Sy^T) / Sy: two triangular solves; the first gives U = K Sy = Pxy Sy^-T.
+        # It is done as U = S (Z Sy^-T): then V = S^-1 U = Z Sy^-T, the vectors the
+        # core-matrix downdate needs, come without a third solve.
+        Vt = solve_lower(Sy, Z.T)                            # V^T = Sy^-1 Z^T
+        Ut = Vt @ S.T                                        # U^T = Sy^-1 Pxy^T
+        K = solve_lower(Sy, Ut, trans=True).T                # K^T = Sy^-T U^T
+        x_new = x + K @ (y - y_hat)
+        S_new, rec = cholupdate_or_refactor(S, Ut.T, -1.0, V=Vt.T)   # S S^T - U U^T
+        return x_new, np.ascontiguousarray(S_new), K, rec_y + int(rec)

@@ -1,0 +1,138 @@
+r"""Unscented Kalman filter (additive noise), full-covariance form.
+
+Julier and Uhlmann (1997), scaled sigma points of van der Merwe and Wan
+(2001); the reference against which :class:`~t2biped.estimation.srukf.SRUKF`
+is tested (they agree to rounding: ~1e-14 relative at alpha = 1, ~1e-10 at
+alpha = 1e-3, where the unscented mean itself carries that much rounding).
+
+Time update, with :math:`S = \mathrm{chol}(P_{k-1})`::
+
+    X        = [x, x + gamma S, x - gamma S]                     (2n+1 sigma points)
+    X*       = f(X, u)                                           (one batched call)
+    x^-      = sum_i Wm_i X*_i
+    P^-      = sum_i Wc_i (X*_i - x^-)(X*_i - x^-)^T + Q
+
+Measurement update. The sigma points are *redrawn* from (x^-, P^-), so
+that the additive process noise Q reaches Pyy and Pxy (this makes the
+filter exact on linear-Gaussian models; filterpy does the same)::
+
+    X        = [x^-, x^- + gamma S^-, x^- - gamma S^-],  S^- = chol(P^-)
+    Y        = h(X),  y^- = sum_i Wm_i Y_i
+    Pyy      = sum_i Wc_i (Y_i - y^-)(Y_i - y^-)^T + R
+    Pxy      = sum_i Wc_i (X_i - x^-)(Y_i - y^-)^T
+    K        = Pxy Pyy^{-1}                                      (Cholesky solve)
+    x        = x^- + K (y - y^-),   P = P^- - K Pyy K^T
+
+A Cholesky factorization of a covariance that has lost positive
+definiteness (rounding; or beta < alpha^2, which can make the unscented
+covariance genuinely indefinite, see :mod:`.srukf`) is redone on its
+projection onto the positive-definite cone and counted in
+``n_recoveries``. The sigma points of both updates are built as
+x + E S^T with the constant E = gamma [0; I; -I] (:func:`.sigma_offsets`),
+and Pxy = S (E^T diag(Wc) (Y - y^-)), since X_i - x = (E S^T)_i exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+
+from ._linalg import chol_lower, solve_lower
+from .base import Estimator, MeasurementFunction, ProcessModel
+from .cholupdate import nearest_pd_cholesky
+from .sigma_points import merwe_weights, sigma_offsets, unscented_mean
+
+__all__ = ["UKF"]
+
+
+class UKF(Estimator):
+    """Unscented Kalman filter; see the module docstring for the equations.
+
+    Parameters
+    ----------
+    f, h : callables
+        Batched process model ``f(X, u)`` (N, n) -> (N, n) and measurement
+        model ``h(X)`` (N, n) -> (N, m).
+    Q, R : (n, n), (m, m) arrays
+        Process and measurement noise covariances (symmetric positive definite).
+    x0 : (n,) array
+        Initial mean.
+    P0 : (n, n) array, optional
+        Initial covariance. Give either ``P0`` or ``S0`` (``P0 = S0 S0^T``).
+    alpha, beta, kappa : float
+        Scaled-UT parameters (paper: 1, 2, 0; see :mod:`.sigma_points`).
+    nonfinite_measurement : {"raise", "skip"}
+        What :meth:`update` does with a NaN/inf measurement.
+    """
+
+    name = "UKF"
+
+    def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
+                 P0: Any = None, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0, *,
+                 S0: Any = None, nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+        self.weights = merwe_weights(self._n, alpha, beta, kappa)
+        self._Wc_col = np.ascontiguousarray(self.weights.Wc[:, None])
+        self._E = sigma_offsets(self._n, self.weights.gamma)
+        self.K: np.ndarray | None = None
+        """Kalman gain (n, m) of the last update (``None`` before any)."""
+
+    def _init_state(self, x0: np.ndarray, P0: np.ndarray, S0: np.ndarray) -> None:
+        x0.flags.writeable = False
+        P0.flags.writeable = False
+        self._x = self._x_prior = self._x_post = x0
+        self._cov = self._cov_prior = self._cov_post = P0
+
+    def _sqrt(self, P: np.ndarray) -> tuple[np.ndarray, int]:
+        """(lower Cholesky factor of P, 1 if it needed the PD projection else 0)."""
+        L, info = chol_lower(P)
+        if info == 0 and L.diagonal().min() > 0.0:
+            return L, 0
+        return nearest_pd_cholesky(P), 1
+
+    def predict(self, u: Any = None) -> None:
+        """Time update (module doc); sets ``x_prior``, ``P_prior`` (and ``x``, ``P``)."""
+        S, rec = self._sqrt(self._cov)
+        X = self._E @ S.T                                    # sigma points (2n+1, n) ...
+        X += self._x                                         # ... x + gamma [0, S, -S]^T
+        Xf = self._eval_f(X, u, check_finite=False)          # one batched model call
+        x = unscented_mean(Xf, self.weights.Wm)
+        D = Xf - x
+        P = D.T @ (self._Wc_col * D) + self._Q
+        P = 0.5 * (P + P.T)
+        self._check_result("predict", x, P, Xf, "f(X, u)")
+        self.n_recoveries += rec
+        self._commit_prior(x, P)
+
+    def update(self, y: Any) -> None:
+        """Measurement update with ``y`` (m,); ``None`` (or NaN under "skip") skips it."""
+        y = self._measurement(y)
+        if y is None:
+            self._skip_update()
+            return
+        x, P = self._x, self._cov
+        S, rec = self._sqrt(P)
+        X = self._E @ S.T                                    # sigma points, redrawn from (x^-, P^-)
+        X += x
+        Y = self._eval_h(X, check_finite=False)
+        y_hat = unscented_mean(Y, self.weights.Wm)
+        Dy = Y - y_hat
+        WDy = self._Wc_col * Dy
+        Pyy = Dy.T @ WDy + self._R
+        Pxy = S @ (self._E.T @ WDy)                          # X_i - x = (E S^T)_i exactly
+        Ly, info = chol_lower(Pyy)
+        rec_y = 0
+        if info != 0 or not np.diagonal(Ly).min() > 0.0:
+            self._diagnose("update", Y, "h(X)")
+            Ly, rec_y = nearest_pd_cholesky(Pyy), 1
+        # K = Pxy Pyy^-1:  K^T = Ly^-T (Ly^-1 Pxy^T)
+        Ut = solve_lower(Ly, Pxy.T)
+        K = solve_lower(Ly, Ut, trans=True).T
+        x_new = x + K @ (y - y_hat)
+        P_new = P - Ut.T @ Ut                                # P - K Pyy K^T
+        P_new = 0.5 * (P_new + P_new.T)
+        self._check_result("update", x_new, P_new, Y, "h(X)")
+        self.n_recoveries += rec + rec_y
+        self.K = K
+        self._commit_post(x_new, P_new)
