@@ -8,6 +8,21 @@ Gordon, Salmond and Smith (1993), with systematic resampling (Kitagawa
               x = sum_i W_i X_i,   P = sum_i W_i (X_i - x)(X_i - x)^T
               if ESS = 1 / sum_i W_i^2 < resample_threshold * N: systematic resampling
 
+With ``proposal="optimal"`` and a linear measurement y = H x + v (pass
+``H``), particles are drawn from the optimal importance density
+p(x_k | x_{k-1}, y_k) instead of the prior (Doucet, Godsill and Andrieu
+2000, sec. II-D)::
+
+    S = H Q H^T + R,  K = Q H^T S^-1,  Sigma = Q - K H Q
+    X_i <- f(X_i, u) + K (y - H f(X_i, u)) + chol(Sigma) e_i
+    log W_i <- log W_i - 1/2 (y - H f_i)^T S^-1 (y - H f_i)
+
+The weights then depend on the previous particles only, which keeps the
+effective sample size up when R is as tight as Q in many dimensions: the
+bootstrap filter collapses to one particle there (measured on the biped:
+ESS = 1 at every step with Q = R = 1e-3 I in 12 dimensions, and it loses
+track).
+
 The read-outs ``x``, ``P`` (and prior/posterior) are the weighted sample
 mean and covariance, computed before resampling. Randomness comes only
 from a :class:`numpy.random.Generator` (``seed``: an int, a Generator, or
@@ -57,6 +72,12 @@ class ParticleFilter(Estimator):
         Source of randomness.
     resample_threshold : float
         Resample when ESS < resample_threshold * N (in [0, 1]; 0 never, 1 always).
+    proposal : {"bootstrap", "optimal"}
+        Importance density: the prior (Gordon et al. 1993) or, for a linear
+        measurement ``H``, the optimal one (see the module docstring).
+    H : (m, n) array, optional
+        Measurement matrix, required by ``proposal="optimal"``; ``h`` must
+        equal ``X @ H.T`` (checked on the initial particles).
 
     Attributes
     ----------
@@ -75,6 +96,7 @@ class ParticleFilter(Estimator):
     def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
                  P0: Any = None, n_particles: int = 200, seed: int | np.random.Generator | None = None, *,
                  S0: Any = None, resample_threshold: float = 0.5,
+                 proposal: Literal["bootstrap", "optimal"] = "bootstrap", H: Any = None,
                  nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
         if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
             raise ParameterError(f"n_particles must be an integer >= 2, got {n_particles!r}")
@@ -85,7 +107,22 @@ class ParticleFilter(Estimator):
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.ess = float(self.n_particles)
         self.n_resamples = 0
+        if proposal not in ("bootstrap", "optimal"):
+            raise ParameterError(f"proposal must be 'bootstrap' or 'optimal', got {proposal!r}")
+        if proposal == "optimal" and H is None:
+            raise ParameterError("proposal='optimal' needs the linear measurement matrix H")
+        self.proposal = proposal
         super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+        self._Xf: np.ndarray | None = None
+        if proposal == "optimal":
+            H = np.asarray(H, dtype=float)
+            n = self._particles.shape[1]
+            Y = self._eval_h(self._particles)
+            if H.ndim != 2 or H.shape != (Y.shape[1], n):
+                raise ParameterError(f"H must have shape ({Y.shape[1]}, {n}), got {H.shape}")
+            if not np.allclose(Y, self._particles @ H.T, rtol=1e-9, atol=1e-12):
+                raise ParameterError("h(X) differs from X @ H.T: the optimal proposal needs a linear h")
+            self._H = H
 
     def _init_state(self, x0: np.ndarray, P0: np.ndarray, S0: np.ndarray) -> None:
         N, n = self.n_particles, x0.shape[0]
@@ -124,7 +161,22 @@ class ParticleFilter(Estimator):
         self._check_finite("ParticleFilter.predict", x, P)
         X.flags.writeable = False
         self._particles = X
+        # the optimal proposal redraws from f(X) once y is known
+        self._Xf = Xf if self.proposal == "optimal" else None
         self._commit_prior(x, P)
+
+    def _optimal_draw(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Particles from p(x_k | x_{k-1}, y_k) and their log-weight increments."""
+        H, Q, R = self._H, self.Q, self.R
+        S = H @ Q @ H.T + R
+        L_S = np.linalg.cholesky(S)
+        K = np.linalg.solve(S, H @ Q).T  # Q H^T S^-1 (S, Q symmetric)
+        Sigma = Q - K @ H @ Q
+        L_Sigma = np.linalg.cholesky(0.5 * (Sigma + Sigma.T))
+        residual = y - self._Xf @ H.T  # (N, m)
+        X = self._Xf + residual @ K.T + self.rng.standard_normal(self._Xf.shape) @ L_Sigma.T
+        z = solve_lower(L_S, np.ascontiguousarray(residual.T))
+        return X, -0.5 * np.einsum("ij,ij->j", z, z)
 
     def update(self, y: Any) -> None:
         """Reweight by the Gaussian likelihood of ``y``; resample on low ESS."""
@@ -132,10 +184,14 @@ class ParticleFilter(Estimator):
         if y is None:
             self._skip_update()
             return
-        X = self._particles
-        Y = self._eval_h(X)
-        z = solve_lower(self._sqrtR, np.ascontiguousarray((y - Y).T))  # (m, N) whitened residuals
-        logw = self._logw - 0.5 * np.einsum("ij,ij->j", z, z)
+        if self._Xf is not None:
+            X, increment = self._optimal_draw(y)
+            logw = self._logw + increment
+        else:
+            X = self._particles
+            Y = self._eval_h(X)
+            z = solve_lower(self._sqrtR, np.ascontiguousarray((y - Y).T))  # (m, N) whitened residuals
+            logw = self._logw - 0.5 * np.einsum("ij,ij->j", z, z)
         logw = logw - logw.max()
         w = np.exp(logw)
         total = w.sum()
@@ -151,6 +207,8 @@ class ParticleFilter(Estimator):
             logw = np.full(self.n_particles, -np.log(self.n_particles))
             self.n_resamples += 1
         self.ess = ess
+        X.flags.writeable = False
         self._particles = X
         self._logw = logw
+        self._Xf = None
         self._commit_post(x, P)
