@@ -88,6 +88,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "fuzzy":
         from .fuzzy import bench
+    elif args.what == "runner":
+        from .experiments import bench  # type: ignore[no-redef]
     else:
         from .estimation import bench  # type: ignore[no-redef]
     result = bench.run_benchmark()
@@ -123,12 +125,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="output file (default: the shipped preset)")
     p.set_defaults(func=_cmd_calibrate)
 
+    from .experiments.cli import add_parsers as add_experiment_parsers
     from .viz import add_replay_parser  # light: meshcat loads only when used
 
     add_replay_parser(sub)
+    add_experiment_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
-    p.add_argument("what", choices=["fuzzy", "estimators"])
+    p.add_argument("what", choices=["fuzzy", "estimators", "runner"])
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -1,0 +1,86 @@
+"""Throughput of the Monte Carlo runner against the number of workers.
+
+``t2biped bench runner``: the same grid (the Table 3 configurations at both
+noise levels, ``n_seeds`` seeds: 20 runs per seed) run with 1 worker
+(serially in this process: the baseline has no inter-process overhead to
+hide) and with N worker processes (joblib/loky), in one invocation, on one
+machine. The pool is started and its workers have imported the simulator
+before the clock starts (a warm-up grid), so the ratio measures throughput,
+not start-up. Reports wall time, runs per second, the speed-up over the
+first worker count and whether every run's summary is identical across
+worker counts (it must be).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from typing import Any, Sequence
+
+from .configs import PAPER_NOISE, table3_configs
+from .runner import Backend, RunSpec, run_grid
+from .table3 import table3_specs
+
+__all__ = ["run_scaling_benchmark", "run_benchmark", "format_report"]
+
+
+def _warm_up(backend: Backend) -> None:
+    n = 2 * backend.n_jobs
+    specs = [RunSpec({"controller": "ctc", "estimator": "none", "process_noise": 0.0,
+                      "measurement_noise": 0.0}, s, group="warm-up") for s in range(n)]
+    run_grid(specs, Backend(jobs=backend.jobs, chunk_size=1), progress=False)
+
+
+def run_scaling_benchmark(workers: Sequence[int] = (1, 2), n_seeds: int = 10, *,
+                          noises: Sequence[float] = (0.0, PAPER_NOISE),
+                          presets: Sequence[str] = ("paper", "calibrated"),
+                          progress: bool | None = False) -> dict[str, Any]:
+    """Time the same grid at each worker count; returns a dict (see module doc)."""
+    workers = [int(w) for w in workers]
+    if not workers or any(w < 1 for w in workers):
+        raise ValueError(f"worker counts must be integers >= 1, got {list(workers)}")
+    if n_seeds < 1:
+        raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
+    specs = table3_specs(table3_configs(presets), [float(n) for n in noises], range(n_seeds))
+    rows = []
+    reference = None
+    identical = True
+    for w in workers:
+        backend = Backend(jobs=w)
+        _warm_up(backend)
+        t0 = time.perf_counter()
+        grid = run_grid(specs, backend, progress=progress, desc=f"{w} worker(s)")
+        wall = time.perf_counter() - t0
+        summaries = grid.summaries()
+        if reference is None:
+            reference = summaries
+        elif summaries != reference:
+            identical = False
+        cpu = sum(r.timing.get("total_s", 0.0) for r in grid.results)
+        rows.append({"workers": w, "backend": backend.describe(), "wall_s": wall,
+                     "runs_per_s": len(specs) / wall, "run_cpu_s": cpu, "n_failed": len(grid.failures)})
+    base = rows[0]["runs_per_s"]
+    for row in rows:
+        row["speedup"] = row["runs_per_s"] / base
+    return {"n_runs": len(specs), "n_seeds": n_seeds, "cpu_count": os.cpu_count(),
+            "machine": f"{platform.processor() or platform.machine()}, {platform.system()}",
+            "rows": rows, "identical_summaries": identical,
+            "grid": f"Table 3 configurations x {len(noises)} noise levels x {n_seeds} seeds"}
+
+
+#: The name ``t2biped bench`` dispatches to (as for the fuzzy and estimator benchmarks).
+run_benchmark = run_scaling_benchmark
+
+
+def format_report(result: dict[str, Any]) -> str:
+    lines = [f"runner scaling: {result['grid']} = {result['n_runs']} runs; "
+             f"{result['cpu_count']} CPUs ({result['machine']})",
+             f"{'workers':>7}  {'wall (s)':>9}  {'runs/s':>8}  {'speed-up':>8}  {'failed':>6}  backend"]
+    for row in result["rows"]:
+        lines.append(f"{row['workers']:>7}  {row['wall_s']:>9.2f}  {row['runs_per_s']:>8.1f}  "
+                     f"{row['speedup']:>7.2f}x  {row['n_failed']:>6}  {row['backend']}")
+    lines.append("summaries identical across worker counts: "
+                 + ("yes" if result["identical_summaries"] else "NO (a bug: runs must not depend on the backend)"))
+    lines.append("(failed = runs where the simulated robot fell; they are part of the workload)")
+    return "\n".join(lines)

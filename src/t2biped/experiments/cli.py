@@ -1,0 +1,198 @@
+"""Subcommands ``t2biped table3``, ``t2biped filters`` and ``t2biped sweep``.
+
+The main parser calls :func:`add_parsers` with its subparsers object; each
+subcommand sets ``func`` to a handler that takes the parsed Namespace and
+returns the exit status. A user's mistake raises ``ValueError`` with a
+message naming the option; the main program prints it and exits with 2.
+
+Exit status of a handler: 0 when the files are written (runs that failed,
+e.g. a PID robot that fell, are data: counted in the tables and listed on
+stderr), 1 when every run of the grid failed (nothing to tabulate: most
+likely a broken installation, the first errors are printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parsers", "backend_from_args", "cmd_table3", "cmd_filters", "cmd_sweep"]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+def _variance(text: str) -> float:
+    from ..sim import parse_noise
+
+    try:
+        return parse_noise(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
+    g = p.add_argument_group("runs and output")
+    g.add_argument("--seeds", type=_positive_int, default=seeds, metavar="N",
+                   help=f"Monte Carlo runs per cell (default {seeds})")
+    g.add_argument("--first-seed", type=_nonneg_int, default=0, metavar="S",
+                   help="seeds are S .. S+N-1, the same for every configuration (default 0)")
+    g.add_argument("--out", type=Path, default=Path(out), metavar="DIR",
+                   help=f"folder the files are written to (created; default {out})")
+    g.add_argument("--save-runs", type=Path, default=None, metavar="DIR",
+                   help="also save every run record (.npz) in DIR (on a remote Dask cluster: "
+                        "on the workers' file system)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b = p.add_argument_group("where the runs execute (default: a process pool on every core)")
+    b.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="local worker processes (default: all cores; 1 = serial, in this process)")
+    x = b.add_mutually_exclusive_group()
+    x.add_argument("--dask-local", type=_positive_int, default=None, metavar="N",
+                   help="start a Dask LocalCluster with N worker processes (127.0.0.1 only)")
+    x.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="run on the Dask cluster whose scheduler is at ADDR (tcp://HOST:PORT); "
+                        "its workers need t2biped installed")
+
+
+def backend_from_args(args: argparse.Namespace):
+    from .runner import Backend
+
+    return Backend(jobs=args.jobs, scheduler=args.scheduler, dask_local=args.dask_local)
+
+
+def _progress(args: argparse.Namespace) -> bool | None:
+    return False if args.no_progress else None
+
+
+def _finish(result: Any, what: str) -> int:
+    grid = result.grid
+    for path in result.files:
+        print(f"wrote {path}")
+    print(f"{what}: {len(grid.results)} runs on {grid.backend} in {grid.wall_s:.1f} s "
+          f"({grid.n_ok} ok, {len(grid.failures)} failed)")
+    if grid.failures:
+        print(grid.failure_report(limit=5), file=sys.stderr)
+    if grid.n_ok == 0:
+        print(f"t2biped {what}: every run failed; the tables hold no statistics", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_table3(args: argparse.Namespace) -> int:
+    from .configs import parse_noise_list
+    from .table3 import run_table3
+
+    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
+    if not presets:
+        raise ValueError("--presets: give at least one of paper, calibrated")
+    for p in presets:
+        if p not in ("paper", "calibrated"):
+            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated")
+    result = run_table3(args.seeds, first_seed=args.first_seed, presets=presets,
+                        noises=parse_noise_list(args.noise), backend=backend_from_args(args),
+                        out_dir=args.out, save_runs=args.save_runs, progress=_progress(args))
+    return _finish(result, "table3")
+
+
+def cmd_filters(args: argparse.Namespace) -> int:
+    from .filters import run_filters
+
+    estimators = [e.strip().lower() for e in args.estimators.split(",") if e.strip()]
+    result = run_filters(args.seeds, first_seed=args.first_seed, estimators=estimators,
+                         controller=args.controller, preset=args.preset, noise=args.noise,
+                         n_particles=args.particles, driver=args.driver,
+                         backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
+                         progress=_progress(args))
+    return _finish(result, "filters")
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+
+    result = run_sweep(args.configs, min_var=args.min, max_var=args.max, points=args.points,
+                       n_seeds=args.seeds, first_seed=args.first_seed, vary=args.vary, fixed=args.fixed,
+                       backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
+                       progress=_progress(args))
+    code = _finish(result, "sweep")
+    for label, bp in result.breaks.items():
+        neg = "not in range" if bp["mzsm_negative"] is None else f"{bp['mzsm_negative']:.3g}"
+        fall = "no fall" if bp["first_fall"] is None else f"first fall at {bp['first_fall']:.3g}"
+        print(f"  {label:<22} mean MZSM < 0 from {neg}; {fall}")
+    return code
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Register ``table3``, ``filters`` and ``sweep`` on ``subparsers``."""
+    from .sweep import DEFAULT_SWEEP_CONFIGS
+
+    p = subparsers.add_parser(
+        "table3", help="Table 3: MZSM of every controller configuration, with and without noise",
+        description="Every configuration of the walking loop (PID, computed torque alone, T1FLC "
+                    "and T2FLC without and with SRUKF, for each fuzzy preset) at each noise level. "
+                    "Writes table3.csv, table3.md and table3_runs.csv.")
+    _common(p, seeds=100, out="out")
+    p.add_argument("--noise", default="none,paper", metavar="LIST",
+                   help="comma-separated noise levels: 'none', 'paper' (1e-3) or variances "
+                        "(default: none,paper)")
+    p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
+                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated)")
+    p.set_defaults(func=cmd_table3)
+
+    p = subparsers.add_parser(
+        "filters", help="Figures 3 and 4: MSE and execution time of EKF, UKF, SRUKF, PF",
+        description="Each estimator in the loop (T2FLC by default) at the paper's noise. Writes "
+                    "filters.csv, filters.md, filters_runs.csv, figure3.png and figure4.png.")
+    _common(p, seeds=100, out="out")
+    p.add_argument("--estimators", default="ekf,ukf,srukf,pf", metavar="LIST",
+                   help="estimators to compare (default: ekf,ukf,srukf,pf)")
+    p.add_argument("--controller", default="t2flc", choices=["pid", "ctc", "t1flc", "t2flc"],
+                   help="controller the estimator feeds (default t2flc)")
+    p.add_argument("--preset", default="paper", choices=["paper", "calibrated"],
+                   help="fuzzy preset (default paper)")
+    p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
+                   help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
+    p.add_argument("--particles", type=_positive_int, default=200, metavar="N",
+                   help="particles of the PF (default 200, the paper's)")
+    p.add_argument("--driver", default=None, choices=["ekf", "ukf", "srukf", "pf"],
+                   help="replay mode: drive every run with this estimator and replay each "
+                        "estimator under test on its measurements and torques (same data for all)")
+    p.set_defaults(func=cmd_filters)
+
+    p = subparsers.add_parser(
+        "sweep", help="MZSM against the noise variance (log range): where each controller breaks",
+        description="Writes sweep.csv, sweep.md, sweep_runs.csv and sweep.png.")
+    _common(p, seeds=20, out="out")
+    p.add_argument("--configs", default=DEFAULT_SWEEP_CONFIGS, metavar="LIST",
+                   help="comma-separated CONTROLLER[+ESTIMATOR][@PRESET], e.g. "
+                        f"'ctc,t2flc+srukf@calibrated' (default: {DEFAULT_SWEEP_CONFIGS})")
+    p.add_argument("--min", type=_variance, default=1e-6, metavar="VAR",
+                   help="smallest variance (> 0; default 1e-6)")
+    p.add_argument("--max", type=_variance, default=1e-2, metavar="VAR",
+                   help="largest variance (default 1e-2)")
+    p.add_argument("--points", type=_positive_int, default=9, metavar="N",
+                   help="log-spaced variances from --min to --max (default 9)")
+    p.add_argument("--vary", default="both", choices=["both", "process", "measurement"],
+                   help="which noise the variance applies to (default both: w and v)")
+    p.add_argument("--fixed", type=_variance, default=1e-3, metavar="VAR",
+                   help="variance of the noise not swept with --vary process/measurement "
+                        "(default 1e-3)")
+    p.set_defaults(func=cmd_sweep)
