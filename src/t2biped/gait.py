@@ -85,7 +85,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .errors import ParameterError, ShapeError
-from .params import BipedParams, DEFAULT_PARAMS
+from .params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 
 Profile = Literal["quintic", "cubic"]
 LiftProfile = Literal["sextic", "quartic"]
@@ -206,9 +206,7 @@ class GaitParams:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "GaitParams":
         """Inverse of :meth:`to_dict`; unknown keys raise ParameterError."""
-        unknown = set(values) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ParameterError(f"unknown GaitParams field(s): {sorted(unknown)}")
+        reject_unknown_fields(cls, values)
         return cls(**values)
 
     def replace(self, **changes: Any) -> "GaitParams":

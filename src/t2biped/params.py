@@ -176,10 +176,7 @@ class BipedParams:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "BipedParams":
         """Inverse of :meth:`to_dict`; unknown keys raise ParameterError."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ParameterError(f"unknown BipedParams field(s): {sorted(unknown)}")
+        reject_unknown_fields(cls, values)
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items()})
 
     def replace(self, **changes: Any) -> "BipedParams":
@@ -188,3 +185,11 @@ class BipedParams:
 
 
 DEFAULT_PARAMS = BipedParams()
+
+
+def reject_unknown_fields(cls: type, values: dict[str, Any]) -> None:
+    """Raise ParameterError naming any key of ``values`` that is not a field
+    of the dataclass ``cls`` (a typo must not silently drop a setting)."""
+    unknown = set(values) - {f.name for f in fields(cls)}
+    if unknown:
+        raise ParameterError(f"unknown {cls.__name__} field(s): {sorted(unknown)}")

@@ -34,7 +34,7 @@ from .errors import ParameterError, SimulationError
 from .gait import GaitParams, plan_step, set_trunk_pitch, trunk_reference
 from .io import RunRecord
 from .model import landmarks, stance_model, total_com
-from .params import BipedParams
+from .params import BipedParams, reject_unknown_fields
 from .zmp import ground_wrench, margin, zmp
 
 CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
@@ -120,10 +120,7 @@ class SimConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "SimConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ParameterError(f"unknown SimConfig field(s): {sorted(unknown)}")
+        reject_unknown_fields(cls, values)
         kwargs = dict(values)
         if isinstance(kwargs.get("pid"), dict):
             kwargs["pid"] = PIDGains(**kwargs["pid"])
