@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
     p.add_argument("--controller", choices=["pid", "ctc", "t1flc", "t2flc"], default="t2flc")
-    p.add_argument("--estimator", choices=["none", "srukf", "ukf", "ekf", "pf"], default="srukf")
+    p.add_argument("--estimator", choices=["none", "srukf", "ukf", "ekf", "pf", "pf-optimal"], default="srukf")
     p.add_argument("--preset", choices=["paper", "calibrated"], default="paper",
                    help="fuzzy preset (t1flc/t2flc only)")
     p.add_argument("--noise", default="paper",

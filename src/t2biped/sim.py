@@ -38,7 +38,7 @@ from .params import BipedParams, reject_unknown_fields
 from .zmp import ground_wrench, margin, zmp
 
 CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
-ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf")
+ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
 PRESETS = ("paper", "calibrated")
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
@@ -64,7 +64,9 @@ class SimConfig:
     controller: str = "t2flc"
     """'pid', 'ctc' (computed torque, trunk upright), 't1flc' or 't2flc'."""
     estimator: str = "srukf"
-    """'none' (controllers read the noisy measurement), 'srukf', 'ukf', 'ekf', 'pf'."""
+    """'none' (controllers read the noisy measurement), 'srukf', 'ukf', 'ekf', 'pf'
+    (bootstrap particle filter) or 'pf-optimal' (optimal importance density
+    for the linear measurement y = x + v)."""
     preset: str = "paper"
     """Fuzzy preset: 'paper' (Table 2, mapped by a FrameMap) or 'calibrated'."""
     process_noise: float = 1e-3
@@ -158,8 +160,9 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
         return estimation.UKF(process, h, Q, R, x0, P0)
     if config.estimator == "ekf":
         return estimation.EKF(process, h, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
+    proposal = {"proposal": "optimal", "H": np.eye(12)} if config.estimator == "pf-optimal" else {}
     return estimation.ParticleFilter(process, h, Q, R, x0, P0, n_particles=config.n_particles,
-                                     seed=int(rng_seed.generate_state(1)[0]))
+                                     seed=int(rng_seed.generate_state(1)[0]), **proposal)
 
 
 def make_flc(config: SimConfig):

@@ -162,8 +162,8 @@ def add_parsers(subparsers: Any) -> None:
         description="Each estimator in the loop (T2FLC by default) at the paper's noise. Writes "
                     "filters.csv, filters.md, filters_runs.csv, figure3.png and figure4.png.")
     _common(p, seeds=100, out="out")
-    p.add_argument("--estimators", default="ekf,ukf,srukf,pf", metavar="LIST",
-                   help="estimators to compare (default: ekf,ukf,srukf,pf)")
+    p.add_argument("--estimators", default="ekf,ukf,srukf,pf,pf-optimal", metavar="LIST",
+                   help="estimators to compare (default: ekf,ukf,srukf,pf,pf-optimal)")
     p.add_argument("--controller", default="t2flc", choices=["pid", "ctc", "t1flc", "t2flc"],
                    help="controller the estimator feeds (default t2flc)")
     p.add_argument("--preset", default="paper", choices=["paper", "calibrated"],
@@ -172,7 +172,7 @@ def add_parsers(subparsers: Any) -> None:
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
     p.add_argument("--particles", type=_positive_int, default=200, metavar="N",
                    help="particles of the PF (default 200, the paper's)")
-    p.add_argument("--driver", default=None, choices=["ekf", "ukf", "srukf", "pf"],
+    p.add_argument("--driver", default=None, choices=["ekf", "ukf", "srukf", "pf", "pf-optimal"],
                    help="replay mode: drive every run with this estimator and replay each "
                         "estimator under test on its measurements and torques (same data for all)")
     p.set_defaults(func=cmd_filters)

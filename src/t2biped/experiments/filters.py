@@ -42,7 +42,7 @@ from .table3 import RUN_COLUMNS, runs_rows
 __all__ = ["FILTERS", "filters_specs", "filters_rows", "run_filters", "FiltersResult",
            "FILTERS_COLUMNS", "figure3_record"]
 
-FILTERS = ("ekf", "ukf", "srukf", "pf")
+FILTERS = ("ekf", "ukf", "srukf", "pf", "pf-optimal")
 FILTERS_COLUMNS = ["estimator", "mode", "driver", "controller", "preset", "process_noise",
                    "measurement_noise", "n_particles", "seeds", *STAT_COLUMNS, "mse_sum_joints",
                    "paper_mse", "paper_time_low_s", "paper_time_high_s", "first_error"]
@@ -73,7 +73,7 @@ def filters_rows(grid: GridResult, estimators: Sequence[str], *, controller: str
             "estimator": est, "mode": "closed loop" if driver is None else "replay",
             "driver": est if driver is None else driver, "controller": controller, "preset": preset,
             "process_noise": float(noise), "measurement_noise": float(noise),
-            "n_particles": n_particles if est == "pf" else None,
+            "n_particles": n_particles if est.startswith("pf") else None,
             "paper_mse": PAPER_FIG4_MSE.get(est),
             "paper_time_low_s": PAPER_FIG4_TIME.get(est, (None, None))[0],
             "paper_time_high_s": PAPER_FIG4_TIME.get(est, (None, None))[1],
