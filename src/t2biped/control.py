@@ -28,9 +28,10 @@ class ComputedTorqueGains:
     """Gains of eq. (33); the paper gives none.
 
     Defaults: Kp = 100 s^-2, Kv = 20 s^-1, i.e. each joint's error obeys
-    e'' + Kv e' + Kp e = 0, critically damped at 10 rad/s, a quarter of the
-    40 Hz sample rate's Nyquist frequency (2 pi / (2 T) = 126 rad/s) so the
-    zero-order hold barely shows.
+    e'' + Kv e' + Kp e = 0, critically damped at 10 rad/s, about a twelfth
+    of the 40 Hz sample rate's Nyquist frequency (2 pi / (2 T) = 126 rad/s);
+    the linearized sampled loop has spectral radius 0.86 along the gait
+    (:mod:`t2biped.stability`).
     """
 
     kp: float = 100.0

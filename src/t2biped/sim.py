@@ -5,15 +5,22 @@ Sample k (T = 0.025 s, k = 0 .. N-1):
 1. measurement y(k) = x(k) + v(k)
 2. estimator update with y(k) -> x^(k|k) (without an estimator the
    controllers read y(k) itself)
-3. joint reference at k: the planned legs, the trunk lean decided at k-1
-4. joint controller (computed torque, eq. 33, or PID) on x^(k|k) -> tau(k)
+3. "predictable" trunk control: the estimator's prediction of the next
+   sample from the newest estimate, x^-(k+1) = f(x^(k|k), tau(k-1)) (the
+   torque still held; without an estimator, y(k)) -> hip and swing-ankle
+   x by FK -> fuzzy controller -> trunk-centroid target -> IK box: the
+   trunk lean about the planned hip of that sample
+4. joint reference at k: the planned legs with that lean; joint controller
+   (computed torque, eq. 33, or PID) on x^(k|k) -> tau(k)
 5. true acceleration a(k) = ABA(x(k), tau(k)), true ZMP and margin from it;
    the believed ZMP from x^(k|k) and ABA at the belief, recorded apart
-6. estimator time update with tau(k) -> a priori x^-(k+1) ("predictable":
-   the fuzzy controller reads this prediction of the next sample)
-7. fuzzy controller on the hip and swing-ankle x of x^-(k+1) (or of y(k)
-   without an estimator) -> trunk-centroid target for k+1 -> IK -> lean
-8. plant: integrate the true dynamics over T with tau(k) held, add w(k)
+6. estimator time update with tau(k) -> a priori x^-(k+1|k) (row k+1 of
+   ``x_prior``; without an estimator that row holds y(k))
+7. plant: integrate the true dynamics over T with tau(k) held, add w(k)
+
+This is DESIGN.md's data flow; the look-ahead in step 3 is a mean-only
+evaluation of the estimator's process model, so the filter's own time
+update (step 6) uses the torque actually applied.
 
 Noise is drawn up front from the run's seed, so every configuration sees
 the same w and v for the same seed (common random numbers), and the true
@@ -80,14 +87,16 @@ class SimConfig:
     kv: float = ComputedTorqueGains.kv
     pid: PIDGains = field(default_factory=PIDGains)
     plant_substeps: int = 10
-    """RK4 substeps per sample of the true plant."""
+    """Integrator substeps per sample of the true plant (the dynamics'
+    default method, Dormand-Prince 5)."""
     filter_substeps: int | None = None
-    """RK4 substeps of the estimators' process model; None = the dynamics default."""
+    """Integrator substeps of the estimators' process model; None = the
+    dynamics default (2 Dormand-Prince 5 steps)."""
     initial_std: float = 1e-3
     """S(0) = initial_std I (the paper's S(0) = diag(1e-3)), so P(0) = 1e-6 I."""
     noise_floor: float = 1e-9
-    """Variance given to the estimators' Q and R when a noise level is 0,
-    so that their square roots exist."""
+    """Variance (> 0) given to the estimators' Q and R when a noise level
+    is 0, so that their square roots exist."""
     n_particles: int = 200
     gait: GaitParams = field(default_factory=GaitParams)
     biped: BipedParams = field(default_factory=BipedParams)
@@ -101,13 +110,21 @@ class SimConfig:
             raise ParameterError(f"preset must be one of {PRESETS}, got {self.preset!r}")
         for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                               and value >= 0):
                 raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
+        if not self.noise_floor > 0:
+            raise ParameterError(f"SimConfig.noise_floor must be > 0, got {self.noise_floor!r}")
         if self.process_noise_rates is not None:
-            parse_noise(self.process_noise_rates)
-        for name in ("plant_substeps", "n_particles"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-                raise ParameterError(f"SimConfig.{name} must be an integer >= 1, got {getattr(self, name)!r}")
+            if isinstance(self.process_noise_rates, bool):
+                raise ParameterError("SimConfig.process_noise_rates must be a variance, got a bool")
+            object.__setattr__(self, "process_noise_rates", parse_noise(self.process_noise_rates))
+        for name in ("plant_substeps", "n_particles", "filter_substeps"):
+            value = getattr(self, name)
+            if name == "filter_substeps" and value is None:
+                continue
+            if isinstance(value, bool) or not (isinstance(value, int) and value >= 1):
+                raise ParameterError(f"SimConfig.{name} must be an integer >= 1, got {value!r}")
 
     @property
     def uses_flc(self) -> bool:
@@ -125,6 +142,7 @@ class SimConfig:
         reject_unknown_fields(cls, values)
         kwargs = dict(values)
         if isinstance(kwargs.get("pid"), dict):
+            reject_unknown_fields(PIDGains, kwargs["pid"])
             kwargs["pid"] = PIDGains(**kwargs["pid"])
         if isinstance(kwargs.get("gait"), dict):
             kwargs["gait"] = GaitParams.from_dict(kwargs["gait"])
@@ -224,29 +242,36 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
     w = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(q_diag)
     v = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
 
+    if compensator is not None and not config.uses_flc:
+        raise ParameterError(f"a compensator needs a fuzzy controller configuration (t1flc/t2flc), "
+                             f"got controller={config.controller!r}")
     flc = make_flc(config) if compensator is None else compensator
+    max_lean = config.gait.max_lean
     lean = np.zeros(n_samples)
     trunk_target = plan.hip[:, 0].copy()  # upright: trunk CoM over the hip
+    flc_inputs = np.stack([plan.hip[:, 0], plan.swing_ankle[:, 0]], axis=1)
+    lean0 = 0.0
     if flc is not None:
         # The step starts from the pose the trunk controller held at the end
         # of the previous step, not upright: otherwise its first command
         # would be a jump of the trunk reference.
-        trunk_target[0] = float(flc(plan.hip[0, 0], plan.swing_ankle[0, 0]))
-        lean[0] = trunk_reference(trunk_target[0], plan.hip[0, 0], p, max_lean=config.gait.max_lean)
+        lean0 = float(trunk_reference(flc(plan.hip[0, 0], plan.swing_ankle[0, 0]), plan.hip[0, 0], p,
+                                      max_lean=max_lean))
     x_true = np.zeros((n_samples, 12))
-    x_true[0, :6], x_true[0, 6:] = set_trunk_pitch(plan.q[0], lean[0]), plan.qd[0]
+    x_true[0, :6], x_true[0, 6:] = set_trunk_pitch(plan.q[0], lean0), plan.qd[0]
     estimator = make_estimator(config, process, x_true[0].copy(), filter_seq)
     pid = PID.from_model(model, plan.q[0], dt, config.pid) if config.controller == "pid" else None
-    tau_ff = (feedforward_torques(model, plan.q, plan.qd, plan.qdd) if pid is not None and config.pid.feedforward
-              else np.zeros((n_samples, 6)))
+    tau_ff = feedforward_torques(model, plan.q, plan.qd, plan.qdd)
     gains = ComputedTorqueGains(config.kp, config.kv)
-    heel, toe = landmarks(model, data, plan.q[0])["heel"][0], landmarks(model, data, plan.q[0])["toe"][0]
+    marks0 = landmarks(model, data, plan.q[0])
+    heel, toe = marks0["heel"][0], marks0["toe"][0]
 
     rec = {name: np.zeros((n_samples, width)) for name, width in (
         ("y_meas", 12), ("x_est", 12), ("x_prior", 12), ("x_ref", 12), ("qdd_ref", 6), ("tau", 6),
-        ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("flc_inputs", 2))}
+        ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("x_lookahead", 12))}
     believed_valid = np.ones(n_samples, dtype=bool)
     x_prior = x_true[0].copy()
+    tau_prev = tau_ff[0]  # the torque that was holding the initial pose
 
     for k in range(n_samples):
         x = x_true[k]
@@ -260,14 +285,34 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
             belief = np.asarray(estimator.x, dtype=float).copy()
         rec["x_est"][k] = belief
 
+        # Predictable trunk control: the fuzzy controller reads the
+        # estimator's prediction of the next sample, made from the newest
+        # estimate with the torque still held; without an estimator it reads
+        # the measurement. The IK box leans the trunk about the planned hip
+        # of the sample the target is for (k+1, or k): about the hip it
+        # read instead, the hip's estimation error would enter the lean
+        # undamped (measured: 2-5 cm less margin under the paper's noise).
+        if estimator is not None:
+            source, target_sample = process(belief[None, :], tau_prev)[0], min(k + 1, n_samples - 1)
+        else:
+            source, target_sample = y, k
+        rec["x_lookahead"][k] = source
+        if flc is not None:
+            marks = landmarks(model, data, source[:6])
+            x_hip, x_ankle = marks["hip"][0], marks["swing_ankle"][0]
+            flc_inputs[k] = (x_hip, x_ankle)
+            trunk_target[k] = float(flc(x_hip, x_ankle))
+            lean[k] = trunk_reference(trunk_target[k], plan.hip[target_sample, 0], p, max_lean=max_lean)
+
         q_ref = set_trunk_pitch(plan.q[k], lean[k])
         rec["x_ref"][k, :6], rec["x_ref"][k, 6:] = q_ref, plan.qd[k]
         rec["qdd_ref"][k] = plan.qdd[k]
         if pid is not None:
-            tau = pid(belief[:6], belief[6:], q_ref, plan.qd[k], tau_ff[k])
+            tau = pid(belief[:6], belief[6:], q_ref, plan.qd[k], tau_ff[k] if config.pid.feedforward else 0.0)
         else:
             tau = computed_torque(model, data, belief[:6], belief[6:], q_ref, plan.qd[k], plan.qdd[k], gains)
         rec["tau"][k] = tau
+        tau_prev = tau
 
         a_true = pin.aba(model, data, x[:6], x[6:], tau)
         rec["a_true"][k] = a_true
@@ -285,17 +330,8 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         if estimator is not None:
             estimator.predict(tau)
             x_prior = np.asarray(estimator.x_prior, dtype=float).copy()
-            flc_source = x_prior
         else:
-            x_prior = y
-            flc_source = y
-        if flc is not None:
-            marks = landmarks(model, data, flc_source[:6])
-            x_hip, x_ankle = marks["hip"][0], marks["swing_ankle"][0]
-            rec["flc_inputs"][k + 1] = (x_hip, x_ankle)
-            target = float(flc(x_hip, x_ankle))
-            trunk_target[k + 1] = target
-            lean[k + 1] = trunk_reference(target, plan.hip[k + 1, 0], p, max_lean=config.gait.max_lean)
+            x_prior = y  # no estimator: the last measurement is all it knows
         x_true[k + 1] = plant(x[None, :], tau)[0] + w[k]
         if not np.all(np.isfinite(x_true[k + 1])):
             raise SimulationError(f"sample {k + 1}: the plant state diverged (NaN or inf)")
@@ -303,7 +339,8 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
     x_margin = margin(rec["zmp_true"][:, 0], heel, toe)
     arrays = dict(rec, t=plan.t.copy(), x_true=x_true, margin=x_margin,
                   margin_believed=margin(rec["zmp_believed"][:, 0], heel, toe),
-                  trunk_target=trunk_target, lean_ref=lean, zmp_believed_valid=believed_valid)
+                  trunk_target=trunk_target, lean_ref=lean, flc_inputs=flc_inputs,
+                  zmp_believed_valid=believed_valid)
     meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": dt,
             "estimator_recoveries": int(getattr(estimator, "n_recoveries", 0) or 0)}
     meta.update(run_metrics(arrays, heel, toe))

@@ -7,7 +7,8 @@ with a linear law on the tracking error e = x - x_plan:
 
 * state feedback tau - tau_0 = -K e (computed torque linearizes to
   K = -[dtau/dq - M Kp, dtau/dv - M Kv] from RNEA's derivatives);
-* PID: tau - tau_0 = -[Kp, Kd] e + Ki z with z(k+1) = z(k) - T e_q(k).
+* PID: tau(k) - tau_0 = -[Kp, Kd] e(k) + Ki z(k) with z(k) = z(k-1) - T e_q(k)
+  (the integral updated before use, as :class:`t2biped.control.PID` does).
 
 The loop is locally stable iff the spectral radius of the closed-loop
 matrix is below 1. This is how we show that computed torque (radius about
@@ -55,14 +56,16 @@ def pid_radius(process: BipedProcess, q: np.ndarray, v: np.ndarray, a: np.ndarra
     n = model.nv
     tau0 = pin.rnea(model, model.createData(), q, v, a)
     F, G = linearize(process, np.concatenate([q, v]), tau0)
-    K = np.hstack([np.diag(pid.kp), np.diag(pid.kd)])
+    # PID.__call__ adds the new error to the integral before using it:
+    # tau_k = -(kp + ki T) e_k - kd ev_k + ki z_{k-1}, z_k = z_{k-1} - T e_k.
+    K = np.hstack([np.diag(pid.kp + pid.ki * pid.dt), np.diag(pid.kd)])
     top = np.hstack([F - G @ K, G @ np.diag(pid.ki)])
     bottom = np.hstack([-pid.dt * np.eye(n), np.zeros((n, n)), np.eye(n)])
     return spectral_radius(np.vstack([top, bottom]))
 
 
 def search_pid_gains(process: BipedProcess, plan, samples: tuple[int, ...] = (0, 10, 20, 30, 40),
-                     restarts: int = 12, seed: int = 0, dt: float | None = None) -> tuple[float, PID]:
+                     restarts: int = 12, seed: int = 0) -> tuple[float, PID]:
     """Local search for the independent-joint PID (18 gains, in log space) with
     the smallest worst-case spectral radius over the given plan samples:
     Nelder-Mead from the default gains, then Powell from random restarts
@@ -71,7 +74,7 @@ def search_pid_gains(process: BipedProcess, plan, samples: tuple[int, ...] = (0,
     """
     from scipy.optimize import minimize
 
-    dt = process.dt if dt is None else dt
+    dt = process.dt
     points = [(plan.q[k], plan.qd[k], plan.qdd[k]) for k in samples]
 
     def make(log_gains: np.ndarray) -> PID:
