@@ -78,3 +78,40 @@ def test_optimal_proposal_needs_a_linear_h():
         ParticleFilter(lambda X, u: X, lambda X: np.sin(X), Q, R, np.ones(4), np.eye(4), proposal="optimal", H=H)
     with pytest.raises(ParameterError, match="proposal"):
         ParticleFilter(lambda X, u: X, lambda X: X, Q, R, np.zeros(4), np.eye(4), proposal="auxiliary")
+
+from t2biped.estimation import ParticleFilter
+
+
+def _kf(F, H, Q, R, x0, P0, ys):
+    x, P, out = x0.copy(), P0.copy(), []
+    for y in ys:
+        x, P = F @ x, F @ P @ F.T + Q
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T
+        x, P = x + K @ (y - H @ x), P - K @ S @ K.T
+        out.append((x, P))
+    return out
+
+
+def test_optimal_proposal_pf_matches_kalman_over_many_steps():
+    rng = np.random.default_rng(3)
+    n, m, steps = 4, 2, 25
+    F = np.eye(n) + 0.05 * rng.normal(size=(n, n))
+    H = rng.normal(size=(m, n))
+    Q, R = 0.02 * np.eye(n), 0.01 * np.eye(m)
+    x0, P0 = np.zeros(n), np.eye(n)
+    xt, ys = x0.copy(), []
+    for _ in range(steps):
+        xt = F @ xt + rng.multivariate_normal(np.zeros(n), Q)
+        ys.append(H @ xt + rng.multivariate_normal(np.zeros(m), R))
+    ref = _kf(F, H, Q, R, x0, P0, ys)
+    pf = ParticleFilter(lambda X, u: X @ F.T, lambda X: X @ H.T, Q, R, x0, P0,
+                        n_particles=20_000, seed=0, proposal="optimal", H=H)
+    worst_x = worst_P = 0.0
+    for y, (xk, Pk) in zip(ys, ref):
+        pf.predict()
+        pf.update(y)
+        worst_x = max(worst_x, np.abs((pf.x - xk) / np.sqrt(np.diag(Pk))).max())
+        worst_P = max(worst_P, np.abs(pf.P - Pk).max() / np.abs(Pk).max())
+    # measured over 8 seeds: <= 0.11 sd, <= 0.17 rel.; increment with R only: >= 0.30 sd, >= 0.63 rel.; no increment: ~0.74 sd
+    assert worst_x < 0.2 and worst_P < 0.3, (worst_x, worst_P)

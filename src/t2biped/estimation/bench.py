@@ -67,15 +67,18 @@ def _time_steps(step: Callable[[int], None], n_steps: int, warmup: int) -> tuple
     diverged filter), returning the steps timed so far and the error text."""
     out = np.empty(n_steps)
     clock = time.perf_counter_ns
-    try:
-        for k in range(warmup):
-            step(k)
-        for k in range(n_steps):
-            t0 = clock()
-            step(warmup + k)
-            out[k] = clock() - t0
-    except (ValueError, ArithmeticError) as exc:
-        return out[:k] / 1e3, f"stopped at step {warmup + k}: {exc}"
+    for i in range(warmup):
+        try:
+            step(i)
+        except (ValueError, ArithmeticError) as exc:
+            return np.empty(0), f"stopped in warm-up at step {i}: {exc}"
+    for j in range(n_steps):
+        t0 = clock()
+        try:
+            step(warmup + j)
+        except (ValueError, ArithmeticError) as exc:
+            return out[:j] / 1e3, f"stopped at step {warmup + j}: {exc}"
+        out[j] = clock() - t0
     return out / 1e3, None
 
 

@@ -101,8 +101,8 @@ class EKF(Estimator):
             X, h = self._fd_points(x)
             Y = evaluate(X)
             J = ((Y[1:n + 1] - Y[n + 1:]) / (2.0 * h[:, None])).T
-            return Y[0], np.ascontiguousarray(J)
-        value = evaluate(x[None, :])[0]
+            return Y[0].copy(), np.ascontiguousarray(J)  # a copy: f may reuse its buffer
+        value = evaluate(x[None, :])[0].copy()
         J = np.asarray(jac(x), dtype=float)
         if J.shape != (rows, n):
             raise ShapeError(f"EKF: {what} returned shape {J.shape}, expected ({rows}, {n})")
