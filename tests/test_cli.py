@@ -36,3 +36,23 @@ def test_user_mistakes_exit_2_without_traceback(args, message):
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "--out", "/proc/t2biped-test/x.npz"], "error"),
+    (["info", "--period", "0"], "--period"),
+    (["urdf", "--out", __file__], "exists"),
+    (["table3", "--presets", "paper,paper", "--seeds", "1"], "twice"),
+    (["sweep", "--configs", "ctc", "--seeds", "1", "--min", "1e-3", "--max", "1e-3", "--points", "2"], "--points"),
+])
+def test_unwritable_paths_and_duplicates_exit_2(args, message):
+    result = run_cli(*args)
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_diverged_estimator_is_a_failed_simulation_not_a_usage_error(tmp_path):
+    result = run_cli("run", "--noise", "0.1", "--estimator", "ekf", "--out", str(tmp_path / "x.npz"))
+    assert result.returncode == 1
+    assert "simulation failed" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "x.npz").exists()

@@ -177,3 +177,16 @@ def test_dask_local_option_starts_and_closes_its_own_cluster(serial_grid):
     grid = run_grid(specs, Backend(dask_local=1), progress=False)
     assert grid.backend == "dask LocalCluster, 1 worker processes"
     assert _outcome(grid) == _outcome(serial_grid)[:4]
+
+
+def test_a_failed_save_keeps_the_run(tmp_path):
+    """--save-runs into a place that cannot be written: the summary survives,
+    the reason is kept, and the other runs still save."""
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("a file where a folder should be")
+    cfg = {"controller": "ctc", "estimator": "none", "process_noise": 0.0, "measurement_noise": 0.0}
+    bad = run_spec(RunSpec(cfg, 0, group="ctc", options={"save_dir": str(blocker / "runs")}))
+    assert bad.ok and bad.summary is not None and bad.saved is None
+    assert bad.save_error and "Error" in bad.save_error
+    good = run_spec(RunSpec(cfg, 0, group="ctc", options={"save_dir": str(tmp_path / "new" / "runs")}))
+    assert good.saved and good.save_error is None and good.summary == bad.summary

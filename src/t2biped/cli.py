@@ -35,11 +35,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from .model import landmarks, stance_model, summary
     from .zmp import margin, zmp
 
+    if args.samples < 2:
+        raise UsageError(f"--samples must be >= 2, got {args.samples}")
+    if not (np.isfinite(args.period) and args.period > 0):
+        raise UsageError(f"--period must be a finite time > 0 s, got {args.period}")
     model = stance_model()
     data = model.createData()
     print(summary(model))
-    if args.samples < 2:
-        raise UsageError(f"--samples must be >= 2, got {args.samples}")
     q0 = np.array([0.05, -0.3, 0.25, -0.3, 0.6, -0.3])
     amplitude = np.array([0.1, 0.0, 0.0, 0.3, 0.2, 0.0])
     omega = 2.0 * np.pi / args.period
@@ -146,8 +148,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimulationError as exc:  # not the user's mistake: the simulated robot fell
         print(f"t2biped {args.command}: simulation failed: {exc}", file=sys.stderr)
         return 1
-    except (T2BipedError, ValueError, FileNotFoundError, ImportError) as exc:
+    except (T2BipedError, ValueError, ImportError) as exc:
         print(f"t2biped {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # a path the user gave cannot be read or written
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"t2biped {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return EXIT_USAGE
 
 

@@ -200,6 +200,15 @@ def make_flc(config: SimConfig):
     return TrunkCompensator(flc, frame_map)
 
 
+def _estimator_step(step, argument: np.ndarray, k: int, what: str) -> None:
+    """Run an estimator step; its numerical failure (NaN from a diverged
+    filter) is a failed simulation, not a user's mistake."""
+    try:
+        step(argument)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise SimulationError(f"sample {k}: the estimator diverged in {what}: {exc}") from exc
+
+
 def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
                  acceleration: np.ndarray) -> tuple[np.ndarray, bool]:
     """ZMP the controller believes in, from its state estimate (m).
@@ -281,7 +290,7 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         if estimator is None:
             belief = y
         else:
-            estimator.update(y)
+            _estimator_step(estimator.update, y, k, "update")
             belief = np.asarray(estimator.x, dtype=float).copy()
         rec["x_est"][k] = belief
 
@@ -294,6 +303,8 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         # undamped (measured: 2-5 cm less margin under the paper's noise).
         if estimator is not None:
             source, target_sample = process(belief[None, :], tau_prev)[0], min(k + 1, n_samples - 1)
+            if not np.all(np.isfinite(source)):
+                raise SimulationError(f"sample {k}: the estimator's prediction diverged (NaN or inf)")
         else:
             source, target_sample = y, k
         rec["x_lookahead"][k] = source
@@ -328,7 +339,7 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         if k + 1 == n_samples:
             break
         if estimator is not None:
-            estimator.predict(tau)
+            _estimator_step(estimator.predict, tau, k, "predict")
             x_prior = np.asarray(estimator.x_prior, dtype=float).copy()
         else:
             x_prior = y  # no estimator: the last measurement is all it knows

@@ -91,6 +91,10 @@ def _finish(result: Any, what: str) -> int:
           f"({grid.n_ok} ok, {len(grid.failures)} failed)")
     if grid.failures:
         print(grid.failure_report(limit=5), file=sys.stderr)
+    unsaved = [r for r in grid.results if r.save_error]
+    if unsaved:
+        print(f"t2biped {what}: {len(unsaved)} run record(s) could not be saved (their numbers are in the "
+              f"tables); first: {unsaved[0].save_error}", file=sys.stderr)
     if grid.n_ok == 0:
         print(f"t2biped {what}: every run failed; the tables hold no statistics", file=sys.stderr)
         return 1
@@ -107,6 +111,8 @@ def cmd_table3(args: argparse.Namespace) -> int:
     for p in presets:
         if p not in ("paper", "calibrated"):
             raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated")
+    if len(set(presets)) != len(presets):
+        raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
     result = run_table3(args.seeds, first_seed=args.first_seed, presets=presets,
                         noises=parse_noise_list(args.noise), backend=backend_from_args(args),
                         out_dir=args.out, save_runs=args.save_runs, progress=_progress(args))
@@ -117,6 +123,8 @@ def cmd_filters(args: argparse.Namespace) -> int:
     from .filters import run_filters
 
     estimators = [e.strip().lower() for e in args.estimators.split(",") if e.strip()]
+    if len(set(estimators)) != len(estimators):
+        raise ValueError(f"--estimators: an estimator is listed twice ({args.estimators})")
     result = run_filters(args.seeds, first_seed=args.first_seed, estimators=estimators,
                          controller=args.controller, preset=args.preset, noise=args.noise,
                          n_particles=args.particles, driver=args.driver,

@@ -37,6 +37,8 @@ import the simulator on their first task.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import re
@@ -112,6 +114,8 @@ class RunResult:
     error: str | None = None
     fell: bool = False
     saved: str | None = None
+    save_error: str | None = None
+    """Why ``--save-runs`` could not write this run's record (the summary is kept)."""
 
     @property
     def ok(self) -> bool:
@@ -204,8 +208,11 @@ def run_file_name(spec: RunSpec) -> str:
     """File name of a saved run record: group, noise levels, seed (and the
     replayed estimator), e.g. ``t2flc+srukf_paper__w0.001_v0.001__seed0007.npz``."""
     c = spec.config
+    # a short hash of the whole configuration: runs of other invocations
+    # (another controller, preset, particle count) never overwrite these
+    digest = hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:8]
     parts = [_SAFE.sub("_", spec.group or "run"),
-             f"w{c.get('process_noise', 'd')}_v{c.get('measurement_noise', 'd')}"]
+             f"w{c.get('process_noise', 'd')}_v{c.get('measurement_noise', 'd')}", f"cfg{digest}"]
     if spec.kind == "replay":
         parts.append(f"replay-{spec.options.get('replay_estimator')}")
     parts.append(f"seed{spec.seed:04d}")
@@ -265,7 +272,12 @@ def run_spec(spec: RunSpec, index: int = 0) -> RunResult:
     if save_dir:
         from ..io import save_run
 
-        result.saved = str(save_run(record, Path(save_dir) / run_file_name(spec)))
+        # A failed save must not lose the run's summary (or the grid's).
+        try:
+            Path(save_dir).mkdir(parents=True, exist_ok=True)
+            result.saved = str(save_run(record, Path(save_dir) / run_file_name(spec)))
+        except (OSError, ValueError) as exc:
+            result.save_error = f"{type(exc).__name__}: {exc}"
     return result
 
 

@@ -50,9 +50,12 @@ def variance_grid(min_var: float, max_var: float, points: int) -> list[float]:
         raise ValueError(f"--points must be an integer >= 1, got {points!r}")
     if max_var < min_var:
         raise ValueError(f"--max ({max_var:g}) must be >= --min ({min_var:g})")
-    if points == 1:
+    if points == 1 or min_var == max_var:
         if min_var != max_var:
             raise ValueError("--points 1 needs --min equal to --max")
+        if points != 1:
+            raise ValueError(f"--min equals --max: --points must be 1, got {points} (the same variance "
+                             "would be counted several times)")
         return [float(min_var)]
     return [float(v) for v in np.logspace(math.log10(min_var), math.log10(max_var), points)]
 
