@@ -13,6 +13,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .choices import CONTROLLERS, ESTIMATORS, PRESETS
 from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
@@ -113,9 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
-    p.add_argument("--controller", choices=["pid", "ctc", "t1flc", "t2flc"], default="t2flc")
-    p.add_argument("--estimator", choices=["none", "srukf", "ukf", "ekf", "pf", "pf-optimal"], default="srukf")
-    p.add_argument("--preset", choices=["paper", "calibrated"], default="paper",
+    p.add_argument("--controller", choices=CONTROLLERS, default="t2flc")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
+    p.add_argument("--preset", choices=PRESETS, default="paper",
                    help="fuzzy preset (t1flc/t2flc only)")
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")

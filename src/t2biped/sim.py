@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, PRESETS
 from .control import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from .errors import ParameterError, SimulationError
 from .gait import GaitParams, plan_step, set_trunk_pitch, trunk_reference
@@ -44,9 +45,6 @@ from .model import landmarks, stance_model, total_com
 from .params import BipedParams, reject_unknown_fields
 from .zmp import ground_wrench, margin, zmp
 
-CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
-ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
-PRESETS = ("paper", "calibrated")
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
 
@@ -128,7 +126,7 @@ class SimConfig:
 
     @property
     def uses_flc(self) -> bool:
-        return self.controller in ("t1flc", "t2flc")
+        return self.controller in FLC_CONTROLLERS
 
     def to_dict(self) -> dict[str, Any]:
         out = {f.name: getattr(self, f.name) for f in fields(self)}

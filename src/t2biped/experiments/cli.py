@@ -18,27 +18,28 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..choices import CONTROLLERS, ESTIMATORS, PRESETS
+
 __all__ = ["add_parsers", "backend_from_args", "cmd_table3", "cmd_filters", "cmd_sweep"]
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
-    return value
+def _int_at_least(minimum: int):
+    """argparse type: an integer >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
+        return value
+
+    return parse
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
-    return value
+_positive_int = _int_at_least(1)
+_nonneg_int = _int_at_least(0)
 
 
 def _variance(text: str) -> float:
@@ -172,15 +173,15 @@ def add_parsers(subparsers: Any) -> None:
     _common(p, seeds=100, out="out")
     p.add_argument("--estimators", default="ekf,ukf,srukf,pf,pf-optimal", metavar="LIST",
                    help="estimators to compare (default: ekf,ukf,srukf,pf,pf-optimal)")
-    p.add_argument("--controller", default="t2flc", choices=["pid", "ctc", "t1flc", "t2flc"],
+    p.add_argument("--controller", default="t2flc", choices=CONTROLLERS,
                    help="controller the estimator feeds (default t2flc)")
-    p.add_argument("--preset", default="paper", choices=["paper", "calibrated"],
+    p.add_argument("--preset", default="paper", choices=PRESETS,
                    help="fuzzy preset (default paper)")
     p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
     p.add_argument("--particles", type=_positive_int, default=200, metavar="N",
                    help="particles of the PF (default 200, the paper's)")
-    p.add_argument("--driver", default=None, choices=["ekf", "ukf", "srukf", "pf", "pf-optimal"],
+    p.add_argument("--driver", default=None, choices=[e for e in ESTIMATORS if e != "none"],
                    help="replay mode: drive every run with this estimator and replay each "
                         "estimator under test on its measurements and torques (same data for all)")
     p.set_defaults(func=cmd_filters)

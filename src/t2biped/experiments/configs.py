@@ -54,7 +54,7 @@ class ConfigSpec:
     preset: str = "paper"
 
     def __post_init__(self) -> None:
-        from ..sim import CONTROLLERS, ESTIMATORS, PRESETS
+        from ..choices import CONTROLLERS, ESTIMATORS, PRESETS
 
         if self.controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {self.controller!r}; choose from {', '.join(CONTROLLERS)}")
@@ -65,7 +65,9 @@ class ConfigSpec:
 
     @property
     def uses_flc(self) -> bool:
-        return self.controller in ("t1flc", "t2flc")
+        from ..choices import FLC_CONTROLLERS
+
+        return self.controller in FLC_CONTROLLERS
 
     @property
     def label(self) -> str:
