@@ -1,0 +1,12 @@
+"""True dynamics behind one interface: :class:`Plant` (see :mod:`.plant`).
+
+``rigid`` is the paper's welded stance foot (:class:`RigidPlant`);
+``mujoco`` a contact simulation (:mod:`.mujoco`, imported on demand).
+"""
+
+from .plant import Plant, PlantStep
+from .rigid import RigidPlant
+
+PLANTS = ("rigid", "mujoco")
+
+__all__ = ["Plant", "PlantStep", "RigidPlant", "PLANTS"]

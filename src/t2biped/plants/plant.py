@@ -1,0 +1,100 @@
+r"""The plant: the true dynamics behind one call per sample, for a batch of runs.
+
+The loop of Figure 2 (:mod:`t2biped.sim`) never integrates anything
+itself. At sample :math:`k` it hands the plant the joint torque
+:math:`\tau(k)` of every run of the batch; the plant holds it over
+:math:`T` (zero-order hold), advances the true state to :math:`x(k+1)`
+and reports what happened: the joint accelerations at the start of the
+hold (from which the loop computes the true ZMP), the ground contact
+(centre of pressure, ground reaction, stance-foot pose, heel and toe
+contact) and whether the robot fell during the hold.
+
+Every array has the batch of runs in its first axis (``B``). The joint
+state is always :math:`x = [q, \dot q] \in \mathbb{R}^{12}` of the
+stance-rooted model (:func:`t2biped.model.stance_model`, joints in the
+paper's Figure 3 order), whatever the plant's own coordinates are; a
+contact plant adds the stance foot's pose in the world on top of it.
+
+Concrete plants live beside this file: :mod:`.rigid` (the paper's: the
+stance foot welded to the ground) and :mod:`.mujoco` (a contact
+simulation in MuJoCo).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Plant", "PlantStep"]
+
+
+@dataclass
+class PlantStep:
+    """What one held-torque sample did, per run (first axis: the batch, B).
+
+    Quantities marked *start* are at the start of the hold, the state
+    :math:`x(k)` with the new torque :math:`\\tau(k)` applied: they are what
+    the record stores for sample k.
+    """
+
+    x: np.ndarray
+    """(B, 12) joint state at the end of the hold, x(k+1) [rad, rad/s]."""
+    acceleration: np.ndarray
+    """(B, 6) *start*: joint accelerations [rad/s^2]."""
+    cop: np.ndarray
+    """(B, 2) *start*: centre of pressure of the ground contact, world (x, y) [m].
+    On the rigid plant this is the ZMP of the welded model."""
+    ground_force: np.ndarray
+    """(B, 3) *start*: resultant ground reaction on the robot, world [N]."""
+    foot_pose: np.ndarray
+    """(B, 3) *start*: stance-foot sole frame in the world, (x [m], z [m], pitch [rad]);
+    zero on the rigid plant."""
+    heel_contact: np.ndarray
+    """(B,) bool *start*: the heel edge of the stance sole touches the ground."""
+    toe_contact: np.ndarray
+    """(B,) bool *start*: the toe edge of the stance sole touches the ground."""
+    fallen: np.ndarray
+    """(B,) bool: the robot fell during this hold (see the plant's fall criterion)."""
+    fall_offset: np.ndarray
+    """(B,) seconds from the start of the hold to the detected fall; NaN where not fallen."""
+
+
+class Plant(abc.ABC):
+    r"""Abstract true dynamics of a batch of ``n_runs`` biped runs.
+
+    Math: with the torque held over :math:`[t_k, t_k + T)`,
+
+    .. math:: x(k+1) = \Phi_T(x(k), \tau(k)),
+
+    :math:`\Phi_T` the plant's flow (the welded-foot ABA dynamics, or a
+    contact simulation). A state disturbance (the ``state`` reading of the
+    process noise) is added by :meth:`kick`; a torque disturbance (the
+    ``torque`` reading) is simply part of the torque the caller passes.
+
+    Units: SI (rad, rad/s, N m, N, m, s).
+    """
+
+    dt: float
+    """Sample time T over which the torque is held [s]."""
+    n_runs: int
+    """Batch size B."""
+
+    @abc.abstractmethod
+    def reset(self, x0: np.ndarray) -> None:
+        """Start every run at joint state ``x0`` (B, 12), stance foot flat on the ground."""
+
+    @property
+    @abc.abstractmethod
+    def x(self) -> np.ndarray:
+        """(B, 12) current joint state [q (rad), qd (rad/s)] (a copy)."""
+
+    @abc.abstractmethod
+    def step(self, tau: np.ndarray, active: np.ndarray | None = None) -> PlantStep:
+        """Hold ``tau`` (B, 6) [N m] for T on the runs where ``active`` (B,) is True
+        (default all); inactive runs keep their state and report NaN/False."""
+
+    @abc.abstractmethod
+    def kick(self, dx: np.ndarray) -> None:
+        """Add ``dx`` (B, 12) to the joint state (an instantaneous state disturbance)."""
