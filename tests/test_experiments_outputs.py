@@ -59,7 +59,7 @@ def records_by(folder: Path) -> dict[tuple, list]:
         rec = load_run(path)
         c = rec.config
         key = (c["controller"], c["estimator"], c["preset"] if c["controller"] in ("t1flc", "t2flc") else "",
-               c["process_noise"], rec.meta.get("replayed_estimator"))
+               c["process_noise"], rec.meta.get("replayed_estimator"), c["process_noise_on"])
         out.setdefault(key, []).append(rec)
     return out
 
@@ -77,26 +77,31 @@ def check_png(path: Path) -> None:
 def table3_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("table3")
     code = cli(["table3", "--seeds", "3", "--presets", "paper", "--out", str(out), "--jobs", "2",
-                "--save-runs", str(out / "runs"), "--no-progress"])
+                "--save-runs", str(out / "runs"), "--no-progress", "--readings", "state,model"])
     assert code == 0
     return out
 
 
 def test_table3_files_match_records(table3_dir):
     rows = read_csv(table3_dir / "table3.csv")
-    assert [(r["configuration"], float(r["process_noise"])) for r in rows] == [
-        (c, n) for c in ("pid", "ctc", "t1flc@paper", "t2flc@paper", "t1flc+srukf@paper",
-                         "t2flc+srukf@paper") for n in (0.0, 1e-3)]
+    assert [(r["reading"], r["configuration"], float(r["process_noise"])) for r in rows] == [
+        (reading, c, n) for reading in ("state", "model")
+        for c in ("pid", "ctc", "t1flc@paper", "t2flc@paper", "t1flc+srukf@paper", "t2flc+srukf@paper")
+        for n in (0.0, 1e-3)]
     records = records_by(table3_dir / "runs")
     runs = read_csv(table3_dir / "table3_runs.csv")
-    assert len(runs) == 36
+    assert len(runs) == 72
     md = (table3_dir / "table3.md").read_text()
     for row in rows:
         assert int(row["n_ok"]) + int(row["n_failed"]) == int(row["n_runs"]) == 3
-        key = (row["controller"], row["estimator"], row["preset"], float(row["process_noise"]), None)
+        key = (row["controller"], row["estimator"], row["preset"], float(row["process_noise"]), None,
+               row["reading"])
         recs = records.get(key, [])
         assert len(recs) == int(row["n_ok"])  # only successful runs leave a record
-        failed = [r for r in runs if r["configuration"] == row["configuration"]
+        # The tip count, recounted from the records' true ZMP against the sole.
+        tipped = [bool(np.any(margin(r["zmp_true"][:, 0], r.meta["heel_x"], r.meta["toe_x"]) < 0)) for r in recs]
+        assert int(row["n_tipped"]) == sum(tipped)
+        failed = [r for r in runs if r["configuration"] == row["configuration"] and r["reading"] == row["reading"]
                   and float(r["process_noise"]) == float(row["process_noise"]) and r["status"] == "failed"]
         assert len(failed) == int(row["n_failed"])
         if not recs:
@@ -116,6 +121,7 @@ def test_table3_files_match_records(table3_dir):
             cell = f"{np.mean(mz):.4f}"
         assert cell in md
         assert f"{row['n_ok']}/{row['n_failed']}" in md
+        assert f"{row['n_tipped']}/{row['n_ok']} [" in md
     # The paper's values, in their own column.
     for value in ("0.0238", "-0.0003", "0.0347", "0.0040", "0.0346", "0.0341"):
         assert value in md
@@ -123,10 +129,10 @@ def test_table3_files_match_records(table3_dir):
     assert float(pid["paper_mzsm"]) == 0.0238
     ctc = next(r for r in rows if r["configuration"] == "ctc")
     assert ctc["paper_mzsm"] == ""
-    assert "Statistics are over the successful runs only" in md
-    # A Markdown table: header, rule, one line per configuration, same column count.
+    assert "## Reading `state`" in md and "## Reading `model`" in md and "## Reading `torque`" not in md
+    # Markdown tables: per reading, header, rule, one line per configuration, same column count.
     table = [line for line in md.splitlines() if line.startswith("|")]
-    assert len(table) == 2 + 6
+    assert len(table) == 2 * (2 + 6)
     assert len({line.count("|") for line in table}) == 1
 
 
@@ -145,7 +151,7 @@ def test_filters_files_match_records(filters_dir):
     records = records_by(filters_dir / "runs")
     md = (filters_dir / "filters.md").read_text()
     for est, row in rows.items():
-        recs = records.get(("t2flc", est, "paper", 1e-3, None), [])
+        recs = records.get(("t2flc", est, "paper", 1e-3, None, "model"), [])
         assert len(recs) == int(row["n_ok"]) and int(row["n_runs"]) == 3
         if not recs:
             assert row["mse_mean"] == ""
@@ -156,8 +162,9 @@ def test_filters_files_match_records(filters_dir):
         assert num(row["mse_mean"]) == pytest.approx(err2.mean(), rel=1e-12)
         assert num(row["mse_sum_joints"]) == pytest.approx(err2.mean(axis=0).sum(), rel=1e-12)
         assert 0 < num(row["time_estimator_mean_s"]) < num(row["time_run_mean_s"])
-        assert num(row["time_estimator_per_sample_s"]) == pytest.approx(
-            num(row["time_estimator_mean_s"]) / 41, rel=1e-9)
+        if all(r.n_samples == 41 for r in recs):  # a fall ends a record early
+            assert num(row["time_estimator_per_sample_s"]) == pytest.approx(
+                num(row["time_estimator_mean_s"]) / 41, rel=1e-9)
         if len(recs) >= 2:
             mean, lo, hi = ci(list(err2.mean(axis=1)))
             assert f"{mean:.3e} [{lo:.3e}, {hi:.3e}]" in md

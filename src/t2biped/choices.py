@@ -9,3 +9,12 @@ CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
 FLC_CONTROLLERS = ("t1flc", "t2flc")
 ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
 PRESETS = ("paper", "calibrated")
+#: Where the process noise w(k) enters (see :class:`t2biped.sim.SimConfig`):
+#: ``state`` (added to the true state, the paper's equation read literally),
+#: ``model`` (only in the estimators' Q, the paper's text on Figure 3: the
+#: simulated truth is deterministic), ``torque`` (a random joint torque held
+#: over each sample, a physical disturbance).
+NOISE_READINGS = ("state", "model", "torque")
+#: The true dynamics: ``rigid`` (the paper's welded stance foot) or
+#: ``mujoco`` (a contact simulation in which the foot can tip).
+PLANTS = ("rigid", "mujoco")

@@ -67,18 +67,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     variance = parse_noise(args.noise)
     config = SimConfig(controller=args.controller, estimator=args.estimator, preset=args.preset,
-                       process_noise=variance, measurement_noise=variance)
+                       process_noise=variance, measurement_noise=variance,
+                       process_noise_on=args.process_noise_on, plant=args.plant,
+                       filter_process_noise=args.filter_q)
     record = simulate(config, args.seed)
     path = save_run(record, args.out)
     s = summarize(record)
     print(f"controller={config.controller} estimator={config.estimator} preset={config.preset} "
-          f"noise={variance:g} seed={args.seed}")
+          f"noise={variance:g} seed={args.seed} plant={config.plant}")
+    print(f"process noise on          {config.process_noise_on}: {READING_SUMMARY[config.process_noise_on]}")
     print(f"MZSM                      {s['mzsm']:+.4f} m  (true ZMP, eq. 34)")
     print(f"minimum margin            {s['min_margin']:+.4f} m")
     print(f"samples with ZMP outside  {s['samples_outside']} of {record.n_samples}")
+    if s["tipped"]:
+        t_tip = float(record["t"][s["first_tip_sample"]])
+        print(f"foot tipped               yes, first at sample {s['first_tip_sample']} (t = {t_tip:.3f} s): "
+              "the true ZMP left the sole, a fall")
+    else:
+        print("foot tipped               no (the true ZMP stayed on the sole at every sample)")
+    if s["physical_fall"]:
+        print(f"fell                      at t = {s['fall_time']:.3f} s (the record ends there)")
+    print(f"swing sole clearance      {1000 * s['min_swing_clearance']:+.1f} mm minimum "
+          "(negative: through the floor; the welded model does not stop it)")
     print(f"estimation MSE            {s['mse']:.3e}  (mean over samples of the squared joint-angle error)")
     print(f"saved {path}")
-    return 0
+    # A tip is reported (and counted as a fall by the experiments); the exit
+    # status says whether the run itself could go on to the end of the step.
+    return 1 if s["physical_fall"] else 0
+
+
+READING_SUMMARY = {
+    "model": "the truth is deterministic, w only in the estimator's Q (the paper's text on Figure 3)",
+    "state": "w added to the true state every sample (the paper's equation read literally)",
+    "torque": "w as a random joint torque held over each sample",
+}
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -101,6 +123,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .experiments.cli import add_physics_arguments
+
     parser = argparse.ArgumentParser(prog="t2biped", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -116,10 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
     p.add_argument("--controller", choices=CONTROLLERS, default="t2flc")
     p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
-    p.add_argument("--preset", choices=PRESETS, default="paper",
-                   help="fuzzy preset (t1flc/t2flc only)")
+    p.add_argument("--preset", choices=PRESETS, default="calibrated",
+                   help="fuzzy preset (t1flc/t2flc only; default calibrated, the one that keeps "
+                        "this robot's foot flat noise-free)")
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
+    add_physics_arguments(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("run.npz"), help="record file (default run.npz)")
     p.set_defaults(func=_cmd_run)

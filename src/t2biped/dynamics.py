@@ -136,6 +136,23 @@ TABLEAUS: dict[str, RungeKuttaTableau] = {
 ABA_BACKENDS = ("auto", "pool", "loop")
 
 
+def _combine(weights: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """sum_j weights[j] K[j], term by term in j.
+
+    Elementwise NumPy arithmetic, not a BLAS product: BLAS kernels round a
+    column differently depending on where it falls in the batch (vector
+    body or tail, with or without FMA), so a state's result would depend
+    on the batch it was integrated in. Term by term it does not: a run
+    gives the same numbers alone and in a lockstep batch.
+    """
+    out = None
+    for j, w in enumerate(weights):
+        if w:
+            term = w * K[j]
+            out = term if out is None else out + term
+    return np.zeros(K.shape[1:]) if out is None else out
+
+
 def _default_model() -> pin.Model:
     from .model import stance_model
 
@@ -286,13 +303,12 @@ class BipedProcess:
             u = np.repeat(u[None, :], N, axis=0)  # one (N, nv) torque batch for every stage
         x = np.array(X2)
         K = np.empty((tab.stages, N, nx))
-        K2 = K.reshape(tab.stages, N * nx)  # view: stage combinations are one (i,) @ (i, N nx) product
         for _ in range(self.substeps):
             for i in range(tab.stages):
-                xi = x if i == 0 else x + (ha[i, :i] @ K2[:i]).reshape(N, nx)
+                xi = x if i == 0 else x + _combine(ha[i, :i], K)
                 K[i, :, :nv] = xi[:, nv:]
                 K[i, :, nv:] = self.acceleration(xi[:, :nv], xi[:, nv:], u)
-            x = x + (hb @ K2).reshape(N, nx)
+            x = x + _combine(hb, K)
         return x[0] if single else x
 
     step = __call__

@@ -1,6 +1,7 @@
-"""The closed loop of the paper's Figure 2, one single-support step.
+"""The closed loop of the paper's Figure 2, one single-support step, for a
+batch of runs in lockstep.
 
-Sample k (T = 0.025 s, k = 0 .. N-1):
+Sample k (T = 0.025 s, k = 0 .. N-1), for every run of the batch at once:
 
 1. measurement y(k) = x(k) + v(k)
 2. estimator update with y(k) -> x^(k|k) (without an estimator the
@@ -12,15 +13,39 @@ Sample k (T = 0.025 s, k = 0 .. N-1):
    trunk lean about the planned hip of that sample
 4. joint reference at k: the planned legs with that lean; joint controller
    (computed torque, eq. 33, or PID) on x^(k|k) -> tau(k)
-5. true acceleration a(k) = ABA(x(k), tau(k)), true ZMP and margin from it;
-   the believed ZMP from x^(k|k) and ABA at the belief, recorded apart
+5. plant (:mod:`t2biped.plants`): hold tau(k) (plus the torque disturbance
+   under the ``torque`` reading) over T -> x(k+1), and the true joint
+   acceleration at the start of the hold, from which the true ZMP and the
+   margin of sample k; the believed ZMP from x^(k|k) and ABA at the belief,
+   recorded apart
 6. estimator time update with tau(k) -> a priori x^-(k+1|k) (row k+1 of
    ``x_prior``; without an estimator that row holds y(k))
-7. plant: integrate the true dynamics over T with tau(k) held, add w(k)
+7. under the ``state`` reading, w(k) is added to x(k+1)
 
 This is DESIGN.md's data flow; the look-ahead in step 3 is a mean-only
 evaluation of the estimator's process model, so the filter's own time
 update (step 6) uses the torque actually applied.
+
+Where the process noise enters (``SimConfig.process_noise_on``), the paper
+being ambiguous:
+
+* ``model`` (default; the paper's text on Figure 3, "the true trajectories
+  here in the simulations are determined in advance"): the plant is
+  deterministic, w exists only as the estimators' Q; v reaches the loop.
+* ``state`` (the paper's x(k+1) = f(x(k), tau(k)) + w(k) read literally):
+  w(k) is added to the true state after every hold.
+* ``torque`` (a physical disturbance): a random joint torque held over each
+  sample, so the state moves only as the dynamics let it; the estimators'
+  Q is the covariance this induces over T (:func:`torque_noise`).
+
+A tipping foot is a fall. The plant's ZMP is computed from the true state
+and the plant's acceleration; wherever it leaves the sole the flat-foot
+assumption of the welded plant fails, and on a contact plant the foot
+rotates about its edge (measured in DESIGN.md). ``summarize`` reports
+``tipped``, ``first_tip_sample`` and, on the rigid plant, ``fell`` = tipped
+or a physical fall (a vertical ground reaction <= 0). A physical fall
+stops the run cleanly; its record is kept up to and including the sample
+whose hold ended in the fall.
 
 Noise is drawn up front from the run's seed, so every configuration sees
 the same w and v for the same seed (common random numbers), and the true
@@ -31,19 +56,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, PRESETS
+from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, NOISE_READINGS, PLANTS, PRESETS
 from .control import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from .errors import ParameterError, SimulationError
 from .gait import GaitParams, plan_step, set_trunk_pitch, trunk_reference
 from .io import RunRecord
-from .model import landmarks, stance_model, total_com
+from .model import landmarks, mass_matrix, stance_model, total_com
 from .params import BipedParams, reject_unknown_fields
 from .zmp import ground_wrench, margin, zmp
+
+__all__ = ["SimConfig", "simulate", "simulate_many", "summarize", "run_metrics", "parse_noise",
+           "torque_noise", "make_estimator", "make_flc", "believed_zmp", "NOISE_LEVELS"]
 
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
@@ -79,13 +107,35 @@ class SimConfig:
     process_noise_rates: float | None = None
     """Variance of w(k) on each joint rate ((rad/s)^2); None = process_noise
     (the paper's w ~ N(0, 1e-3 I) on the whole state, read literally)."""
+    process_noise_on: str = "model"
+    """Where w enters: 'model' (only the estimators' Q; the plant is
+    deterministic, as the paper's text on Figure 3 says), 'state' (added to
+    the true state every sample, the paper's equation read literally) or
+    'torque' (a random joint torque held over each sample; see
+    :func:`torque_noise`)."""
+    process_noise_torque: float | None = None
+    """Under ``process_noise_on='torque'``: variance of the disturbance torque
+    on every joint ((N m)^2). None (default): per joint
+    sigma_j = sqrt(process_noise_rates) M_jj(q0) / T, the torque whose direct
+    effect on the joint's rate over one sample, the other joints locked, has
+    the paper's standard deviation (see :func:`torque_noise`)."""
+    filter_process_noise: float | None = None
+    """Variance the estimators assume for w on every state component (their
+    Q's diagonal). None (default): the paper's, Q = the w it writes
+    (process_noise, process_noise_rates); under the ``torque`` reading, the
+    induced covariance. Under the ``model`` reading the plant has no process
+    noise at all, so a filter matched to it would take Q ~ 0 (e.g. 1e-9):
+    the paper leaves this open, so it is a parameter."""
     measurement_noise: float = 1e-3
     """Variance of v(k) on each state component. Paper: 1e-3."""
+    plant: str = "rigid"
+    """True dynamics: 'rigid' (the paper's: stance foot welded) or 'mujoco'
+    (a contact simulation; :mod:`t2biped.plants.mujoco`)."""
     kp: float = ComputedTorqueGains.kp
     kv: float = ComputedTorqueGains.kv
     pid: PIDGains = field(default_factory=PIDGains)
     plant_substeps: int = 10
-    """Integrator substeps per sample of the true plant (the dynamics'
+    """Integrator substeps per sample of the rigid plant (the dynamics'
     default method, Dormand-Prince 5)."""
     filter_substeps: int | None = None
     """Integrator substeps of the estimators' process model; None = the
@@ -100,12 +150,10 @@ class SimConfig:
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise ParameterError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
-        if self.estimator not in ESTIMATORS:
-            raise ParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
-        if self.preset not in PRESETS:
-            raise ParameterError(f"preset must be one of {PRESETS}, got {self.preset!r}")
+        for name, allowed in (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("preset", PRESETS),
+                              ("process_noise_on", NOISE_READINGS), ("plant", PLANTS)):
+            if getattr(self, name) not in allowed:
+                raise ParameterError(f"SimConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
@@ -113,20 +161,42 @@ class SimConfig:
                 raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
         if not self.noise_floor > 0:
             raise ParameterError(f"SimConfig.noise_floor must be > 0, got {self.noise_floor!r}")
-        if self.process_noise_rates is not None:
-            if isinstance(self.process_noise_rates, bool):
-                raise ParameterError("SimConfig.process_noise_rates must be a variance, got a bool")
-            object.__setattr__(self, "process_noise_rates", parse_noise(self.process_noise_rates))
+        for name in ("process_noise_rates", "process_noise_torque", "filter_process_noise"):
+            value = getattr(self, name)
+            if value is not None:
+                if isinstance(value, bool):
+                    raise ParameterError(f"SimConfig.{name} must be a variance, got a bool")
+                object.__setattr__(self, name, parse_noise(value))
         for name in ("plant_substeps", "n_particles", "filter_substeps"):
             value = getattr(self, name)
             if name == "filter_substeps" and value is None:
                 continue
             if isinstance(value, bool) or not (isinstance(value, int) and value >= 1):
                 raise ParameterError(f"SimConfig.{name} must be an integer >= 1, got {value!r}")
+        if self.n_particles < 2:
+            raise ParameterError(f"SimConfig.n_particles must be >= 2 (a particle filter needs at least "
+                                 f"two particles to resample), got {self.n_particles}")
+        for name, cls in (("pid", PIDGains), ("gait", GaitParams), ("biped", BipedParams)):
+            if not isinstance(getattr(self, name), cls):
+                raise ParameterError(f"SimConfig.{name} must be a {cls.__name__}, "
+                                     f"got {type(getattr(self, name)).__name__}")
 
     @property
     def uses_flc(self) -> bool:
         return self.controller in FLC_CONTROLLERS
+
+    @property
+    def rate_noise(self) -> float:
+        """Variance of w on each joint rate ((rad/s)^2)."""
+        return self.process_noise if self.process_noise_rates is None else self.process_noise_rates
+
+    @property
+    def deterministic(self) -> bool:
+        """No random input reaches this configuration's runs (every seed gives the same record)."""
+        plant_noise = self.process_noise_on != "model" and (self.process_noise > 0 or self.rate_noise > 0
+                                                             or bool(self.process_noise_torque))
+        random_filter = self.estimator in ("pf", "pf-optimal")
+        return not plant_noise and self.measurement_noise == 0 and not random_filter
 
     def to_dict(self) -> dict[str, Any]:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -150,20 +220,64 @@ class SimConfig:
 
 
 def _noise_covariances(config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
-    rates = config.process_noise if config.process_noise_rates is None else config.process_noise_rates
-    q_diag = np.concatenate([np.full(6, config.process_noise), np.full(6, rates)])
+    q_diag = np.concatenate([np.full(6, config.process_noise), np.full(6, config.rate_noise)])
     r_diag = np.full(12, config.measurement_noise)
     return q_diag, r_diag
 
 
-def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.random.SeedSequence):
-    """The configured estimator on the biped process model, or None."""
+def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
+                 tau0: np.ndarray, process=None) -> tuple[np.ndarray, np.ndarray]:
+    r"""The ``torque`` reading: per-joint disturbance std (N m) and the Q it induces.
+
+    The disturbance :math:`\delta\tau(k) \sim N(0, \Sigma_\tau)`,
+    :math:`\Sigma_\tau = \mathrm{diag}(\sigma_j^2)`, is held over the sample
+    like the control torque. Default scale: :math:`\sigma_j =
+    \sqrt{q_r}\, M_{jj}(q_0) / T` with :math:`q_r` the paper's rate variance
+    (1e-3): over one sample its direct effect on joint j's rate, the other
+    joints locked, :math:`\sigma_j T / M_{jj}`, is the paper's 0.032 rad/s;
+    the angles move only as the dynamics integrate that (about T/2 of it).
+    ``SimConfig.process_noise_torque`` sets one variance for every joint
+    instead.
+
+    Induced covariance (the estimators' Q): to first order the held
+    disturbance moves the state by :math:`G\,\delta\tau`, :math:`G =
+    \partial f / \partial \tau` the discrete input Jacobian of the process
+    model (exact through the integrator, from Pinocchio's ABA
+    derivatives), so :math:`Q = G \Sigma_\tau G^T`, evaluated once at the
+    run's initial state and torque (the gait moves G by a few per cent).
+    """
+    if config.process_noise_torque is not None:
+        sigma = np.full(6, math.sqrt(config.process_noise_torque))
+    else:
+        inertia = np.diag(mass_matrix(model, model.createData(), x0[:6]))
+        sigma = math.sqrt(config.rate_noise) * inertia / config.gait.dt
+    if process is None:
+        from .dynamics import BipedProcess
+
+        process = BipedProcess(model, dt=config.gait.dt)
+    _, G = process.jacobian(x0, tau0)
+    Q = (G * sigma**2) @ G.T
+    return sigma, 0.5 * (Q + Q.T)
+
+
+def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.random.SeedSequence,
+                   Q_process: np.ndarray | None = None):
+    """The configured estimator on the biped process model, or None.
+
+    ``Q_process``: the process-noise covariance the filter assumes (default
+    diag of the configuration's w); the noise floor is added where needed.
+    """
     from . import estimation
 
     if config.estimator == "none":
         return None
     q_diag, r_diag = _noise_covariances(config)
-    Q = np.diag(np.maximum(q_diag, config.noise_floor))
+    if config.filter_process_noise is not None:
+        Q = np.eye(12) * max(config.filter_process_noise, config.noise_floor)
+    elif Q_process is None:
+        Q = np.diag(np.maximum(q_diag, config.noise_floor))
+    else:
+        Q = Q_process + config.noise_floor * np.eye(12)
     R = np.diag(np.maximum(r_diag, config.noise_floor))
     P0 = np.eye(12) * config.initial_std**2
 
@@ -198,13 +312,15 @@ def make_flc(config: SimConfig):
     return TrunkCompensator(flc, frame_map)
 
 
-def _estimator_step(step, argument: np.ndarray, k: int, what: str) -> None:
-    """Run an estimator step; its numerical failure (NaN from a diverged
-    filter) is a failed simulation, not a user's mistake."""
-    try:
-        step(argument)
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise SimulationError(f"sample {k}: the estimator diverged in {what}: {exc}") from exc
+def make_plant(config: SimConfig, model: pin.Model, n_runs: int):
+    """The configured true dynamics for a batch of ``n_runs`` runs."""
+    if config.plant == "mujoco":
+        from .plants.mujoco import MujocoPlant
+
+        return MujocoPlant(config.biped, dt=config.gait.dt, n_runs=n_runs)
+    from .plants import RigidPlant
+
+    return RigidPlant(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps)
 
 
 def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
@@ -216,47 +332,82 @@ def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
     ``zmp_believed_valid`` is False for that sample (never a NaN).
     """
     q, v = belief[:6], belief[6:]
-    force, _ = ground_wrench(model, data, q, v, acceleration)
+    force, moment = ground_wrench(model, data, q, v, acceleration)
     if force[2] > 0:
-        return zmp(model, data, q, v, acceleration), True
+        return np.array([-moment[1] / force[2], moment[0] / force[2]]), True
     return total_com(model, data, q)[1][:2], False
 
 
-def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None) -> RunRecord:
-    """Run one step of the Figure 2 loop; returns the full record (no disk I/O).
+class _Diverged(Exception):
+    """One run's estimator or plant diverged (carried to that run's result)."""
 
-    ``compensator`` (a callable (x_hip, x_ankle) -> trunk-centroid x, m)
-    replaces the configured fuzzy controller, e.g. a preset being fitted.
+
+class _Run:
+    """Per-run state the lockstep loop keeps besides the batched arrays."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+        self.error: SimulationError | None = None
+        self.estimator = None
+        self.pid = None
+        self.n_samples = 0
+        self.physical_fall = False
+        self.fall_time = -1.0
+
+
+def _check_seed(seed: Any) -> int:
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def _estimator_call(step, argument, k: int, what: str) -> None:
+    """Run an estimator step; its numerical failure (NaN from a diverged
+    filter) is a failed simulation, not a user's mistake."""
+    try:
+        step(argument)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise _Diverged(f"sample {k}: the estimator diverged in {what}: {exc}") from exc
+
+
+def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), *, compensator=None,
+                  errors: str = "raise") -> list:
+    """Run the Figure 2 loop for every seed, in lockstep; one record per seed, in order.
+
+    All runs share one plant call per sample (``B`` = number of seeds). A
+    run that falls physically stops at the fall (its record ends there);
+    a run whose estimator or plant diverges numerically fails with a
+    :class:`~t2biped.errors.SimulationError`: raised (``errors="raise"``,
+    the first one) or put in that run's place in the list
+    (``errors="return"``). ``compensator`` (a callable (x_hip, x_ankle) ->
+    trunk-centroid x, m) replaces the configured fuzzy controller, e.g. a
+    preset being fitted.
     """
     from .dynamics import BipedProcess
 
     config = SimConfig() if config is None else config
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    if errors not in ("raise", "return"):
+        raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
+    seeds = [_check_seed(s) for s in seeds]
+    if not seeds:
+        raise ParameterError("simulate_many needs at least one seed")
+    if compensator is not None and not config.uses_flc:
+        raise ParameterError(f"a compensator needs a fuzzy controller configuration (t1flc/t2flc), "
+                             f"got controller={config.controller!r}")
+    B = len(seeds)
     p = config.biped
     model = stance_model(p)
     data = model.createData()
     plan = plan_step(config.gait, p)
     n_samples = plan.t.shape[0]
     dt = config.gait.dt
-    plant = BipedProcess(model, dt=dt, substeps=config.plant_substeps)
     filter_kwargs = {} if config.filter_substeps is None else {"substeps": config.filter_substeps}
     process = BipedProcess(stance_model(p), dt=dt, **filter_kwargs)
+    plant = make_plant(config, model, B)
+    reading = config.process_noise_on
 
-    noise_seq, filter_seq = np.random.SeedSequence(int(seed)).spawn(2)
-    noise_rng = np.random.default_rng(noise_seq)
-    q_diag, r_diag = _noise_covariances(config)
-    w = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(q_diag)
-    v = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
-
-    if compensator is not None and not config.uses_flc:
-        raise ParameterError(f"a compensator needs a fuzzy controller configuration (t1flc/t2flc), "
-                             f"got controller={config.controller!r}")
     flc = make_flc(config) if compensator is None else compensator
     max_lean = config.gait.max_lean
-    lean = np.zeros(n_samples)
-    trunk_target = plan.hip[:, 0].copy()  # upright: trunk CoM over the hip
-    flc_inputs = np.stack([plan.hip[:, 0], plan.swing_ankle[:, 0]], axis=1)
     lean0 = 0.0
     if flc is not None:
         # The step starts from the pose the trunk controller held at the end
@@ -264,33 +415,81 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         # would be a jump of the trunk reference.
         lean0 = float(trunk_reference(flc(plan.hip[0, 0], plan.swing_ankle[0, 0]), plan.hip[0, 0], p,
                                       max_lean=max_lean))
-    x_true = np.zeros((n_samples, 12))
-    x_true[0, :6], x_true[0, 6:] = set_trunk_pitch(plan.q[0], lean0), plan.qd[0]
-    estimator = make_estimator(config, process, x_true[0].copy(), filter_seq)
-    pid = PID.from_model(model, plan.q[0], dt, config.pid) if config.controller == "pid" else None
+    x0 = np.concatenate([set_trunk_pitch(plan.q[0], lean0), plan.qd[0]])
     tau_ff = feedforward_torques(model, plan.q, plan.qd, plan.qdd)
     gains = ComputedTorqueGains(config.kp, config.kv)
     marks0 = landmarks(model, data, plan.q[0])
     heel, toe = marks0["heel"][0], marks0["toe"][0]
 
-    rec = {name: np.zeros((n_samples, width)) for name, width in (
-        ("y_meas", 12), ("x_est", 12), ("x_prior", 12), ("x_ref", 12), ("qdd_ref", 6), ("tau", 6),
-        ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("x_lookahead", 12))}
-    believed_valid = np.ones(n_samples, dtype=bool)
-    x_prior = x_true[0].copy()
-    tau_prev = tau_ff[0]  # the torque that was holding the initial pose
+    q_diag, r_diag = _noise_covariances(config)
+    Q_process = None
+    tau_sigma = np.zeros(6)
+    if reading == "torque":
+        tau_sigma, Q_process = torque_noise(config, model, x0, tau_ff[0], process)
+
+    runs = [_Run(s) for s in seeds]
+    W = np.zeros((B, n_samples, 12))
+    V = np.zeros((B, n_samples, 12))
+    for b, run in enumerate(runs):
+        noise_seq, filter_seq = np.random.SeedSequence(run.seed).spawn(2)
+        noise_rng = np.random.default_rng(noise_seq)
+        # Same draws under every reading (common random numbers): the
+        # state reading scales them by sqrt(Q), the torque reading drives
+        # the disturbance torque with the rate half.
+        W[b] = noise_rng.standard_normal((n_samples, 12))
+        V[b] = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
+        run.estimator = make_estimator(config, process, x0.copy(), filter_seq, Q_process)
+        if config.controller == "pid":
+            run.pid = PID.from_model(model, plan.q[0], dt, config.pid)
+    w_state = W * np.sqrt(q_diag) if reading == "state" else np.zeros_like(W)
+    tau_dist = W[:, :, 6:] * tau_sigma if reading == "torque" else np.zeros((B, n_samples, 6))
+    uses_estimator = config.estimator != "none"
+
+    def rows(width: int | tuple[int, ...] = (), dtype=float, fill=0.0) -> np.ndarray:
+        shape = (B, n_samples) + ((width,) if isinstance(width, int) else tuple(width))
+        return np.full(shape, fill, dtype=dtype)
+
+    rec = {name: rows(width) for name, width in (
+        ("x_true", 12), ("y_meas", 12), ("x_est", 12), ("x_prior", 12), ("x_ref", 12), ("qdd_ref", 6),
+        ("tau", 6), ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("x_lookahead", 12),
+        ("cop", 2), ("ground_force", 3), ("foot_pose", 3), ("swing_clearance", ()))}
+    rec["heel_contact"] = rows(dtype=bool, fill=False)
+    rec["toe_contact"] = rows(dtype=bool, fill=False)
+    rec["zmp_believed_valid"] = rows(dtype=bool, fill=True)
+    lean = rows()
+    trunk_target = np.repeat(plan.hip[None, :, 0], B, axis=0)  # upright: trunk CoM over the hip
+    flc_inputs = np.repeat(np.stack([plan.hip[:, 0], plan.swing_ankle[:, 0]], axis=1)[None], B, axis=0)
+
+    plant.reset(np.repeat(x0[None], B, axis=0))
+    x_prior = np.repeat(x0[None], B, axis=0)
+    tau_prev = np.repeat(tau_ff[:1], B, axis=0)  # the torque that was holding the initial pose
+    active = np.ones(B, dtype=bool)
+
+    def fail(b: int, message: str) -> None:
+        runs[b].error = SimulationError(message)
+        active[b] = False
 
     for k in range(n_samples):
-        x = x_true[k]
-        y = x + v[k]
-        rec["y_meas"][k] = y
-        rec["x_prior"][k] = x_prior
-        if estimator is None:
-            belief = y
-        else:
-            _estimator_step(estimator.update, y, k, "update")
-            belief = np.asarray(estimator.x, dtype=float).copy()
-        rec["x_est"][k] = belief
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        X = plant.x
+        Y = X + V[:, k]
+        rec["x_true"][idx, k] = X[idx]
+        rec["y_meas"][idx, k] = Y[idx]
+        rec["x_prior"][idx, k] = x_prior[idx]
+        belief = Y.copy()
+        for b in idx:
+            est = runs[b].estimator
+            if est is not None:
+                try:
+                    _estimator_call(est.update, Y[b], k, "update")
+                except _Diverged as exc:
+                    fail(b, str(exc))
+                    continue
+                belief[b] = np.asarray(est.x, dtype=float)
+        idx = np.flatnonzero(active)
+        rec["x_est"][idx, k] = belief[idx]
 
         # Predictable trunk control: the fuzzy controller reads the
         # estimator's prediction of the next sample, made from the newest
@@ -299,79 +498,164 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
         # of the sample the target is for (k+1, or k): about the hip it
         # read instead, the hip's estimation error would enter the lean
         # undamped (measured: 2-5 cm less margin under the paper's noise).
-        if estimator is not None:
-            source, target_sample = process(belief[None, :], tau_prev)[0], min(k + 1, n_samples - 1)
-            if not np.all(np.isfinite(source)):
-                raise SimulationError(f"sample {k}: the estimator's prediction diverged (NaN or inf)")
+        if uses_estimator and idx.size:
+            source = belief.copy()
+            source[idx] = process(belief[idx], tau_prev[idx])
+            for b in idx:
+                if not np.all(np.isfinite(source[b])):
+                    fail(b, f"sample {k}: the estimator's prediction diverged (NaN or inf)")
+            idx = np.flatnonzero(active)
+            target_sample = min(k + 1, n_samples - 1)
         else:
-            source, target_sample = y, k
-        rec["x_lookahead"][k] = source
-        if flc is not None:
-            marks = landmarks(model, data, source[:6])
-            x_hip, x_ankle = marks["hip"][0], marks["swing_ankle"][0]
-            flc_inputs[k] = (x_hip, x_ankle)
-            trunk_target[k] = float(flc(x_hip, x_ankle))
-            lean[k] = trunk_reference(trunk_target[k], plan.hip[target_sample, 0], p, max_lean=max_lean)
+            source, target_sample = Y, k
+        rec["x_lookahead"][idx, k] = source[idx]
+        if flc is not None and idx.size:
+            for b in idx:
+                marks = landmarks(model, data, source[b, :6])
+                flc_inputs[b, k] = (marks["hip"][0], marks["swing_ankle"][0])
+                # One scalar inference per run (~12 us), not one batched call:
+                # the batched path's matrix products round differently with
+                # the batch size (1e-17), and the closed loop would carry that
+                # into a run's numbers; this way a run is the same alone and
+                # in any batch.
+                trunk_target[b, k] = float(flc(flc_inputs[b, k, 0], flc_inputs[b, k, 1]))
+            lean[idx, k] = trunk_reference(trunk_target[idx, k], plan.hip[target_sample, 0], p, max_lean=max_lean)
 
-        q_ref = set_trunk_pitch(plan.q[k], lean[k])
-        rec["x_ref"][k, :6], rec["x_ref"][k, 6:] = q_ref, plan.qd[k]
-        rec["qdd_ref"][k] = plan.qdd[k]
-        if pid is not None:
-            tau = pid(belief[:6], belief[6:], q_ref, plan.qd[k], tau_ff[k] if config.pid.feedforward else 0.0)
-        else:
-            tau = computed_torque(model, data, belief[:6], belief[6:], q_ref, plan.qd[k], plan.qdd[k], gains)
-        rec["tau"][k] = tau
+        q_ref = set_trunk_pitch(np.repeat(plan.q[k][None], B, axis=0), lean[:, k])
+        rec["x_ref"][idx, k, :6], rec["x_ref"][idx, k, 6:] = q_ref[idx], plan.qd[k]
+        rec["qdd_ref"][idx, k] = plan.qdd[k]
+        tau = np.zeros((B, 6))
+        for b in idx:
+            if runs[b].pid is not None:
+                ff = tau_ff[k] if config.pid.feedforward else 0.0
+                tau[b] = runs[b].pid(belief[b, :6], belief[b, 6:], q_ref[b], plan.qd[k], ff)
+            else:
+                tau[b] = computed_torque(model, data, belief[b, :6], belief[b, 6:], q_ref[b], plan.qd[k],
+                                         plan.qdd[k], gains)
+        rec["tau"][idx, k] = tau[idx]
         tau_prev = tau
 
-        a_true = pin.aba(model, data, x[:6], x[6:], tau)
-        rec["a_true"][k] = a_true
-        force, _ = ground_wrench(model, data, x[:6], x[6:], a_true)
-        if not force[2] > 0:
-            raise SimulationError(f"sample {k} (t = {plan.t[k]:.3f} s): the vertical ground reaction is "
-                                  f"{force[2]:.3g} N, the stance foot would leave the ground: the robot "
-                                  "has fallen and single support no longer holds")
-        rec["zmp_true"][k] = zmp(model, data, x[:6], x[6:], a_true)
-        a_believed = pin.aba(model, data, belief[:6], belief[6:], tau)
-        rec["zmp_believed"][k], believed_valid[k] = believed_zmp(model, data, belief, a_believed)
-
+        step = plant.step(tau + tau_dist[:, k], active)
+        for name, value in (("a_true", step.acceleration), ("cop", step.cop),
+                            ("ground_force", step.ground_force), ("foot_pose", step.foot_pose),
+                            ("heel_contact", step.heel_contact), ("toe_contact", step.toe_contact)):
+            rec[name][idx, k] = value[idx]
+        for b in idx:
+            x = X[b]
+            marks = landmarks(model, data, x[:6])
+            rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
+            force, moment = ground_wrench(model, data, x[:6], x[6:], step.acceleration[b])
+            if force[2] > 0:
+                rec["zmp_true"][b, k] = (-moment[1] / force[2], moment[0] / force[2])
+            else:  # the foot is pulled off the ground: no ZMP; the CoM projection is recorded
+                rec["zmp_true"][b, k] = total_com(model, data, x[:6])[1][:2]
+            a_believed = pin.aba(model, data, belief[b, :6], belief[b, 6:], tau[b])
+            rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = believed_zmp(
+                model, data, belief[b], a_believed)
+            runs[b].n_samples = k + 1
+            if step.fallen[b]:
+                runs[b].physical_fall = True
+                runs[b].fall_time = float(plan.t[k] + step.fall_offset[b])
+                active[b] = False
+        idx = np.flatnonzero(active)
         if k + 1 == n_samples:
             break
-        if estimator is not None:
-            _estimator_step(estimator.predict, tau, k, "predict")
-            x_prior = np.asarray(estimator.x_prior, dtype=float).copy()
-        else:
-            x_prior = y  # no estimator: the last measurement is all it knows
-        x_true[k + 1] = plant(x[None, :], tau)[0] + w[k]
-        if not np.all(np.isfinite(x_true[k + 1])):
-            raise SimulationError(f"sample {k + 1}: the plant state diverged (NaN or inf)")
+        for b in idx:
+            est = runs[b].estimator
+            if est is not None:
+                try:
+                    _estimator_call(est.predict, tau[b], k, "predict")
+                except _Diverged as exc:
+                    fail(b, str(exc))
+                    continue
+                x_prior[b] = np.asarray(est.x_prior, dtype=float)
+            else:
+                x_prior[b] = Y[b]  # no estimator: the last measurement is all it knows
+        idx = np.flatnonzero(active)
+        if reading == "state":
+            plant.kick(np.where(active[:, None], w_state[:, k], 0.0))
+        X_next = plant.x
+        for b in idx:
+            if not np.all(np.isfinite(X_next[b])):
+                fail(b, f"sample {k + 1}: the plant state diverged (NaN or inf)")
 
-    x_margin = margin(rec["zmp_true"][:, 0], heel, toe)
-    arrays = dict(rec, t=plan.t.copy(), x_true=x_true, margin=x_margin,
-                  margin_believed=margin(rec["zmp_believed"][:, 0], heel, toe),
-                  trunk_target=trunk_target, lean_ref=lean, flc_inputs=flc_inputs,
-                  zmp_believed_valid=believed_valid)
-    meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": dt,
-            "estimator_recoveries": int(getattr(estimator, "n_recoveries", 0) or 0)}
-    meta.update(run_metrics(arrays, heel, toe))
-    return RunRecord(arrays=arrays, config=config.to_dict(), seed=int(seed), meta=meta)
+    out: list = []
+    for b, run in enumerate(runs):
+        if run.error is not None:
+            if errors == "raise":
+                raise run.error
+            out.append(run.error)
+            continue
+        n = run.n_samples
+        arrays = {name: value[b, :n].copy() for name, value in rec.items()}
+        x_margin = margin(arrays["zmp_true"][:, 0], heel, toe)
+        arrays.update(t=plan.t[:n].copy(), margin=x_margin,
+                      margin_believed=margin(arrays["zmp_believed"][:, 0], heel, toe),
+                      trunk_target=trunk_target[b, :n].copy(), lean_ref=lean[b, :n].copy(),
+                      flc_inputs=flc_inputs[b, :n].copy(), w_state=w_state[b, :n].copy(),
+                      tau_disturbance=tau_dist[b, :n].copy(), foot_pitch=arrays["foot_pose"][:, 2].copy())
+        meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": dt,
+                "estimator_recoveries": int(getattr(run.estimator, "n_recoveries", 0) or 0),
+                "plant": config.plant, "process_noise_on": reading,
+                "physical_fall": bool(run.physical_fall), "physical_fall_time": float(run.fall_time),
+                "planned_samples": int(n_samples), "torque_noise_std": tau_sigma.tolist()}
+        meta.update(run_metrics(arrays, heel, toe, meta))
+        out.append(RunRecord(arrays=arrays, config=config.to_dict(), seed=run.seed, meta=meta))
+    return out
 
 
-def run_metrics(arrays, heel: float, toe: float) -> dict[str, Any]:
-    """Margins from the true ZMP and the estimation error of one run.
+def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None) -> RunRecord:
+    """Run one step of the Figure 2 loop; returns the full record (no disk I/O).
+
+    The one-run case of :func:`simulate_many`: ``simulate(c, s)`` equals
+    ``simulate_many(c, [s])[0]``. A numerical divergence raises
+    :class:`~t2biped.errors.SimulationError`; a fall does not (see
+    ``summarize(record)["fell"]``).
+    """
+    return simulate_many(config, [_check_seed(seed)], compensator=compensator)[0]
+
+
+def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Margins from the true ZMP, tipping, falls and the estimation error of one run.
+
+    MZSM (eq. 34) is the mean margin over the samples run (the paper's,
+    so it stays comparable; a tipping run is not left out). ``tipped``: the
+    true ZMP left the sole at some sample, i.e. the flat-foot assumption
+    failed there (a tipping foot); ``first_tip_sample`` is the first such
+    sample (-1 if none). ``fell``: on the rigid plant, tipped or a
+    physical fall (vertical reaction <= 0); on a contact plant, the
+    plant's own fall criterion. ``fall_time`` (s, -1 if none).
 
     MSE: the paper's (1/Nr) sum_r sum_k [x(k) - x^_r(k)]^2 is read per
     sample, (1/N) sum_k, since its Figure 4 values (~4e-4 rad^2) are below
     the 1e-3 measurement variance; ``mse_per_joint`` is that for each joint
     angle and ``mse`` their mean over the six joints.
     """
+    meta = {} if meta is None else meta
     m = margin(arrays["zmp_true"][:, 0], heel, toe)
     err2 = (arrays["x_true"][:, :6] - arrays["x_est"][:, :6]) ** 2
     per_joint = err2.mean(axis=0)
+    outside = np.flatnonzero(m < 0)
+    tipped = bool(outside.size)
+    first_tip = int(outside[0]) if tipped else -1
+    physical = bool(meta.get("physical_fall", False))
+    t = np.asarray(arrays["t"])
+    if meta.get("plant", "rigid") == "rigid":
+        fell = tipped or physical
+        fall_time = float(t[first_tip]) if tipped else float(meta.get("physical_fall_time", -1.0))
+    else:
+        fell = physical
+        fall_time = float(meta.get("physical_fall_time", -1.0)) if physical else -1.0
+    clearance = arrays["swing_clearance"] if "swing_clearance" in arrays else np.array([np.nan])
+    pitch = arrays["foot_pitch"] if "foot_pitch" in arrays else np.zeros(1)
     return {"mzsm": float(m.mean()), "min_margin": float(m.min()),
-            "samples_outside": int(np.count_nonzero(m < 0)),
+            "samples_outside": int(outside.size), "tipped": tipped, "first_tip_sample": first_tip,
+            "min_swing_clearance": float(np.min(clearance)), "fell": bool(fell), "fall_time": fall_time,
+            "physical_fall": physical, "max_foot_pitch": float(np.max(np.abs(pitch))),
+            "completed": int(len(t)) == int(meta.get("planned_samples", len(t))),
             "mse": float(per_joint.mean()), "mse_per_joint": per_joint.tolist()}
 
 
 def summarize(record: RunRecord) -> dict[str, Any]:
     """The numbers a user looks at first, recomputed from the record's arrays."""
-    return run_metrics(record, record.meta["heel_x"], record.meta["toe_x"])
+    return run_metrics(record, record.meta["heel_x"], record.meta["toe_x"], record.meta)

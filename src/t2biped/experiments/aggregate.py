@@ -1,8 +1,13 @@
 """Statistics of a group of runs (one configuration at one noise level).
 
-Every statistic is over the group's *successful* runs; the failed ones are
-counted (``n_failed``, of which ``n_fell`` raised SimulationError: the robot
-fell or the plant diverged) and otherwise left out.
+Every statistic is over the group's *completed* runs (a run that falls is
+completed: its record ends at the fall, and it counts in the MZSM over all
+runs, as in the paper); runs that failed (a numerical divergence,
+``n_diverged``, or another error) are counted in ``n_failed`` and otherwise
+left out. ``n_tipped``: runs whose true ZMP left the sole at some sample
+(a tipping foot); ``n_fell``: runs that fell (on the rigid plant tipped or
+pulled off the ground, on a contact plant the plant's fall criterion),
+each with a Wilson 95% interval of its rate.
 """
 
 from __future__ import annotations
@@ -11,15 +16,16 @@ import math
 from typing import Any, Callable, Hashable, Iterable, Sequence
 
 from .runner import RunResult
-from .stats import mean_ci
+from .stats import mean_ci, rate_ci
 
 __all__ = ["group_results", "group_stats", "STAT_COLUMNS", "N_JOINTS"]
 
 N_JOINTS = 6
 #: Columns :func:`group_stats` fills, in the CSV's order.
 STAT_COLUMNS = (
-    ["n_runs", "n_ok", "n_failed", "n_fell"]
-    + [f"{m}_{s}" for m in ("mzsm", "frac_outside", "min_margin", "mse")
+    ["n_runs", "n_ok", "n_failed", "n_diverged", "n_tipped", "tip_rate", "tip_ci_low", "tip_ci_high",
+     "n_fell", "fall_rate", "fall_ci_low", "fall_ci_high", "n_physical_fall", "deduplicated"]
+    + [f"{m}_{s}" for m in ("mzsm", "frac_outside", "min_margin", "mse", "min_swing_clearance")
        for s in ("mean", "ci_low", "ci_high", "std")]
     + [f"mse_joint{j + 1}" for j in range(N_JOINTS)]
     + ["time_run_mean_s", "time_estimator_mean_s", "time_estimator_ci_low_s",
@@ -49,9 +55,15 @@ def group_stats(results: Sequence[RunResult]) -> dict[str, Any]:
     ok = [r for r in results if r.ok]
     row: dict[str, Any] = {
         "n_runs": len(results), "n_ok": len(ok), "n_failed": len(results) - len(ok),
-        "n_fell": sum(1 for r in results if not r.ok and r.fell),
+        "n_diverged": sum(1 for r in results if not r.ok and r.fell),
+        "n_physical_fall": sum(1 for r in ok if r.summary.get("physical_fall")),
+        "deduplicated": any(r.deduplicated for r in results),
     }
-    for name in ("mzsm", "frac_outside", "min_margin", "mse"):
+    for name, key in (("tip", "tipped"), ("fall", "fell")):
+        ci = rate_ci(sum(1 for r in ok if r.summary.get(key)), len(ok))
+        row[f"n_{'tipped' if name == 'tip' else 'fell'}"] = ci.k
+        row[f"{name}_rate"], row[f"{name}_ci_low"], row[f"{name}_ci_high"] = ci.rate, ci.low, ci.high
+    for name in ("mzsm", "frac_outside", "min_margin", "mse", "min_swing_clearance"):
         _put(row, name, [r.summary[name] for r in ok])
     for j in range(N_JOINTS):
         vals = [r.summary["mse_per_joint"][j] for r in ok]

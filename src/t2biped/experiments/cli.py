@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..choices import CONTROLLERS, ESTIMATORS, PRESETS
+from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS
 
 __all__ = ["add_parsers", "backend_from_args", "cmd_table3", "cmd_filters", "cmd_sweep"]
 
@@ -74,6 +74,43 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                         "its workers need t2biped installed")
 
 
+def _readings(text: str) -> list[str]:
+    """argparse type of --readings: a comma-separated subset of the noise readings."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if t not in NOISE_READINGS]
+    if not items or bad:
+        raise argparse.ArgumentTypeError(f"give a comma-separated list of {', '.join(NOISE_READINGS)}"
+                                         + (f"; unknown: {', '.join(bad)}" if bad else ""))
+    if len(set(items)) != len(items):
+        raise argparse.ArgumentTypeError(f"a reading is listed twice ({text})")
+    return items
+
+
+def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False) -> None:
+    """--process-noise-on (or --readings) and --plant, shared by run and the experiments."""
+    if readings:
+        p.add_argument("--readings", type=_readings, default=list(NOISE_READINGS), metavar="LIST",
+                       help="where the process noise w enters, one table each: comma-separated "
+                            f"{', '.join(NOISE_READINGS)} (default: all)")
+    else:
+        p.add_argument("--process-noise-on", choices=NOISE_READINGS, default="model",
+                       help="where w enters: 'model' (only the estimators' Q, the paper's text; "
+                            "default), 'state' (added to the true state), 'torque' (a random joint torque)")
+    p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR",
+                   help="variance the estimators assume for w (their Q); default: the paper's, "
+                        "Q = the w of --noise (under --process-noise-on torque, the induced covariance)")
+    p.add_argument("--plant", choices=PLANTS, default="rigid",
+                   help="true dynamics: 'rigid' (welded stance foot, the paper's; default) or "
+                        "'mujoco' (contact simulation, the foot can tip)")
+
+
+def _sim_extra(args: argparse.Namespace) -> dict[str, Any]:
+    extra = {"process_noise_on": args.process_noise_on, "plant": args.plant}
+    if args.filter_q is not None:
+        extra["filter_process_noise"] = args.filter_q
+    return extra
+
+
 def backend_from_args(args: argparse.Namespace):
     from .runner import Backend
 
@@ -116,7 +153,8 @@ def cmd_table3(args: argparse.Namespace) -> int:
         raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
     result = run_table3(args.seeds, first_seed=args.first_seed, presets=presets,
                         noises=parse_noise_list(args.noise), backend=backend_from_args(args),
-                        out_dir=args.out, save_runs=args.save_runs, progress=_progress(args))
+                        out_dir=args.out, save_runs=args.save_runs, progress=_progress(args),
+                        readings=args.readings, plant=args.plant, filter_q=args.filter_q)
     return _finish(result, "table3")
 
 
@@ -130,7 +168,7 @@ def cmd_filters(args: argparse.Namespace) -> int:
                          controller=args.controller, preset=args.preset, noise=args.noise,
                          n_particles=args.particles, driver=args.driver,
                          backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
-                         progress=_progress(args))
+                         progress=_progress(args), sim_extra=_sim_extra(args))
     return _finish(result, "filters")
 
 
@@ -140,7 +178,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(args.configs, min_var=args.min, max_var=args.max, points=args.points,
                        n_seeds=args.seeds, first_seed=args.first_seed, vary=args.vary, fixed=args.fixed,
                        backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
-                       progress=_progress(args))
+                       progress=_progress(args), sim_extra=_sim_extra(args))
     code = _finish(result, "sweep")
     for label, bp in result.breaks.items():
         neg = "not in range" if bp["mzsm_negative"] is None else f"{bp['mzsm_negative']:.3g}"
@@ -164,6 +202,7 @@ def add_parsers(subparsers: Any) -> None:
                         "(default: none,paper)")
     p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
                    help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated)")
+    add_physics_arguments(p, readings=True)
     p.set_defaults(func=cmd_table3)
 
     p = subparsers.add_parser(
@@ -184,6 +223,7 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--driver", default=None, choices=[e for e in ESTIMATORS if e != "none"],
                    help="replay mode: drive every run with this estimator and replay each "
                         "estimator under test on its measurements and torques (same data for all)")
+    add_physics_arguments(p)
     p.set_defaults(func=cmd_filters)
 
     p = subparsers.add_parser(
@@ -204,4 +244,5 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--fixed", type=_variance, default=1e-3, metavar="VAR",
                    help="variance of the noise not swept with --vary process/measurement "
                         "(default 1e-3)")
+    add_physics_arguments(p)
     p.set_defaults(func=cmd_sweep)

@@ -50,15 +50,18 @@ FILTERS_COLUMNS = ["estimator", "mode", "driver", "controller", "preset", "proce
 
 def filters_specs(estimators: Sequence[str], seeds: Sequence[int], *, controller: str = "t2flc",
                   preset: str = "paper", noise: float = PAPER_NOISE, n_particles: int = 200,
-                  driver: str | None = None, save_dir: str | Path | None = None) -> list[RunSpec]:
+                  driver: str | None = None, save_dir: str | Path | None = None,
+                  sim_extra: dict[str, Any] | None = None) -> list[RunSpec]:
+    """Specs of the filters grid; ``sim_extra``: further SimConfig fields (reading, plant)."""
+    extra = dict(sim_extra or {})
     options: dict[str, Any] = {"save_dir": str(Path(save_dir).resolve())} if save_dir is not None else {}
     specs = []
     for est in estimators:
         if driver is None:
-            cfg = ConfigSpec(controller, est, preset).sim_kwargs(noise, noise, n_particles=n_particles)
+            cfg = ConfigSpec(controller, est, preset).sim_kwargs(noise, noise, n_particles=n_particles, **extra)
             specs += [RunSpec(cfg, int(s), group=est, options=options) for s in seeds]
         else:
-            cfg = ConfigSpec(controller, driver, preset).sim_kwargs(noise, noise, n_particles=n_particles)
+            cfg = ConfigSpec(controller, driver, preset).sim_kwargs(noise, noise, n_particles=n_particles, **extra)
             opts = dict(options, replay_estimator=est)
             specs += [RunSpec(cfg, int(s), group=est, kind="replay", options=opts) for s in seeds]
     return specs
@@ -175,7 +178,7 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
                 controller: str = "t2flc", preset: str = "paper", noise: float = PAPER_NOISE,
                 n_particles: int = 200, driver: str | None = None, backend: Backend | None = None,
                 out_dir: str | Path | None = None, save_runs: str | Path | None = None,
-                progress: bool | None = None) -> FiltersResult:
+                progress: bool | None = None, sim_extra: dict[str, Any] | None = None) -> FiltersResult:
     """Run the filters grid; with ``out_dir`` write CSV, Markdown, Figures 3 and 4."""
     from .plots import figure3, figure4, placeholder_figure
 
@@ -202,7 +205,7 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
         ensure_dir(save_runs)
     seeds = range(first_seed, first_seed + n_seeds)
     specs = filters_specs(estimators, seeds, controller=controller, preset=preset, noise=noise,
-                          n_particles=n_particles, driver=driver, save_dir=save_runs)
+                          n_particles=n_particles, driver=driver, save_dir=save_runs, sim_extra=sim_extra)
     grid = run_grid(specs, backend, progress=progress, desc="filters")
     rows = filters_rows(grid, estimators, controller=controller, preset=preset, noise=noise,
                         n_particles=n_particles, driver=driver)

@@ -58,6 +58,8 @@ __all__ = [
 MAX_CHUNK = 16
 #: Keys of a successful simulate-run's summary (all deterministic in the seed).
 SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
+                "tipped", "first_tip_sample", "min_swing_clearance", "fell", "fall_time",
+                "physical_fall", "max_foot_pitch", "completed",
                 "mse", "mse_per_joint", "estimator_recoveries")
 
 
@@ -91,6 +93,10 @@ class RunSpec:
         """'t2flc+srukf@paper, noise w=0.001 v=0.001, seed 7' for messages."""
         c = self.config
         noise = f"w={c.get('process_noise', 'default')} v={c.get('measurement_noise', 'default')}"
+        if "process_noise_on" in c:
+            noise += f" on {c['process_noise_on']}"
+        if c.get("plant", "rigid") != "rigid":
+            noise += f", {c['plant']} plant"
         extra = f", replaying {self.options['replay_estimator']}" if self.kind == "replay" else ""
         return f"{self.group or 'run'} ({noise}{extra}), seed {self.seed}"
 
@@ -116,6 +122,9 @@ class RunResult:
     saved: str | None = None
     save_error: str | None = None
     """Why ``--save-runs`` could not write this run's record (the summary is kept)."""
+    deduplicated: bool = False
+    """The run's configuration is deterministic (no noise reaches it): it was
+    not simulated again, its summary is that of the first seed's run."""
 
     @property
     def ok(self) -> bool:
@@ -195,6 +204,14 @@ def summary_from_record(record: Any) -> dict[str, Any]:
         "samples_outside": int(s["samples_outside"]),
         "n_samples": n,
         "frac_outside": int(s["samples_outside"]) / n,
+        "tipped": bool(s["tipped"]),
+        "first_tip_sample": int(s["first_tip_sample"]),
+        "min_swing_clearance": float(s["min_swing_clearance"]),
+        "fell": bool(s["fell"]),
+        "fall_time": float(s["fall_time"]),
+        "physical_fall": bool(s["physical_fall"]),
+        "max_foot_pitch": float(s["max_foot_pitch"]),
+        "completed": bool(s["completed"]),
         "mse": float(s["mse"]),
         "mse_per_joint": [float(v) for v in s["mse_per_joint"]],
         "estimator_recoveries": int(record.meta.get("estimator_recoveries", 0) or 0),
@@ -268,22 +285,116 @@ def run_spec(spec: RunSpec, index: int = 0) -> RunResult:
         result.timing = {"total_s": time.perf_counter() - t0}
         return result
     result.summary, result.timing = summary, timing
-    save_dir = spec.options.get("save_dir")
+    _save(result, record)
+    return result
+
+
+def _save(result: RunResult, record: Any) -> None:
+    save_dir = result.spec.options.get("save_dir")
     if save_dir:
         from ..io import save_run
 
         # A failed save must not lose the run's summary (or the grid's).
         try:
             Path(save_dir).mkdir(parents=True, exist_ok=True)
-            result.saved = str(save_run(record, Path(save_dir) / run_file_name(spec)))
+            result.saved = str(save_run(record, Path(save_dir) / run_file_name(result.spec)))
         except (OSError, ValueError) as exc:
             result.save_error = f"{type(exc).__name__}: {exc}"
-    return result
+
+
+def _lockstep_key(spec: RunSpec) -> str | None:
+    """Specs with the same key run together in one ``simulate_many`` batch."""
+    if spec.kind != "simulate":
+        return None
+    return json.dumps([spec.config, spec.options], sort_keys=True, default=str)
+
+
+def _run_lockstep(items: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
+    """Seeds of one configuration stepped together (:func:`t2biped.sim.simulate_many`).
+
+    Same numbers as one ``run_spec`` per seed (the loop is the same code
+    at another batch size); a failure of the whole batch (not of a run)
+    falls back to running the specs one by one, so every run gets its own
+    result or error.
+    """
+    from ..errors import SimulationError
+    from ..sim import SimConfig, simulate_many
+    from .timing import estimator_timer
+
+    seeds = [spec.seed for _, spec in items]
+    try:
+        config = SimConfig.from_dict(dict(items[0][1].config))
+        with estimator_timer() as probe:
+            t0 = time.perf_counter()
+            outcomes = simulate_many(config, seeds, errors="return")
+            total = time.perf_counter() - t0
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception:  # noqa: BLE001 - let run_spec give each run its own error
+        return [run_spec(spec, index) for index, spec in items]
+    estimators = probe.estimators
+    results = []
+    for b, ((index, spec), outcome) in enumerate(zip(items, outcomes)):
+        result = RunResult(index=index, spec=spec, timing={"total_s": total / len(items)})
+        if len(estimators) == len(items):
+            e = estimators[b]
+            result.timing.update(estimator_s=e.predict_s + e.update_s, predict_s=e.predict_s,
+                                 update_s=e.update_s, n_predict=float(e.n_predict),
+                                 n_update=float(e.n_update))
+        if isinstance(outcome, Exception):
+            result.error_type, result.error = type(outcome).__name__, str(outcome)
+            result.fell = isinstance(outcome, SimulationError)
+        else:
+            result.summary = summary_from_record(outcome)
+            _save(result, outcome)
+        results.append(result)
+    return results
 
 
 def run_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
-    """Execute several specs in a row (the unit of work sent to a worker)."""
-    return [run_spec(spec, index) for index, spec in chunk]
+    """Execute several specs (the unit of work sent to a worker); consecutive
+    simulate-specs of one configuration run in lockstep."""
+    out: list[RunResult] = []
+    i = 0
+    while i < len(chunk):
+        key = _lockstep_key(chunk[i][1])
+        j = i + 1
+        while key is not None and j < len(chunk) and _lockstep_key(chunk[j][1]) == key:
+            j += 1
+        if j - i > 1:
+            out += _run_lockstep(chunk[i:j])
+        else:
+            out.append(run_spec(chunk[i][1], chunk[i][0]))
+        i = j
+    return out
+
+
+def _deterministic(spec: RunSpec) -> bool:
+    """No random input reaches the run: every seed gives the same summary."""
+    if spec.kind != "simulate" or spec.options.get("save_dir"):
+        return False
+    try:
+        from ..sim import SimConfig
+
+        return SimConfig.from_dict(dict(spec.config)).deterministic
+    except Exception:  # noqa: BLE001 - a bad config fails in its run, with its message
+        return False
+
+
+def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
+    """Indices to run, and for each skipped index the index whose result it copies."""
+    first: dict[str, int] = {}
+    copies: dict[int, int] = {}
+    to_run = []
+    for i, spec in enumerate(specs):
+        if _deterministic(spec):
+            key = json.dumps([spec.config, spec.kind], sort_keys=True, default=str)
+            if key in first:
+                copies[i] = first[key]
+                continue
+            first[key] = i
+        to_run.append(i)
+    return to_run, copies
 
 
 # --------------------------------------------------------------------------
@@ -446,16 +557,22 @@ def _iter_dask(session: _DaskSession, chunks):
 
 
 def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
-             progress: bool | None = None, desc: str = "runs") -> GridResult:
+             progress: bool | None = None, desc: str = "runs", deduplicate: bool = True) -> GridResult:
     """Run every spec on ``backend``; results in spec order.
 
     ``progress``: True shows a tqdm bar on stderr, False hides it, None
-    (default) shows it only when stderr is a terminal.
+    (default) shows it only when stderr is a terminal. ``deduplicate``: a
+    deterministic configuration (no noise reaches it; ``SimConfig.deterministic``)
+    runs for its first seed only; the other seeds get a copy of that result
+    marked ``deduplicated`` (not with ``save_dir``, where every record is
+    written).
     """
-    specs = list(specs)
-    for s in specs:
+    all_specs = list(specs)
+    for s in all_specs:
         if not isinstance(s, RunSpec):
             raise TypeError(f"run_grid expects RunSpec items, got {type(s).__name__}")
+    to_run, copies = _deduplicate(all_specs) if deduplicate else (list(range(len(all_specs))), {})
+    specs = [all_specs[i] for i in to_run]
     backend = Backend() if backend is None else backend
     results: list[RunResult | None] = [None] * len(specs)
     t0 = time.perf_counter()
@@ -485,5 +602,14 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
     missing = [i for i, r in enumerate(results) if r is None]
     if missing:  # pragma: no cover - every backend yields every chunk
         raise RuntimeError(f"{len(missing)} runs returned no result (first: {specs[missing[0]].describe()})")
-    return GridResult(results=results, wall_s=time.perf_counter() - t0,  # type: ignore[arg-type]
+    full: list[RunResult | None] = [None] * len(all_specs)
+    for position, i in enumerate(to_run):
+        r = results[position]
+        r.index = i  # type: ignore[union-attr]
+        full[i] = r
+    for i, source in copies.items():
+        r = full[source]
+        full[i] = RunResult(index=i, spec=all_specs[i], summary=None if r.summary is None else dict(r.summary),
+                            timing={}, error_type=r.error_type, error=r.error, fell=r.fell, deduplicated=True)
+    return GridResult(results=full, wall_s=time.perf_counter() - t0,  # type: ignore[arg-type]
                       backend=backend.describe(), n_workers=n_workers)

@@ -15,7 +15,7 @@ from typing import Iterable
 
 import numpy as np
 
-__all__ = ["MeanCI", "mean_ci"]
+__all__ = ["MeanCI", "mean_ci", "RateCI", "rate_ci"]
 
 
 @dataclass(frozen=True)
@@ -49,3 +49,36 @@ def mean_ci(values: Iterable[float], level: float = 0.95) -> MeanCI:
     std = float(x.std(ddof=1))
     half = float(t.ppf(0.5 + level / 2.0, n - 1)) * std / math.sqrt(n)
     return MeanCI(n, mean, std, mean - half, mean + half, level)
+
+
+@dataclass(frozen=True)
+class RateCI:
+    """A proportion k/n with its Wilson score interval."""
+
+    k: int
+    n: int
+    rate: float
+    low: float
+    high: float
+    level: float = 0.95
+
+
+def rate_ci(k: int, n: int, level: float = 0.95) -> RateCI:
+    """Proportion k/n and its Wilson score ``level`` interval (NaN for n = 0).
+
+    Wilson's interval, unlike the normal approximation, stays inside [0, 1]
+    and has a sensible width at k = 0 or k = n (0/20 gives [0, 0.161]):
+    centre (k + z^2/2) / (n + z^2), half-width z sqrt(k(n-k)/n + z^2/4) / (n + z^2).
+    """
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"confidence level must be in (0, 1), got {level!r}")
+    if n < 0 or not 0 <= k <= max(n, 0):
+        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return RateCI(0, 0, math.nan, math.nan, math.nan, level)
+    from scipy.stats import norm
+
+    z = float(norm.ppf(0.5 + level / 2.0))
+    centre = (k + z * z / 2.0) / (n + z * z)
+    half = z * math.sqrt(k * (n - k) / n + z * z / 4.0) / (n + z * z)
+    return RateCI(k, n, k / n, max(0.0, centre - half), min(1.0, centre + half), level)

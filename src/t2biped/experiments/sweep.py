@@ -70,13 +70,14 @@ def _noises(variance: float, vary: str, fixed: float) -> tuple[float, float]:
 
 def sweep_specs(configs: Sequence[ConfigSpec], variances: Sequence[float], seeds: Sequence[int], *,
                 vary: str = "both", fixed: float = PAPER_NOISE,
-                save_dir: str | Path | None = None) -> list[RunSpec]:
+                save_dir: str | Path | None = None, sim_extra: dict[str, Any] | None = None) -> list[RunSpec]:
+    extra = dict(sim_extra or {})
     options = {"save_dir": str(Path(save_dir).resolve())} if save_dir is not None else {}
     specs = []
     for c in configs:
         for v in variances:
             w, m = _noises(v, vary, fixed)
-            specs += [RunSpec(c.sim_kwargs(w, m), int(s), group=c.label, options=options) for s in seeds]
+            specs += [RunSpec(c.sim_kwargs(w, m, **extra), int(s), group=c.label, options=options) for s in seeds]
     return specs
 
 
@@ -173,7 +174,8 @@ def run_sweep(configs: str | Sequence[str] | Sequence[ConfigSpec] = DEFAULT_SWEE
               min_var: float = 1e-6, max_var: float = 1e-2, points: int = 9, n_seeds: int = 20,
               first_seed: int = 0, vary: str = "both", fixed: float = PAPER_NOISE,
               backend: Backend | None = None, out_dir: str | Path | None = None,
-              save_runs: str | Path | None = None, progress: bool | None = None) -> SweepResult:
+              save_runs: str | Path | None = None, progress: bool | None = None,
+              sim_extra: dict[str, Any] | None = None) -> SweepResult:
     """Run the sweep grid; with ``out_dir`` write sweep.csv, sweep.md, sweep.png."""
     from .plots import sweep_figure
 
@@ -196,7 +198,8 @@ def run_sweep(configs: str | Sequence[str] | Sequence[ConfigSpec] = DEFAULT_SWEE
     if save_runs is not None:
         ensure_dir(save_runs)
     seeds = range(first_seed, first_seed + n_seeds)
-    specs = sweep_specs(configs, variances, seeds, vary=vary, fixed=fixed, save_dir=save_runs)
+    specs = sweep_specs(configs, variances, seeds, vary=vary, fixed=fixed, save_dir=save_runs,
+                        sim_extra=sim_extra)
     grid = run_grid(specs, backend, progress=progress, desc="sweep")
     rows = sweep_rows(grid, configs, variances, vary=vary, fixed=fixed)
     breaks = {c.label: break_points(rows, c.label) for c in configs}

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .aggregate import STAT_COLUMNS, group_results, group_stats
+from ..choices import NOISE_READINGS
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt, fmt_ci, markdown_table, write_csv, atomic_write_text
 from .runner import Backend, GridResult, RunSpec, run_grid
@@ -34,21 +35,26 @@ from .runner import Backend, GridResult, RunSpec, run_grid
 __all__ = ["table3_specs", "table3_rows", "run_table3", "write_table3", "Table3Result",
            "TABLE3_COLUMNS", "RUN_COLUMNS", "runs_rows"]
 
-TABLE3_COLUMNS = ["configuration", "display", "controller", "estimator", "preset",
+TABLE3_COLUMNS = ["configuration", "display", "controller", "estimator", "preset", "reading", "plant",
                   "process_noise", "measurement_noise", "seeds", *STAT_COLUMNS,
                   "paper_mzsm", "first_error"]
-RUN_COLUMNS = ["configuration", "controller", "estimator", "preset", "process_noise",
-               "measurement_noise", "seed", "status", "fell", "mzsm", "min_margin",
-               "samples_outside", "n_samples", "frac_outside", "mse", "time_run_s",
+RUN_COLUMNS = ["configuration", "controller", "estimator", "preset", "reading", "plant", "process_noise",
+               "measurement_noise", "seed", "status", "diverged", "tipped", "first_tip_sample", "fell",
+               "fall_time", "mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
+               "min_swing_clearance", "max_foot_pitch", "mse", "deduplicated", "time_run_s",
                "time_estimator_s", "error_type", "error", "record"]
 
 
 def table3_specs(configs: Sequence[ConfigSpec], noises: Sequence[float], seeds: Sequence[int],
-                 save_dir: str | Path | None = None) -> list[RunSpec]:
-    """The grid: configuration x noise level x seed (w and v at the same variance)."""
+                 save_dir: str | Path | None = None, readings: Sequence[str] = ("model",),
+                 plant: str = "rigid", filter_q: float | None = None) -> list[RunSpec]:
+    """The grid: reading x configuration x noise level x seed (w and v at the same variance)."""
     options = {"save_dir": str(Path(save_dir).resolve())} if save_dir is not None else {}
-    return [RunSpec(config=c.sim_kwargs(noise, noise), seed=int(seed), group=c.label, options=options)
-            for c in configs for noise in noises for seed in seeds]
+    extra = {} if filter_q is None else {"filter_process_noise": float(filter_q)}
+    return [RunSpec(config=c.sim_kwargs(noise, noise, process_noise_on=reading, plant=plant, **extra),
+                    seed=int(seed),
+                    group=c.label, options=options)
+            for reading in readings for c in configs for noise in noises for seed in seeds]
 
 
 def paper_value(config: ConfigSpec, noise: float) -> float | None:
@@ -64,19 +70,23 @@ def paper_value(config: ConfigSpec, noise: float) -> float | None:
 
 
 def table3_rows(grid: GridResult, configs: Sequence[ConfigSpec],
-                noises: Sequence[float]) -> list[dict[str, Any]]:
-    """One row per (configuration, noise), statistics over successful runs."""
-    groups = group_results(grid.results, lambda r: (r.group, float(r.spec.config["process_noise"])))
+                noises: Sequence[float], readings: Sequence[str] = ("model",)) -> list[dict[str, Any]]:
+    """One row per (reading, configuration, noise), statistics over completed runs."""
+    groups = group_results(grid.results, lambda r: (r.spec.config.get("process_noise_on", "model"), r.group,
+                                                    float(r.spec.config["process_noise"])))
     rows = []
-    for c in configs:
-        for noise in noises:
-            results = groups.get((c.label, float(noise)), [])
-            row = {"configuration": c.label, "display": c.display, "controller": c.controller,
-                   "estimator": c.estimator, "preset": c.preset if c.uses_flc else "",
-                   "process_noise": float(noise), "measurement_noise": float(noise),
-                   "paper_mzsm": paper_value(c, noise)}
-            row.update(group_stats(results))
-            rows.append(row)
+    for reading in readings:
+        for c in configs:
+            for noise in noises:
+                results = groups.get((reading, c.label, float(noise)), [])
+                plant = results[0].spec.config.get("plant", "rigid") if results else "rigid"
+                row = {"configuration": c.label, "display": c.display, "controller": c.controller,
+                       "estimator": c.estimator, "preset": c.preset if c.uses_flc else "",
+                       "reading": reading, "plant": plant,
+                       "process_noise": float(noise), "measurement_noise": float(noise),
+                       "paper_mzsm": paper_value(c, noise)}
+                row.update(group_stats(results))
+                rows.append(row)
     return rows
 
 
@@ -87,13 +97,17 @@ def runs_rows(grid: GridResult) -> list[dict[str, Any]]:
         c = r.spec.config
         row = {"configuration": r.group, "controller": c.get("controller"),
                "estimator": c.get("estimator"), "preset": c.get("preset"),
+               "reading": c.get("process_noise_on", "model"), "plant": c.get("plant", "rigid"),
                "process_noise": c.get("process_noise"), "measurement_noise": c.get("measurement_noise"),
-               "seed": r.seed, "status": "ok" if r.ok else "failed", "fell": int(r.fell),
+               "seed": r.seed, "status": "ok" if r.ok else "failed", "diverged": int(r.fell),
+               "deduplicated": int(r.deduplicated),
                "time_run_s": r.timing.get("total_s"), "time_estimator_s": r.timing.get("estimator_s"),
                "error_type": r.error_type, "error": r.error, "record": r.saved}
         if r.ok:
-            row.update({k: r.summary[k] for k in ("mzsm", "min_margin", "samples_outside",
-                                                  "n_samples", "frac_outside", "mse")})
+            row.update({k: r.summary[k] for k in ("mzsm", "min_margin", "samples_outside", "n_samples",
+                                                  "frac_outside", "mse", "first_tip_sample", "fall_time",
+                                                  "min_swing_clearance", "max_foot_pitch")})
+            row.update({k: int(r.summary[k]) for k in ("tipped", "fell")})
         if r.spec.kind == "replay":
             row["estimator"] = r.spec.options.get("replay_estimator")
             row["driver"] = c.get("estimator")
@@ -107,53 +121,78 @@ def _noise_title(noise: float) -> str:
     return f"w, v ~ N(0, {noise:g})"
 
 
+READING_TEXT = {
+    "model": "the plant is deterministic; w enters only the estimators' Q (the paper's text on "
+             "Figure 3: \"the true trajectories here in the simulations are determined in advance\")",
+    "state": "w(k) is added to the true state every sample (the paper's x(k+1) = f(x(k), tau(k)) + w(k) "
+             "read literally)",
+    "torque": "w is a random joint torque held over each sample (a physical disturbance; Q is the "
+              "state covariance it induces over T)",
+}
+
+
+def _rate(row: dict[str, Any]) -> str:
+    if not row["n_ok"]:
+        return "-"
+    return f"{row['n_tipped']}/{row['n_ok']} [{row['tip_ci_low']:.2f}, {row['tip_ci_high']:.2f}]"
+
+
 def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec],
-                    noises: Sequence[float], grid: GridResult, n_seeds: int) -> str:
-    by_key = {(row["configuration"], row["process_noise"]): row for row in rows}
+                    noises: Sequence[float], grid: GridResult, n_seeds: int,
+                    readings: Sequence[str] = ("model",)) -> str:
+    by_key = {(row["reading"], row["configuration"], row["process_noise"]): row for row in rows}
     headers = ["configuration", "preset"]
     for noise in noises:
         t = _noise_title(noise)
-        headers += [f"MZSM (m), {t} [95% CI]", "paper", "ZMP outside (fraction)", "ok/failed"]
-    body = []
-    for c in configs:
-        cells = [c.display, c.preset if c.uses_flc else "-"]
-        for noise in noises:
-            row = by_key[(c.label, float(noise))]
-            cells += [fmt_ci(row["mzsm_mean"], row["mzsm_ci_low"], row["mzsm_ci_high"]),
-                      fmt(row["paper_mzsm"]) if row["paper_mzsm"] is not None else "-",
-                      fmt_ci(row["frac_outside_mean"], row["frac_outside_ci_low"],
-                             row["frac_outside_ci_high"], ".3f"),
-                      f"{row['n_ok']}/{row['n_failed']}"]
-        body.append(cells)
+        headers += [f"MZSM (m), {t} [95% CI]", "paper", "tipped [95% CI]", "swing sole min (mm)", "ok/failed"]
     align = ["l", "l"] + ["r"] * (len(headers) - 2)
-    lines = [
-        "# Table 3: mean ZMP stability margin (MZSM)",
-        "",
-        markdown_table(headers, body, align),
-        "",
+    plant = rows[0]["plant"] if rows else "rigid"
+    fq = next((r.spec.config.get("filter_process_noise") for r in grid.results), None)
+    q_text = "the paper's (Q = the w of the noise level)" if fq is None else f"{fq:g} on every component"
+    lines = ["# Table 3: mean ZMP stability margin (MZSM), per reading of the process noise", "",
+             f"Plant: {plant}. Estimators' Q: {q_text}. One table per reading of where the paper's w enters; v always "
+             "reaches the controllers through the measurement.", ""]
+    for reading in readings:
+        body = []
+        for c in configs:
+            cells = [c.display, c.preset if c.uses_flc else "-"]
+            for noise in noises:
+                row = by_key[(reading, c.label, float(noise))]
+                clearance = row["min_swing_clearance_mean"]
+                cells += [fmt_ci(row["mzsm_mean"], row["mzsm_ci_low"], row["mzsm_ci_high"]),
+                          fmt(row["paper_mzsm"]) if row["paper_mzsm"] is not None else "-",
+                          _rate(row), f"{1000 * clearance:+.1f}" if math.isfinite(clearance) else "-",
+                          f"{row['n_ok']}/{row['n_failed']}"
+                          + (f", {row['n_physical_fall']} fell" if row["n_physical_fall"] else "")
+                          + (" (det.)" if row["deduplicated"] else "")]
+            body.append(cells)
+        lines += [f"## Reading `{reading}`: {READING_TEXT.get(reading, reading)}", "",
+                  markdown_table(headers, body, align), ""]
+    lines += [
         f"- {n_seeds} seeds per cell (seeds {rows[0]['seeds'] if rows else ''}), the same seeds, "
-        "hence the same noise draws, for every configuration.",
-        "- MZSM = (1/N) sum_k min(x_toe - x_zmp(k), x_zmp(k) - x_heel) over the N = 41 samples "
-        "of one step (eq. 34), from the **true** ZMP; mean over runs and 95% t-interval "
-        "(mean +/- t(0.975, n-1) s / sqrt(n)).",
-        "- ZMP outside: fraction of a run's samples whose true ZMP lies outside the sole "
-        "(margin < 0), averaged over runs.",
-        "- ok/failed: runs completed / runs that raised. **Statistics are over the successful "
-        "runs only**; a failed run is one where the robot fell (the stance foot's vertical "
-        "reaction became <= 0, SimulationError) or, rarely, another error (listed below).",
+        "hence the same noise draws, for every configuration and reading.",
+        "- MZSM = (1/N) sum_k min(x_toe - x_zmp(k), x_zmp(k) - x_heel) over the samples "
+        "of one step (eq. 34), from the **true** ZMP; mean over all completed runs, tipped or "
+        "not, as in the paper, and 95% t-interval.",
+        "- tipped: runs whose true ZMP left the sole at one sample or more. There the flat-foot "
+        "assumption fails: a real foot rotates about its edge (a fall). Wilson 95% interval.",
+        "- swing sole min: lowest height of the swing sole above the ground over the step, mean "
+        "over runs (negative: the welded model lets the swing foot pass through the floor).",
+        "- ok/failed: runs completed / runs that failed (a diverged estimator or plant, listed "
+        "below); 'N fell': runs whose stance foot was pulled off the ground (vertical reaction <= 0; "
+        "the run stops there); (det.): a deterministic cell (no noise reaches it), run once and reported for "
+        "every seed.",
         "- paper: Wang et al. (2013), Table 3 (no computed-torque-only row there; its fuzzy rows "
-        "are shown beside both of our presets). Noise-free runs are deterministic: every seed "
-        "gives the same run, so their intervals have zero width.",
+        "are shown beside both of our presets).",
         f"- Run on {grid.backend}, {len(grid.results)} runs in {grid.wall_s:.1f} s.",
     ]
     failed = [row for row in rows if row["n_failed"]]
     if failed:
         lines += ["", "## Failed runs", ""]
         for row in failed:
-            other = row["n_failed"] - row["n_fell"]
-            lines.append(f"- {row['configuration']}, {_noise_title(row['process_noise'])}: "
-                         f"{row['n_failed']} of {row['n_runs']} failed ({row['n_fell']} fell"
-                         f"{f', {other} other errors' if other else ''}); first: {row['first_error']}")
+            lines.append(f"- {row['reading']}: {row['configuration']}, {_noise_title(row['process_noise'])}: "
+                         f"{row['n_failed']} of {row['n_runs']} failed ({row['n_diverged']} diverged); "
+                         f"first: {row['first_error']}")
     return "\n".join(lines) + "\n"
 
 
@@ -178,12 +217,15 @@ def write_table3(result: Table3Result, out_dir: str | Path, write_runs: bool = T
 def run_table3(n_seeds: int = 100, *, first_seed: int = 0, presets: Sequence[str] = ("paper", "calibrated"),
                noises: Sequence[float] = (0.0, PAPER_NOISE), backend: Backend | None = None,
                out_dir: str | Path | None = None, save_runs: str | Path | None = None,
-               progress: bool | None = None, configs: Sequence[ConfigSpec] | None = None) -> Table3Result:
-    """Run the Table 3 grid, aggregate it and (with ``out_dir``) write the files."""
+               progress: bool | None = None, configs: Sequence[ConfigSpec] | None = None,
+               readings: Sequence[str] = NOISE_READINGS, plant: str = "rigid",
+               filter_q: float | None = None) -> Table3Result:
+    """Run the Table 3 grid per reading, aggregate it and (with ``out_dir``) write the files."""
     if n_seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {n_seeds}")
     if first_seed < 0:
         raise ValueError(f"--first-seed must be >= 0, got {first_seed}")
+    readings = list(readings)
     configs = list(configs) if configs is not None else table3_configs(presets)
     noises = [float(n) for n in noises]
     seeds = range(first_seed, first_seed + n_seeds)
@@ -191,10 +233,10 @@ def run_table3(n_seeds: int = 100, *, first_seed: int = 0, presets: Sequence[str
         ensure_dir(out_dir)  # fail before the runs, not after
     if save_runs is not None:
         ensure_dir(save_runs)
-    specs = table3_specs(configs, noises, seeds, save_runs)
+    specs = table3_specs(configs, noises, seeds, save_runs, readings, plant, filter_q)
     grid = run_grid(specs, backend, progress=progress, desc="table3")
-    rows = table3_rows(grid, configs, noises)
-    result = Table3Result(rows, grid, table3_markdown(rows, configs, noises, grid, n_seeds))
+    rows = table3_rows(grid, configs, noises, readings)
+    result = Table3Result(rows, grid, table3_markdown(rows, configs, noises, grid, n_seeds, readings))
     if out_dir is not None:
         write_table3(result, out_dir)
     return result
