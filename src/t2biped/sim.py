@@ -166,7 +166,10 @@ class SimConfig:
             if value is not None:
                 if isinstance(value, bool):
                     raise ParameterError(f"SimConfig.{name} must be a variance, got a bool")
-                object.__setattr__(self, name, parse_noise(value))
+                try:
+                    object.__setattr__(self, name, parse_noise(value))
+                except ParameterError as exc:
+                    raise ParameterError(f"SimConfig.{name}: {exc}") from None
         for name in ("plant_substeps", "n_particles", "filter_substeps"):
             value = getattr(self, name)
             if name == "filter_substeps" and value is None:
