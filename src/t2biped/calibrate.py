@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq, lsq_linear
 
+from .fileio import atomic_write, check_output_path
 from .fuzzy import load_preset
 from .fuzzy.preset import PRESET_DIR
 from .gait import GaitParams, plan_step, set_trunk_pitch
@@ -190,9 +191,14 @@ def to_toml(preset: dict) -> str:
 
 
 def write_calibrated(path: str | Path | None = None) -> Path:
-    """Write the calibrated preset (default: the shipped file), atomically."""
-    target = Path(path) if path is not None else PRESET_DIR / "calibrated.toml"
-    tmp = target.with_suffix(".toml.tmp")
-    tmp.write_text(to_toml(calibrated_preset_dict()))
-    tmp.replace(target)
-    return target
+    """Write the calibrated preset (default: the shipped file), atomically.
+
+    The path is checked before the (long) calibration: a directory, a
+    missing folder or a non-regular file (a FIFO, ``/dev/null``) raises
+    :class:`~t2biped.errors.PathError`. A failed write leaves the old file
+    and no temporary file, and its ``OSError`` names ``path``.
+    """
+    target = check_output_path(path if path is not None else PRESET_DIR / "calibrated.toml",
+                               "preset file")
+    text = to_toml(calibrated_preset_dict())
+    return atomic_write(target, text, what="preset file")

@@ -22,5 +22,10 @@ class ShapeError(T2BipedError, ValueError):
     """An array argument has the wrong shape."""
 
 
+class PathError(T2BipedError, ValueError):
+    """A path given to read or write is unusable: empty, missing, a directory,
+    or not a regular file (a FIFO, a device, a socket). Names the path."""
+
+
 class SimulationError(T2BipedError, RuntimeError):
     """A simulated run left the model's validity (fall, lift-off, divergence)."""

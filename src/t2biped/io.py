@@ -45,12 +45,10 @@ import math
 import os
 import platform
 import re
-import tempfile
 import types
 import zipfile
 import zlib
 from collections.abc import Iterator, Mapping
-from contextlib import suppress
 from pathlib import Path
 from typing import IO, Any
 
@@ -58,11 +56,12 @@ import numpy as np
 
 from . import __version__
 from .errors import T2BipedError
+from .fileio import atomic_write, check_input_file, check_output_path
 
 __all__ = [
     "SCHEMA_VERSION", "FORMAT", "HEADER_KEY", "REQUIRED_ARRAYS", "N_STATE", "N_JOINTS",
     "RunRecordError", "RunFileError", "RunRecord",
-    "save_run", "load_run", "read_header", "records_equal", "record_differences",
+    "save_run", "check_run_path", "load_run", "read_header", "records_equal", "record_differences",
 ]
 
 #: Version of the file layout this module writes and reads. Bump it when the
@@ -442,23 +441,6 @@ def _write_npz(fileobj: IO[bytes], members: Mapping[str, np.ndarray]) -> None:
                 np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
 
 
-def _umask() -> int:
-    """The process umask, read without changing it where the OS allows.
-
-    Needed because NamedTemporaryFile creates files with mode 0600: renamed
-    into place as is, every run file would be unreadable to the group (a
-    nuisance on a shared cluster disk). /proc avoids the set-and-restore
-    race of os.umask between threads; the fallback is the classic dance.
-    """
-    with suppress(OSError, ValueError):
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def save_run(record: RunRecord, path: str | os.PathLike[str]) -> Path:
     """Write ``record`` to ``path`` atomically and return the path written.
 
@@ -466,46 +448,36 @@ def save_run(record: RunRecord, path: str | os.PathLike[str]) -> Path:
     -> ``run1.npz``); the returned :class:`~pathlib.Path` is the file that
     now exists. The parent directory must exist.
 
-    Atomic: the archive is written to a temporary file in the same
-    directory (same file system, so the rename cannot degrade to a copy),
-    flushed and ``fsync``\\ ed, then ``os.replace``\\ d onto the target. If
-    anything fails -- including ``KeyboardInterrupt`` -- the temporary file
-    is removed and an existing file at ``path`` is left untouched.
+    Atomic (:func:`t2biped.fileio.atomic_write`): the archive is written to
+    a short-named temporary file in the same directory (same file system, so
+    the rename cannot degrade to a copy), flushed and ``fsync``\\ ed, then
+    ``os.replace``\\ d onto the target. If anything fails -- including
+    ``KeyboardInterrupt`` -- the temporary file is removed, an existing file
+    at ``path`` is left untouched, and an ``OSError`` names ``path``.
+
+    Refused with :class:`RunFileError` before anything is written: an empty
+    path, a missing directory, a directory, and an existing target that is
+    not a regular file (``/dev/null``, a FIFO, a socket: the rename would
+    replace it with a regular file).
     """
     if not isinstance(record, RunRecord):
         raise TypeError(f"save_run expects a RunRecord, got {type(record).__name__}")
-    target = _npz_path(path)
-    directory = target.parent
-    if not directory.is_dir():
-        raise RunFileError(f"cannot write {target}: directory {directory} does not exist")
-    if target.is_dir():
-        raise RunFileError(f"cannot write {target}: it is a directory")
+    target = check_run_path(path)
     header = json.dumps(_header(record), allow_nan=False, separators=(",", ":"))
     # Header first, so read_header decompresses only the first member.
     members: dict[str, np.ndarray] = {HEADER_KEY: np.frombuffer(header.encode("utf-8"), np.uint8)}
     members.update(record.arrays)
+    return atomic_write(target, lambda fh: _write_npz(fh, members), what="run file",
+                        error=RunFileError)
 
-    tmp = tempfile.NamedTemporaryFile(dir=directory, prefix=f".{target.name}.", suffix=".tmp",
-                                      delete=False)
-    try:
-        with tmp:
-            _write_npz(tmp, members)
-            tmp.flush()
-            os.fsync(tmp.fileno())
-        os.chmod(tmp.name, 0o666 & ~_umask())
-        os.replace(tmp.name, target)
-    except BaseException:
-        with suppress(OSError):
-            os.unlink(tmp.name)
-        raise
-    # Persist the rename itself (POSIX); not possible, nor needed, everywhere.
-    with suppress(OSError, AttributeError):
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    return target
+
+def check_run_path(path: str | os.PathLike[str]) -> Path:
+    """The file :func:`save_run` would write for ``path`` (``.npz`` appended),
+    checked as :func:`t2biped.fileio.check_output_path` does; raises
+    :class:`RunFileError`. Lets a caller refuse a bad path before a long
+    simulation rather than after it."""
+    raw = check_output_path(path, "run file", RunFileError)
+    return check_output_path(_npz_path(raw), "run file", RunFileError)
 
 
 # --------------------------------------------------------------------------
@@ -515,15 +487,15 @@ def save_run(record: RunRecord, path: str | os.PathLike[str]) -> Path:
 def _resolve_existing(path: str | os.PathLike[str]) -> Path:
     """The file to read: ``path`` itself, or ``path.npz`` when ``path`` has
     no .npz suffix and only the suffixed name exists (what save_run wrote)."""
+    if not os.fspath(path).strip():
+        raise RunFileError("run file path is empty: give a file name")
     p = Path(os.fspath(path))
-    if not p.exists():
+    if not os.path.lexists(p) and p.name not in ("", ".", ".."):
         alt = _npz_path(p)
-        if alt != p and alt.is_file():
-            return alt
-        raise RunFileError(f"run file {p} does not exist")
-    if p.is_dir():
-        raise RunFileError(f"run file {p} is a directory, not a file")
-    return p
+        if alt != p and os.path.lexists(alt):
+            p = alt
+    # stat before open: a FIFO (or a device) would block open() or never end.
+    return check_input_file(p, "run file", RunFileError)
 
 
 def _check_magic(path: Path) -> None:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Literal
 
 from .errors import ParameterError
+from .fileio import check_output_dir, commit, discard, stage
 from .params import BipedParams, DEFAULT_PARAMS
 
 Root = Literal["trunk", "stance"]
@@ -202,14 +203,23 @@ def generate(params: BipedParams | None = None, root: Root = "trunk") -> str:
 
 
 def write_all(out_dir: str | Path, params: BipedParams | None = None) -> list[Path]:
-    """Write both URDFs into ``out_dir`` atomically; return their paths."""
-    out = Path(out_dir)
+    """Write both URDFs into ``out_dir`` (created) as a unit; return their paths.
+
+    Both files are written to temporary files first and renamed only when
+    both are complete (:mod:`t2biped.fileio`): a failed write (a full disk)
+    changes neither, leaves no temporary file, and its ``OSError`` names the
+    URDF that failed. A target that is a directory or not a regular file
+    (a FIFO, ``/dev/null``) is refused with a :class:`~t2biped.errors.PathError`.
+    """
+    out = check_output_dir(out_dir, "URDF folder")
+    texts = {out / filename: generate(params, root=root)  # type: ignore[arg-type]
+             for root, filename in URDF_FILES.items()}
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for root, filename in URDF_FILES.items():
-        path = out / filename
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(generate(params, root=root))  # type: ignore[arg-type]
-        tmp.replace(path)
-        written.append(path)
-    return written
+    staged = []
+    try:
+        for path, text in texts.items():
+            staged.append(stage(path, text, what="URDF file"))
+    except BaseException:
+        discard(staged)
+        raise
+    return commit(staged)

@@ -1,4 +1,5 @@
 """Writing result files: atomically (write a temporary file, then rename),
+a set of files as a unit (:func:`output_set`),
 CSV with round-trip float precision, Markdown tables, number formatting."""
 
 from __future__ import annotations
@@ -7,43 +8,85 @@ import csv
 import io
 import math
 import os
-import tempfile
-from contextlib import suppress
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_csv", "markdown_table",
+from ..fileio import Staged, atomic_write, check_output_dir, commit, discard, stage
+
+__all__ = ["output_set", "atomic_write_bytes", "atomic_write_text", "write_csv", "markdown_table",
            "fmt", "fmt_ci", "ensure_dir", "save_figure"]
 
 
-def ensure_dir(path: str | os.PathLike[str]) -> Path:
-    """Create the output folder (and parents); refuse a path that is a file."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ValueError(f"--out {p} exists and is not a directory")
+def ensure_dir(path: str | os.PathLike[str], what: str = "output folder") -> Path:
+    """Create the output folder (and parents); refuse an empty path and a
+    path that exists and is not a directory (the message names ``what``)."""
+    p = check_output_dir(path, what)
     p.mkdir(parents=True, exist_ok=True)
     return p
 
 
+# The output set being collected by :func:`output_set` in this context
+# (thread, task), or None: writes go straight to their files.
+_PENDING: ContextVar[list[Staged] | None] = ContextVar("t2biped_output_set", default=None)
+
+
+@contextmanager
+def output_set() -> Iterator[list[Path]]:
+    """Replace every file written inside the block as one unit.
+
+    Inside ``with output_set():`` the writers of this module
+    (:func:`atomic_write_bytes`, :func:`atomic_write_text`, :func:`write_csv`,
+    :func:`save_figure`) only *stage* their file: it is written in full to a
+    temporary file next to its target and checked. When the block ends
+    normally, every staged file is renamed onto its target; if any write (or
+    anything else in the block) fails, every temporary file is removed, no
+    target changes, and the error -- an ``OSError`` naming the file whose
+    write failed -- propagates. The yielded list receives the targets after
+    the commit.
+
+    Nested blocks join the outermost one. Writers return their target path
+    at once, as outside a block (the file appears at commit). Other threads
+    are not affected (the set lives in a :class:`contextvars.ContextVar`).
+
+    Renames within one folder do not fail short of a crash, but a set is not
+    one atomic operation: a crash between two renames leaves some files new.
+    """
+    if _PENDING.get() is not None:  # nested: the outer block commits
+        yield []
+        return
+    pending: list[Staged] = []
+    token = _PENDING.set(pending)
+    committed: list[Path] = []
+    try:
+        yield committed
+    except BaseException:
+        discard(pending)
+        raise
+    finally:
+        _PENDING.reset(token)
+    committed.extend(commit(pending))
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file and a rename, so a
-    crash mid-write leaves the old file or the new one, never half of one."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        mask = os.umask(0o022)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, target)
-    except BaseException:
-        with suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return target
+    crash mid-write leaves the old file or the new one, never half of one
+    (:func:`t2biped.fileio.atomic_write`: refuses a directory or a
+    non-regular target such as ``/dev/null`` or a FIFO; an error names
+    ``path``). Inside :func:`output_set` the file is only staged."""
+    pending = _PENDING.get()
+    if pending is None:
+        return atomic_write(path, data)
+    target = Path(os.fspath(path))
+    for item in pending:
+        if item.target == target:  # written twice in one set: the last write wins
+            discard([item])
+            pending.remove(item)
+            break
+    staged = stage(path, data)
+    pending.append(staged)
+    return staged.target
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:

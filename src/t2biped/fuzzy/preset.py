@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from t2biped.errors import ParameterError
+from t2biped.fileio import check_input_file
 from t2biped.fuzzy.sets import IT2GaussianUncertMean
 
 __all__ = [
@@ -315,10 +316,12 @@ def load_preset(source: str | os.PathLike[str] | Mapping[str, Any] | FuzzyPreset
     text = os.fspath(source)
     is_name = isinstance(source, str) and os.sep not in text and "/" not in text and not Path(text).suffix
     path = PRESET_DIR / f"{text}.toml" if is_name else Path(text)
-    if not path.is_file():
+    if not path.exists():
         if is_name:
             raise ParameterError(f"unknown preset {text!r}; shipped presets: {available_presets()}")
         raise ParameterError(f"preset file not found: {path}")
+    # stat before open: a FIFO would block the read forever.
+    path = check_input_file(path, "preset file", ParameterError)
     suffix = path.suffix.lower()
     if suffix == ".toml":
         data = _read_toml(path)

@@ -9,6 +9,7 @@ from typing import Any, Sequence
 from . import _quiet  # noqa: F401  (first: silences meshcat's import warning)
 import meshcat
 
+from ..fileio import atomic_write, check_output_path
 from .errors import ReplayError
 from .offline import OfflineWindow
 from .record import RecordLike, prepare_runs
@@ -101,22 +102,13 @@ def export_html(records: RecordLike | Sequence[RecordLike], path: str | os.PathL
     The page embeds meshcat's viewer (three.js included) and the whole
     animation, so it opens from disk with no server and no network. The
     file is written to a temporary name and renamed, so an interrupted
-    export never leaves half a page.
+    export never leaves half a page (nor a temporary file); a directory, a
+    missing folder or a non-regular target (``/dev/null``, a FIFO) is
+    refused with :class:`ReplayError` before anything is rendered.
     """
-    target = Path(os.fspath(path))
-    if not target.parent.is_dir():
-        raise ReplayError(f"cannot write {target}: directory {target.parent} does not exist")
-    if target.is_dir():
-        raise ReplayError(f"cannot write {target}: it is a directory")
+    target = check_output_path(path, "HTML page", ReplayError)  # before rendering
     page = render_html(records, speed=speed, play=play, offset=offset, labels=labels)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(page, encoding="utf-8")
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write(target, page, what="HTML page", error=ReplayError)
 
 
 def close(vis: meshcat.Visualizer) -> None:

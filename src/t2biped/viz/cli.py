@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from ..argtypes import path_arg
 from .errors import ReplayError
 
 EXIT_USAGE = 2
@@ -26,11 +27,11 @@ DESCRIPTION = ("Replay a saved run in Meshcat: the true robot (opaque blue) and 
 
 def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the replay's arguments to ``parser`` and make it run :func:`replay_main`."""
-    parser.add_argument("run_file", nargs="?", type=Path, metavar="RUN_FILE",
+    parser.add_argument("run_file", nargs="?", type=path_arg, metavar="RUN_FILE",
                         help="run file written by `t2biped run` (.npz)")
-    parser.add_argument("--compare", nargs=2, type=Path, metavar=("A", "B"),
+    parser.add_argument("--compare", nargs=2, type=path_arg, metavar=("A", "B"),
                         help="show two runs side by side, offset in y (instead of RUN_FILE)")
-    parser.add_argument("--html", type=Path, metavar="OUT.html",
+    parser.add_argument("--html", type=path_arg, metavar="OUT.html",
                         help="write a standalone page with the whole animation (opens offline, "
                              "no server) instead of serving")
     parser.add_argument("--speed", type=float, default=1.0,
@@ -75,6 +76,7 @@ def replay_main(args: argparse.Namespace) -> int:
     Serving blocks until Ctrl-C (or ``--serve-for`` seconds), then stops
     the server; ``--html`` writes the page and returns at once.
     """
+    from ..fileio import check_output_path
     from .api import DEFAULT_OFFSET, export_html, replay
 
     paths = _runs(args)
@@ -87,6 +89,7 @@ def replay_main(args: argparse.Namespace) -> int:
     if args.html is not None:
         if args.port is not None or args.serve_for is not None:
             raise ReplayError("--port and --serve-for apply to the server, not to --html")
+        check_output_path(args.html, "--html", ReplayError)  # before loading the runs
         out = export_html(records, args.html, speed=args.speed, play=play, offset=offset)
         print(f"wrote {out} (standalone page: open it in a browser, no server needed)")
         if args.open_browser:
@@ -133,6 +136,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return replay_main(args)
-    except (ValueError, FileNotFoundError, ImportError) as exc:
+    except (ValueError, ImportError) as exc:
         print(f"t2biped replay: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # a path the user gave cannot be read or written
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"t2biped replay: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return EXIT_USAGE
