@@ -18,28 +18,20 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..argtypes import int_at_least, path_arg
 from ..choices import CONTROLLERS, ESTIMATORS, PRESETS
+
+from .output import output_set
 
 __all__ = ["add_parsers", "backend_from_args", "cmd_table3", "cmd_filters", "cmd_sweep"]
 
 
-def _int_at_least(minimum: int):
-    """argparse type: an integer >= ``minimum``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
-        return value
-
-    return parse
-
-
+_int_at_least = int_at_least  # the one integer type, shared with the other CLIs
 _positive_int = _int_at_least(1)
 _nonneg_int = _int_at_least(0)
+#: A particle filter needs two particles at least (one cannot be resampled
+#: into a distribution); refused here, before any run.
+_particles = _int_at_least(2, " (a particle filter needs at least 2 particles)")
 
 
 def _variance(text: str) -> float:
@@ -57,9 +49,9 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                    help=f"Monte Carlo runs per cell (default {seeds})")
     g.add_argument("--first-seed", type=_nonneg_int, default=0, metavar="S",
                    help="seeds are S .. S+N-1, the same for every configuration (default 0)")
-    g.add_argument("--out", type=Path, default=Path(out), metavar="DIR",
+    g.add_argument("--out", type=path_arg, default=Path(out), metavar="DIR",
                    help=f"folder the files are written to (created; default {out})")
-    g.add_argument("--save-runs", type=Path, default=None, metavar="DIR",
+    g.add_argument("--save-runs", type=path_arg, default=None, metavar="DIR",
                    help="also save every run record (.npz) in DIR (on a remote Dask cluster: "
                         "on the workers' file system)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -78,6 +70,16 @@ def backend_from_args(args: argparse.Namespace):
     from .runner import Backend
 
     return Backend(jobs=args.jobs, scheduler=args.scheduler, dask_local=args.dask_local)
+
+
+def _check_folders(args: argparse.Namespace) -> None:
+    """Refuse --out and --save-runs paths that exist and are not folders,
+    naming the option, before any run."""
+    from ..fileio import check_output_dir
+
+    check_output_dir(args.out, "--out")
+    if args.save_runs is not None:
+        check_output_dir(args.save_runs, "--save-runs")
 
 
 def _progress(args: argparse.Namespace) -> bool | None:
@@ -114,9 +116,13 @@ def cmd_table3(args: argparse.Namespace) -> int:
             raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated")
     if len(set(presets)) != len(presets):
         raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
-    result = run_table3(args.seeds, first_seed=args.first_seed, presets=presets,
-                        noises=parse_noise_list(args.noise), backend=backend_from_args(args),
-                        out_dir=args.out, save_runs=args.save_runs, progress=_progress(args))
+    _check_folders(args)
+    # output_set: table3.csv, table3.md and table3_runs.csv are replaced
+    # together or not at all.
+    with output_set():
+        result = run_table3(args.seeds, first_seed=args.first_seed, presets=presets,
+                            noises=parse_noise_list(args.noise), backend=backend_from_args(args),
+                            out_dir=args.out, save_runs=args.save_runs, progress=_progress(args))
     return _finish(result, "table3")
 
 
@@ -126,21 +132,25 @@ def cmd_filters(args: argparse.Namespace) -> int:
     estimators = [e.strip().lower() for e in args.estimators.split(",") if e.strip()]
     if len(set(estimators)) != len(estimators):
         raise ValueError(f"--estimators: an estimator is listed twice ({args.estimators})")
-    result = run_filters(args.seeds, first_seed=args.first_seed, estimators=estimators,
-                         controller=args.controller, preset=args.preset, noise=args.noise,
-                         n_particles=args.particles, driver=args.driver,
-                         backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
-                         progress=_progress(args))
+    _check_folders(args)
+    with output_set():
+        result = run_filters(args.seeds, first_seed=args.first_seed, estimators=estimators,
+                             controller=args.controller, preset=args.preset, noise=args.noise,
+                             n_particles=args.particles, driver=args.driver,
+                             backend=backend_from_args(args), out_dir=args.out,
+                             save_runs=args.save_runs, progress=_progress(args))
     return _finish(result, "filters")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import run_sweep
 
-    result = run_sweep(args.configs, min_var=args.min, max_var=args.max, points=args.points,
-                       n_seeds=args.seeds, first_seed=args.first_seed, vary=args.vary, fixed=args.fixed,
-                       backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
-                       progress=_progress(args))
+    _check_folders(args)
+    with output_set():
+        result = run_sweep(args.configs, min_var=args.min, max_var=args.max, points=args.points,
+                           n_seeds=args.seeds, first_seed=args.first_seed, vary=args.vary,
+                           fixed=args.fixed, backend=backend_from_args(args), out_dir=args.out,
+                           save_runs=args.save_runs, progress=_progress(args))
     code = _finish(result, "sweep")
     for label, bp in result.breaks.items():
         neg = "not in range" if bp["mzsm_negative"] is None else f"{bp['mzsm_negative']:.3g}"
@@ -179,7 +189,7 @@ def add_parsers(subparsers: Any) -> None:
                    help="fuzzy preset (default paper)")
     p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
-    p.add_argument("--particles", type=_positive_int, default=200, metavar="N",
+    p.add_argument("--particles", type=_particles, default=200, metavar="N",
                    help="particles of the PF (default 200, the paper's)")
     p.add_argument("--driver", default=None, choices=[e for e in ESTIMATORS if e != "none"],
                    help="replay mode: drive every run with this estimator and replay each "
