@@ -13,10 +13,15 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .argtypes import float_in_range, int_at_least, int_in_range, path_arg
 from .choices import CONTROLLERS, ESTIMATORS, PRESETS
 from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
+#: Bounds of ``info --samples`` (one printed line each) and ``--period`` (s):
+#: a shorter period overflows omega**2, a longer one is no sway.
+MAX_SAMPLES = 100_000
+PERIOD_RANGE = (1e-3, 1e6)
 
 
 class UsageError(T2BipedError, ValueError):
@@ -24,8 +29,10 @@ class UsageError(T2BipedError, ValueError):
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
+    from .fileio import check_output_dir
     from .urdf import write_all
 
+    check_output_dir(args.out, "--out")
     for path in write_all(args.out):
         print(f"wrote {path}")
     return 0
@@ -36,10 +43,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from .model import landmarks, stance_model, summary
     from .zmp import margin, zmp
 
-    if args.samples < 2:
-        raise UsageError(f"--samples must be >= 2, got {args.samples}")
-    if not (np.isfinite(args.period) and args.period > 0):
-        raise UsageError(f"--period must be a finite time > 0 s, got {args.period}")
+    # argparse bounds both (MAX_SAMPLES, PERIOD_RANGE); checked again for
+    # callers that build the Namespace themselves.
+    if not 2 <= args.samples <= MAX_SAMPLES:
+        raise UsageError(f"--samples must be an integer from 2 to {MAX_SAMPLES}, got {args.samples}")
+    if not (np.isfinite(args.period) and PERIOD_RANGE[0] <= args.period <= PERIOD_RANGE[1]):
+        raise UsageError(f"--period must be a time from {PERIOD_RANGE[0]:g} to {PERIOD_RANGE[1]:g} s, "
+                         f"got {args.period}")
     model = stance_model()
     data = model.createData()
     print(summary(model))
@@ -60,11 +70,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
-    from .io import save_run
+    from .io import check_run_path, save_run
     from .sim import SimConfig, parse_noise, simulate, summarize
 
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    check_run_path(args.out)  # before the simulation, not after
     variance = parse_noise(args.noise)
     config = SimConfig(controller=args.controller, estimator=args.estimator, preset=args.preset,
                        process_noise=variance, measurement_noise=variance)
@@ -83,7 +94,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import write_calibrated
+    from .fileio import check_output_path
 
+    if args.out is not None:
+        check_output_path(args.out, "--out")  # before the calibration, not after
     print(f"wrote {write_calibrated(args.out)}")
     return 0
 
@@ -105,12 +119,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("urdf", help="write biped7.urdf and biped7_stance.urdf")
-    p.add_argument("--out", type=Path, default=Path("urdf"), help="output folder (default: urdf)")
+    p.add_argument("--out", type=path_arg, default=Path("urdf"), help="output folder (default: urdf)")
     p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("info", help="model summary and a ZMP trace of a swaying pose")
-    p.add_argument("--samples", type=int, default=11, help="samples in the trace (default 11)")
-    p.add_argument("--period", type=float, default=1.0, help="sway period in s (default 1)")
+    p.add_argument("--samples", type=int_in_range(2, MAX_SAMPLES), default=11,
+                   help=f"samples in the trace, 2 to {MAX_SAMPLES} (default 11)")
+    p.add_argument("--period", type=float_in_range(*PERIOD_RANGE, unit=" s"), default=1.0,
+                   help=f"sway period in s, {PERIOD_RANGE[0]:g} to {PERIOD_RANGE[1]:g} (default 1)")
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
@@ -120,12 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fuzzy preset (t1flc/t2flc only)")
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("run.npz"), help="record file (default run.npz)")
+    p.add_argument("--seed", type=int_at_least(0), default=0)
+    p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("calibrate", help="rewrite the calibrated fuzzy preset from our model")
-    p.add_argument("--out", type=Path, default=None, help="output file (default: the shipped preset)")
+    p.add_argument("--out", type=path_arg, default=None, help="output file (default: the shipped preset)")
     p.set_defaults(func=_cmd_calibrate)
 
     from .experiments.cli import add_parsers as add_experiment_parsers

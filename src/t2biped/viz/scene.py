@@ -289,7 +289,7 @@ def _draw_run(vis: meshcat.Visualizer, gm: _Geometry, y_offset: float, anim: Ani
     run, p = gm.run, gm.run.params
     base = f"{ROOT}/{run.label}"
     vis[base].set_transform(_translation(0, y_offset, 0))
-    frames, fps = run.frames, speed / run.dt
+    frames, fps = run.frames, frame_rate(speed, run)
     _draw_robot(vis, f"{base}/true", TRUE_PALETTE, p, gm.true, anim, frames, fps)
     _draw_robot(vis, f"{base}/estimate", ESTIMATE_PALETTE, p, gm.est, anim, frames, fps,
                 inflate=ESTIMATE_INFLATION)
@@ -351,6 +351,26 @@ def _draw_ground(vis: meshcat.Visualizer, layout: SceneLayout) -> None:
     vis[f"{ROOT}/grid"].set_object(g.LineSegments(g.PointsGeometry(pts), g.LineBasicMaterial(color=GRID_COLOR)))
 
 
+#: Playback frame rates (frames, i.e. samples, per second) a replay accepts:
+#: slower than a frame every MIN_FPS**-1 s or faster than MAX_FPS is no
+#: replay anyone can watch, and ``speed / dt`` overflows to inf for huge speeds.
+MIN_FPS = 1e-3
+MAX_FPS = 1e5
+
+
+def frame_rate(speed: float, run: ReplayRun) -> float:
+    """The animation's frames per second, ``speed / run.dt``, checked to be
+    finite and in [MIN_FPS, MAX_FPS]; :class:`ReplayError` names the speed
+    range that would be accepted for this run."""
+    fps = speed / run.dt
+    if not (math.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+        raise ReplayError(
+            f"speed {speed:g} plays run {run.label!r} (dt = {run.dt:g} s) at {fps:g} frames per "
+            f"second; give a speed from {MIN_FPS * run.dt:g} to {MAX_FPS * run.dt:g} "
+            f"({MIN_FPS:g} to {MAX_FPS:g} frames per second)")
+    return fps
+
+
 def build_scene(vis: meshcat.Visualizer, runs: Sequence[ReplayRun], *, speed: float = 1.0,
                 play: bool = True, offset: float = 0.4) -> SceneLayout:
     """Draw ``runs`` into ``vis`` (replacing an earlier replay) and set the animation.
@@ -365,6 +385,8 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[ReplayRun], *, speed: fl
         raise ReplayError(f"offset must be a finite number (m), got {offset!r}")
     if not runs:
         raise ReplayError("nothing to replay: no run given")
+    for run in runs:  # before drawing anything
+        frame_rate(float(speed), run)
     geoms = [_Geometry(run) for run in runs]
     layout = scene_layout(geoms, offset)
 
