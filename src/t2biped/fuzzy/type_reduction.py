@@ -249,6 +249,31 @@ def _sort_by(c: np.ndarray, shared: bool, *arrays: np.ndarray) -> tuple[np.ndarr
     )
 
 
+#: Firings whose largest entry (per rule base) lies outside
+#: [2**-_SAFE_EXP, 2**_SAFE_EXP], and centroids beyond 2**_SAFE_EXP in
+#: magnitude, are rescaled by a power of two before reduction.
+_SAFE_EXP = 500
+
+
+def _rescale_firings(*firings: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Scale each row (rule base, last axis) of the firing arrays by the power
+    of two that brings the row's largest value of the *last* array near 1,
+    when some row is out of the safe range; otherwise return them as given."""
+    top = firings[-1].max(axis=-1, keepdims=True)
+    safe = (top == 0.0) | ((top <= 2.0 ** _SAFE_EXP) & (top >= 2.0 ** -_SAFE_EXP))
+    if safe.all():
+        return firings
+    exp = np.where(safe, 0, np.frexp(top)[1])
+    return tuple(np.ldexp(f, -exp) for f in firings)
+
+
+def _big_exponent(*centroids: np.ndarray) -> int:
+    """The binary exponent of the largest |centroid| when it exceeds
+    2**_SAFE_EXP (the sums of firing x centroid could overflow), else 0."""
+    top = max(float(np.abs(c).max(initial=0.0)) for c in centroids)
+    return int(np.frexp(top)[1]) if top > 2.0 ** _SAFE_EXP else 0
+
+
 def km_cos(
     f_lower: ArrayLike,
     f_upper: ArrayLike,
@@ -318,6 +343,15 @@ def km_cos(
             f"f_upper is zero for every rule in {bad} rule base(s): the type-reduced "
             "set is undefined (0/0); rescale firings (e.g. in log space) before reducing"
         )
+    # The type-reduced set is invariant under scaling all firings of a rule
+    # base by one positive factor, and equivariant under scaling all
+    # centroids; firings near the float limit would overflow the prefix sums
+    # (inf/inf = NaN) and subnormal ones lose precision. Rescale by powers of
+    # two (exact: bit-identical results for inputs that need no rescaling).
+    fl2, fu2 = _rescale_firings(fl2, fu2)
+    c_exp = _big_exponent(cl, cr)
+    if c_exp:
+        cl, cr = np.ldexp(cl, -c_exp), np.ldexp(cr, -c_exp)
     # Rules-first layout for the kernels (see the kernel section).
     fl2 = np.ascontiguousarray(fl2.T)
     fu2 = np.ascontiguousarray(fu2.T)
@@ -328,6 +362,8 @@ def km_cos(
     csl, fll, ful = _sort_by(cl2, cl_shared, fl2, fu2)
     csr, flr, fur = _sort_by(cr2, cr_shared, fl2, fu2)
     yl, yr = _left_right_sorted(fll, ful, csl, flr, fur, csr, method)
+    if c_exp:
+        yl, yr = np.ldexp(yl, c_exp), np.ldexp(yr, c_exp)
     return yl.reshape(batch)[()], yr.reshape(batch)[()]
 
 
@@ -346,7 +382,17 @@ def weighted_average(f: ArrayLike, c: ArrayLike) -> np.ndarray | float:
         raise ParameterError("f and c must be finite")
     if (fa < 0.0).any():
         raise ParameterError("f must be >= 0")
-    den = np.sum(np.broadcast_to(fa, np.broadcast_shapes(fa.shape, ca.shape)), axis=-1)
+    try:
+        shape = np.broadcast_shapes(fa.shape, ca.shape)
+    except ValueError as exc:
+        raise ParameterError(f"f{fa.shape} and c{ca.shape} do not broadcast") from exc
+    # Scale-invariant in f, equivariant in c: rescale by powers of two (see km_cos).
+    (fa,) = _rescale_firings(np.broadcast_to(fa, shape))
+    c_exp = _big_exponent(ca)
+    if c_exp:
+        ca = np.ldexp(ca, -c_exp)
+    den = np.sum(fa, axis=-1)
     if (den <= 0.0).any():
         raise ParameterError("f is zero for every rule in some rule base: output undefined (0/0)")
-    return (np.sum(fa * ca, axis=-1) / den)[()]
+    out = np.sum(fa * ca, axis=-1) / den
+    return (np.ldexp(out, c_exp) if c_exp else out)[()]
