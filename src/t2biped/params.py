@@ -42,6 +42,8 @@ _NON_NEGATIVE = (
     "trunk_inertia", "thigh_inertia", "shank_inertia", "foot_inertia",
     "hip_half_width",
 )
+#: Fields that are (lower, upper) pairs.
+_PAIRS = ("hip_limits", "knee_limits", "ankle_limits")
 #: Fields that are fractions of a link length, in [0, 1].
 _FRACTIONS = ("trunk_com_fraction", "thigh_com_fraction", "shank_com_fraction")
 
@@ -131,7 +133,24 @@ class BipedParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            items = value if isinstance(value, tuple) else (value,)
+            if isinstance(f.default, tuple):
+                # A pair field: a (lower, upper) tuple. Lists are accepted (and
+                # stored as tuples, so the params stay hashable); anything of
+                # another length gets a message naming the field, not the bare
+                # ValueError of tuple unpacking.
+                n = len(f.default)
+                if isinstance(value, list):
+                    value = tuple(value)
+                    object.__setattr__(self, f.name, value)
+                if not isinstance(value, tuple) or len(value) != n:
+                    got = f"{len(value)} item(s)" if isinstance(value, tuple) else type(value).__name__
+                    raise ParameterError(f"BipedParams.{f.name} must be a tuple of {n} numbers "
+                                         f"(lower, upper), got {value!r} ({got})")
+                items = value
+            elif isinstance(value, (tuple, list)):
+                raise ParameterError(f"BipedParams.{f.name} must be a number, got {value!r}")
+            else:
+                items = (value,)
             for item in items:
                 if isinstance(item, bool) or not isinstance(item, (int, float)):
                     raise ParameterError(f"BipedParams.{f.name} must be a number, got {item!r}")
@@ -146,7 +165,7 @@ class BipedParams:
         for name in _FRACTIONS:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ParameterError(f"BipedParams.{name} must lie in [0, 1], got {getattr(self, name)!r}")
-        for name in ("hip_limits", "knee_limits", "ankle_limits"):
+        for name in _PAIRS:
             lo, hi = getattr(self, name)
             if not lo < hi:
                 raise ParameterError(f"BipedParams.{name} must be (lower, upper) with lower < upper, got {(lo, hi)!r}")

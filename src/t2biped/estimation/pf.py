@@ -58,6 +58,22 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     return np.searchsorted(cdf, positions, side="right")
 
 
+def _generator(seed: Any) -> np.random.Generator:
+    """A Generator from ``seed`` (None, an int >= 0, a Generator, a
+    SeedSequence or a BitGenerator), or a ParameterError naming ``seed``
+    (numpy's own errors say neither which argument nor what is allowed)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is None or isinstance(seed, (np.random.SeedSequence, np.random.BitGenerator)):
+        return np.random.default_rng(seed)
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ParameterError(f"seed must be None, an integer >= 0 or a numpy.random.Generator, "
+                             f"got {type(seed).__name__} {seed!r:.60}")
+    if seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed}")
+    return np.random.default_rng(int(seed))
+
+
 class ParticleFilter(Estimator):
     """Bootstrap particle filter; see the module docstring.
 
@@ -104,7 +120,7 @@ class ParticleFilter(Estimator):
             raise ParameterError(f"resample_threshold must be in [0, 1], got {resample_threshold}")
         self.n_particles = int(n_particles)
         self.resample_threshold = float(resample_threshold)
-        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.rng = _generator(seed)
         self.ess = float(self.n_particles)
         self.n_resamples = 0
         if proposal not in ("bootstrap", "optimal"):
