@@ -17,6 +17,8 @@ Pinocchio's own, so they work on any Pinocchio model.
 
 from __future__ import annotations
 
+import math
+import os
 import xml.etree.ElementTree as ET
 from functools import lru_cache
 from pathlib import Path
@@ -25,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ShapeError, URDFError
+from .fileio import check_input_file
 from .params import BipedParams, DEFAULT_PARAMS
 from .urdf import generate
 
@@ -45,33 +48,161 @@ def load_urdf(source: str | Path, root_joint: pin.JointModel | None = None,
               root_joint_name: str = "root_joint") -> pin.Model:
     """Build a Pinocchio model from a URDF file path or URDF text.
 
-    The XML is parsed first so that a malformed file gives a
-    :class:`URDFError` naming the problem rather than a crash deep in the
-    C++ parser.
+    The XML is parsed and checked with the standard library first, so that
+    a malformed file gives a :class:`URDFError` naming the problem rather
+    than a crash deep in the C++ parser -- or, worse, a model that loads:
+    urdfdom reads ``<mass value="nan"/>``, ``"inf"`` or ``"abc"`` as 0 with
+    only a warning, and ABA then returns NaN. Checked (see
+    :func:`check_urdf`): every ``<inertial>`` has a finite mass > 0 and a
+    finite, symmetric positive semi-definite inertia; every ``origin`` and
+    ``axis`` is finite; joint limits are finite. A path must be a regular
+    file (a FIFO would block) of UTF-8 text.
     """
     text: str
-    if isinstance(source, Path) or (isinstance(source, str) and not source.lstrip().startswith("<")):
-        path = Path(source)
-        if not path.is_file():
-            raise URDFError(f"URDF file not found: {path}")
-        text = path.read_text()
+    if isinstance(source, os.PathLike) or (isinstance(source, str) and not source.lstrip().startswith("<")):
+        if not os.path.exists(source):
+            raise URDFError(f"URDF file not found: {Path(source)}")
+        path = check_input_file(source, "URDF file", URDFError)
+        try:
+            raw = path.read_bytes()
+        except OSError as exc:
+            raise URDFError(f"cannot read URDF file {path}: {exc.strerror or exc}") from exc
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise URDFError(f"{path} is not a URDF: not UTF-8 text ({exc.reason} at byte "
+                            f"{exc.start}; a binary file?)") from exc
         where = str(path)
-    else:
+    elif isinstance(source, str):
         text, where = source, "URDF text"
+    else:
+        raise URDFError(f"URDF source must be a path or URDF text, got {type(source).__name__}")
     try:
         robot = ET.fromstring(text)
-    except ET.ParseError as exc:
+    except (ET.ParseError, ValueError) as exc:
         raise URDFError(f"{where} is not well-formed XML: {exc}") from exc
     if robot.tag != "robot":
         raise URDFError(f"{where}: root element is <{robot.tag}>, expected <robot>")
     if robot.find("link") is None:
         raise URDFError(f"{where}: a URDF needs at least one <link>")
+    check_urdf(robot, where)
     try:
         if root_joint is None:
             return pin.buildModelFromXML(text)
         return pin.buildModelFromXML(text, root_joint, root_joint_name)
     except (RuntimeError, ValueError) as exc:
         raise URDFError(f"{where}: Pinocchio cannot build a model: {exc}") from exc
+
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _numbers(element: ET.Element, attribute: str, count: int, what: str, where: str,
+             default: str | None = None, finite: bool = True) -> list[float]:
+    """``count`` floats from a whitespace-separated attribute, or URDFError."""
+    text = element.get(attribute, default)
+    if text is None:
+        raise URDFError(f"{where}: {what} has no '{attribute}' attribute")
+    parts = text.split()
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        values = []
+    if len(values) != count or len(parts) != count:
+        raise URDFError(f"{where}: {what} {attribute}={text!r} is not {count} number(s)")
+    bad = [v for v in values if (not math.isfinite(v) if finite else math.isnan(v))]
+    if bad:
+        raise URDFError(f"{where}: {what} {attribute}={text!r} is not finite")
+    return values
+
+
+def _check_origins(parent: ET.Element, what: str, where: str) -> None:
+    for origin in parent.findall("origin"):
+        for attribute in ("xyz", "rpy"):
+            _numbers(origin, attribute, 3, f"{what} <origin>", where, default="0 0 0")
+
+
+def check_urdf(robot: ET.Element, where: str = "URDF") -> None:
+    """Refuse physically meaningless values in a parsed ``<robot>``, naming
+    the link or joint (raises :class:`URDFError`).
+
+    Each link's ``<inertial>`` must hold ``<mass value>`` finite and > 0 and
+    ``<inertia>`` with six finite entries forming a positive semi-definite
+    tensor; every ``<origin>`` (inertial, visual, collision, joint) has
+    finite ``xyz`` and ``rpy``; a joint's ``<axis xyz>`` is finite and not
+    zero; ``<limit>`` attributes are finite numbers (urdfdom refuses inf
+    there too, with a less helpful message).
+    """
+    for link in robot.findall("link"):
+        name = link.get("name", "?")
+        what = f"link {name!r}"
+        inertial = link.find("inertial")
+        if inertial is not None:
+            _check_origins(inertial, f"{what} <inertial>", where)
+            mass_el = inertial.find("mass")
+            if mass_el is None:
+                raise URDFError(f"{where}: {what} has <inertial> without <mass>")
+            (mass,) = _numbers(mass_el, "value", 1, f"{what} <mass>", where)
+            if not mass > 0.0:
+                raise URDFError(f"{where}: {what} <mass value> is {mass!r}; a link with "
+                                "<inertial> needs a mass > 0 kg")
+            inertia_el = inertial.find("inertia")
+            if inertia_el is None:
+                raise URDFError(f"{where}: {what} has <inertial> without <inertia>")
+            i = {k: _numbers(inertia_el, k, 1, f"{what} <inertia>", where)[0] for k in _INERTIA_KEYS}
+            tensor = np.array([[i["ixx"], i["ixy"], i["ixz"]],
+                               [i["ixy"], i["iyy"], i["iyz"]],
+                               [i["ixz"], i["iyz"], i["izz"]]])
+            eig = np.linalg.eigvalsh(tensor)
+            if eig[0] < -1e-12 * max(1.0, float(np.abs(eig).max())):
+                raise URDFError(f"{where}: {what} <inertia> is not positive semi-definite "
+                                f"(eigenvalues {', '.join(f'{e:.6g}' for e in eig)})")
+        for kind in ("visual", "collision"):
+            for element in link.findall(kind):
+                _check_origins(element, f"{what} <{kind}>", where)
+    for joint in robot.findall("joint"):
+        what = f"joint {joint.get('name', '?')!r}"
+        _check_origins(joint, what, where)
+        axis = joint.find("axis")
+        if axis is not None:
+            xyz = _numbers(axis, "xyz", 3, f"{what} <axis>", where, default="1 0 0")
+            if not any(xyz):
+                raise URDFError(f"{where}: {what} <axis xyz> is zero")
+        limit = joint.find("limit")
+        if limit is not None:
+            for attribute in ("lower", "upper", "effort", "velocity"):
+                if limit.get(attribute) is not None:
+                    _numbers(limit, attribute, 1, f"{what} <limit>", where)
+
+
+def check_data(model: pin.Model, data: pin.Data) -> None:
+    """Raise :class:`ShapeError` naming ``data`` unless it was made by
+    ``model.createData()`` for a model of the same structure (joints, nv,
+    frames). Pinocchio itself answers ``boost::bad_get`` or crashes."""
+    if not isinstance(model, pin.Model):
+        raise ShapeError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+    if not isinstance(data, pin.Data):
+        raise ShapeError(f"data must be a pinocchio.Data (model.createData()), got {type(data).__name__}")
+    if (len(data.joints) != model.njoints or len(data.oMi) != model.njoints
+            or data.tau.shape[0] != model.nv or len(data.oMf) != model.nframes):
+        raise ShapeError(
+            f"data does not belong to model {model.name!r}: data has {len(data.joints)} joints, "
+            f"nv = {data.tau.shape[0]}, {len(data.oMf)} frames; the model has {model.njoints} joints, "
+            f"nv = {model.nv}, {model.nframes} frames (use model.createData())")
+
+
+def call_checked(fn, model: pin.Model, data: pin.Data, *args):
+    """``fn(model, data, *args)`` after :func:`check_data`; a joint-type
+    mismatch that passes the cheap check (Pinocchio's ``boost::bad_get``)
+    becomes a :class:`ShapeError` naming ``data`` too."""
+    check_data(model, data)
+    try:
+        return fn(model, data, *args)
+    except RuntimeError as exc:
+        if "bad_get" in str(exc):
+            raise ShapeError(f"data does not belong to model {model.name!r}: its joint types "
+                             "differ (use model.createData())") from exc
+        raise
 
 
 def sagittal_base() -> pin.JointModel:
@@ -124,33 +255,34 @@ def as_vector(x: np.ndarray | list[float], size: int, name: str) -> np.ndarray:
 def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
     """Joint-space inertia M(q) from CRBA, symmetrized (C++ fills the upper triangle)."""
     q = as_vector(q, model.nq, "q")
-    M = pin.crba(model, data, q)
+    M = call_checked(pin.crba, model, data, q)
     return np.triu(M) + np.triu(M, 1).T
 
 
 def nonlinear_effects(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """h(q, qd) = C(q, qd) qd + G(q), from RNEA with zero acceleration."""
     q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
-    return pin.rnea(model, data, q, v, np.zeros(model.nv))
+    return call_checked(pin.rnea, model, data, q, v, np.zeros(model.nv))
 
 
 def inverse_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
                      a: np.ndarray) -> np.ndarray:
     """tau = M(q) a + h(q, qd) by RNEA."""
     q, v, a = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(a, model.nv, "a")
-    return pin.rnea(model, data, q, v, a)
+    return call_checked(pin.rnea, model, data, q, v, a)
 
 
 def forward_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
                      tau: np.ndarray) -> np.ndarray:
     """qdd = M(q)^-1 (tau - h(q, qd)) by ABA."""
     q, v, tau = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(tau, model.nv, "tau")
-    return pin.aba(model, data, q, v, tau)
+    return call_checked(pin.aba, model, data, q, v, tau)
 
 
 def mechanical_energy(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray) -> float:
     """Kinetic plus potential energy (J); bodies welded to the world add a constant."""
     q, v = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v")
+    check_data(model, data)
     return float(pin.computeKineticEnergy(model, data, q, v) + pin.computePotentialEnergy(model, data, q))
 
 
@@ -163,7 +295,7 @@ def total_com(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[float, n
     welds to the universe: the stance foot, or a fixed root link).
     """
     q = as_vector(q, model.nq, "q")
-    com = pin.centerOfMass(model, data, q)
+    com = call_checked(pin.centerOfMass, model, data, q)
     m_moving = data.mass[0]
     fixed = model.inertias[0]
     mass = m_moving + fixed.mass
@@ -175,7 +307,7 @@ def frame_position(model: pin.Model, data: pin.Data, q: np.ndarray, frame: str) 
     q = as_vector(q, model.nq, "q")
     if not model.existFrame(frame):
         raise ValueError(f"model {model.name!r} has no frame {frame!r}")
-    pin.framesForwardKinematics(model, data, q)
+    call_checked(pin.framesForwardKinematics, model, data, q)
     return data.oMf[model.getFrameId(frame)].translation.copy()
 
 
@@ -187,7 +319,7 @@ def landmarks(model: pin.Model, data: pin.Data, q: np.ndarray) -> dict[str, np.n
     the stance sole), ``swing_heel``, ``swing_toe``.
     """
     q = as_vector(q, model.nq, "q")
-    pin.framesForwardKinematics(model, data, q)
+    call_checked(pin.framesForwardKinematics, model, data, q)
 
     def at(name: str) -> np.ndarray:
         return data.oMf[model.getFrameId(name)].translation.copy()

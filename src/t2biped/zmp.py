@@ -1,5 +1,9 @@
 """Zero-moment point on flat ground z = 0, and the paper's stability margins.
 
+Every function taking ``(model, data, ...)`` checks that ``data`` was made
+by ``model.createData()`` (:func:`t2biped.model.check_data`) and raises a
+:class:`~t2biped.errors.ShapeError` naming ``data`` otherwise.
+
 Two independent computations of the ZMP of any Pinocchio model:
 
 * :func:`zmp` -- from Pinocchio's centroidal momentum rate. With m the
@@ -24,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ShapeError
-from .model import as_vector
+from .model import as_vector, call_checked
 
 
 def _ground_point(force: np.ndarray, moment: np.ndarray) -> np.ndarray:
@@ -48,7 +52,7 @@ def ground_wrench(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray
     """Force (N) and moment about the world origin (N m) the ground must supply,
     from the centroidal momentum rate (all bodies, welded ones included)."""
     q, v, a = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(a, model.nv, "a")
-    dhg = pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+    dhg = call_checked(pin.computeCentroidalMomentumTimeVariation, model, data, q, v, a)
     mass = data.mass[0]
     com = data.com[0]
     dP = dhg.linear
@@ -74,7 +78,7 @@ def zmp_link_sum(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
     - sum m_j xdd_j z_j - sum I_jy Omega''_jy] / sum m_j (zdd_j + g).
     """
     q, v, a = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(a, model.nv, "a")
-    pin.forwardKinematics(model, data, q, v, a)
+    call_checked(pin.forwardKinematics, model, data, q, v, a)
     g = model.gravity.linear
     force, moment = _static_bodies(model)
     for j in range(1, model.njoints):
@@ -107,7 +111,7 @@ def zmp_from_rnea(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray
     ground reaction; bodies welded to the universe are added as static.
     """
     q, v, a = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(a, model.nv, "a")
-    pin.rnea(model, data, q, v, a)
+    call_checked(pin.rnea, model, data, q, v, a)
     pin.forwardKinematics(model, data, q, v, a)  # rnea leaves oMi stale
     wrench = data.oMi[1].act(data.f[1])
     f0, m0 = _static_bodies(model)
