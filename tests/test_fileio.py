@@ -22,7 +22,6 @@ import stat
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import t2biped.fileio as fileio
