@@ -44,7 +44,7 @@ def test_urdf_valid_in_yourdfpy_and_pinocchio(root):
 
 def test_write_all_and_params_flow_through(tmp_path):
     paths = write_all(tmp_path, BipedParams(trunk_mass=2.0, toe_length=0.09))
-    assert [p.name for p in paths] == ["biped7.urdf", "biped7_stance.urdf"]
+    assert [p.name for p in paths] == ["biped7.urdf", "biped7_stance.urdf", "biped7_mujoco.xml"]
     model = load_urdf(paths[0])
     assert np.isclose(model.inertias[0].mass, 2.0)  # trunk welded to the universe when loaded fixed
     toe = model.frames[model.getFrameId("l_toe")].placement.translation

@@ -202,14 +202,19 @@ def generate(params: BipedParams | None = None, root: Root = "trunk") -> str:
 
 
 def write_all(out_dir: str | Path, params: BipedParams | None = None) -> list[Path]:
-    """Write both URDFs into ``out_dir`` atomically; return their paths."""
+    """Write both URDFs and the MJCF (:mod:`t2biped.mjcf`, default contact
+    preset) into ``out_dir`` atomically; return their paths."""
+    from .mjcf import MJCF_FILE, generate_mjcf  # mjcf imports this module
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    texts = [(filename, generate(params, root=root)) for root, filename in URDF_FILES.items()]  # type: ignore[arg-type]
+    texts.append((MJCF_FILE, generate_mjcf(params)))
     written = []
-    for root, filename in URDF_FILES.items():
+    for filename, text in texts:
         path = out / filename
         tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(generate(params, root=root))  # type: ignore[arg-type]
+        tmp.write_text(text)
         tmp.replace(path)
         written.append(path)
     return written

@@ -1,0 +1,253 @@
+r"""A contact plant: the biped in MuJoCo, the stance foot free on a ground plane.
+
+The robot is :func:`t2biped.mjcf.generate_mjcf`: the stance foot on a
+planar base (x, z, pitch), then the stance model's six joints, so
+``qpos[3:9], qvel[3:9]`` are the joint state x of
+:func:`t2biped.model.stance_model`. One ``MjData`` per run; a sample holds
+the torque over T with ``mj_step(model, data, T / timestep)`` (MuJoCo's
+own loop over substeps).
+
+What :meth:`MujocoPlant.step` reports, at the start of the hold (after
+``mj_forward`` with the new torque):
+
+* ``acceleration``: the joint part ``qacc[3:9]`` (rad/s^2);
+* ``cop``: the centre of pressure of the **stance** foot's contacts. With
+  contact forces :math:`f_i` at points :math:`p_i`, the wrench about the
+  world origin is :math:`F = \sum f_i`, :math:`M = \sum p_i \times f_i`
+  and the CoP on z = 0 is :math:`(-M_y / F_z,\; M_x / F_z)` (m), NaN when
+  :math:`F_z \le 0` (no stance contact). Its y is that of the contact
+  points only: the planar base, not the ground, carries the roll moment.
+  The contact is soft: when the torque switches, the foot briefly takes up
+  about 1 - solimp[0] of its unconstrained acceleration, so at that
+  instant the CoP differs from the welded-foot ZMP (:func:`t2biped.zmp.zmp`
+  of x and ``acceleration``) by up to a few mm; the difference decays with
+  the contact time constant (2 substeps) and is below 0.1 mm 5 ms into a
+  hold (``tests/test_plant_mujoco.py``);
+* ``ground_force``: :math:`\sum f_i` over every foot-ground contact (N);
+* ``foot_pose``: the stance sole frame (the sole point under the ankle)
+  in the world, (x, z, pitch);
+* ``heel_contact`` / ``toe_contact``: some stance contact lies within
+  ``edge_tolerance`` of the heel / toe edge (box-ground contacts sit on
+  the box's corners).
+
+A fall is judged at the end of the hold by :class:`FallCriterion`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..errors import ParameterError, ShapeError
+from ..mjcf import DEFAULT_CONTACT, ContactParams, generate_mjcf
+from ..params import BipedParams, DEFAULT_PARAMS
+from .plant import Plant, PlantStep
+
+__all__ = ["MujocoPlant", "FallCriterion", "FootContact", "ContactParams"]
+
+
+@dataclass(frozen=True)
+class FallCriterion:
+    """When a run counts as fallen, checked at the end of every hold.
+
+    Any of: the stance foot's pitch beyond ``max_foot_pitch`` (the foot
+    has rotated about its heel or toe edge: at 10 degrees the 0.10 m sole's
+    far edge is 12 mm off the ground), the hip axis lower than
+    ``min_hip_fraction`` of the straight-leg hip height
+    (``BipedParams.leg_length``, 0.28 m), a non-finite state, or MuJoCo
+    having reset the data after a bad acceleration (its BADQACC warning).
+    """
+
+    max_foot_pitch: float = math.radians(10.0)
+    """|stance-foot pitch| above which the foot has tipped (rad)."""
+    min_hip_fraction: float = 0.5
+    """Hip height below this fraction of leg_length is a collapse (in (0, 1))."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_foot_pitch) and 0.0 < self.max_foot_pitch < math.pi):
+            raise ParameterError(f"FallCriterion.max_foot_pitch must lie in (0, pi) rad, got {self.max_foot_pitch!r}")
+        if not (math.isfinite(self.min_hip_fraction) and 0.0 < self.min_hip_fraction < 1.0):
+            raise ParameterError(f"FallCriterion.min_hip_fraction must lie in (0, 1), got {self.min_hip_fraction!r}")
+
+
+@dataclass
+class FootContact:
+    """Ground contact of one foot per run at the start of the last hold (NaN/False if inactive)."""
+
+    force: np.ndarray
+    """(B, 3) resultant ground force on this foot, world (N)."""
+    cop: np.ndarray
+    """(B, 2) centre of pressure (x, y) on z = 0 (m); NaN without a pressing contact."""
+    heel: np.ndarray
+    """(B,) bool: a contact at the heel edge."""
+    toe: np.ndarray
+    """(B,) bool: a contact at the toe edge."""
+
+    @classmethod
+    def empty(cls, n: int) -> "FootContact":
+        return cls(np.full((n, 3), np.nan), np.full((n, 2), np.nan), np.zeros(n, bool), np.zeros(n, bool))
+
+
+def _pitch(rotation: np.ndarray) -> float:
+    """Pitch about +y of a rotation in the x-z plane (rad)."""
+    return math.atan2(rotation[0, 2], rotation[0, 0])
+
+
+class MujocoPlant(Plant):
+    """``n_runs`` biped runs in MuJoCo (see the module docstring).
+
+    ``params``: the robot; ``dt``: the sample time T (s), a whole number of
+    ``contact.timestep`` substeps; ``contact``: the substep and contact
+    model; ``fall``: the fall criterion; ``edge_tolerance``: how close (m,
+    along the sole) a contact must be to the heel/toe edge to count as
+    heel/toe contact.
+    """
+
+    def __init__(self, params: BipedParams | None = None, dt: float = 0.025, n_runs: int = 1,
+                 contact: ContactParams | None = None, fall: FallCriterion | None = None,
+                 edge_tolerance: float = 1e-3) -> None:
+        self.params = DEFAULT_PARAMS if params is None else params
+        self.contact = DEFAULT_CONTACT if contact is None else contact
+        self.fall = FallCriterion() if fall is None else fall
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ParameterError(f"dt must be a finite number > 0, got {dt!r}")
+        if isinstance(n_runs, bool) or not isinstance(n_runs, (int, np.integer)) or n_runs < 1:
+            raise ParameterError(f"n_runs must be an integer >= 1, got {n_runs!r}")
+        if not (math.isfinite(edge_tolerance) and 0 < edge_tolerance < self.params.sole_length / 2):
+            raise ParameterError(f"edge_tolerance must lie in (0, sole_length / 2), got {edge_tolerance!r}")
+        self.dt = float(dt)
+        self.n_runs = int(n_runs)
+        self.nstep = self.contact.substeps(self.dt)
+        self.edge_tolerance = float(edge_tolerance)
+        self.model = mujoco.MjModel.from_xml_string(generate_mjcf(self.params, self.contact))
+        m = self.model
+        self.datas = [mujoco.MjData(m) for _ in range(self.n_runs)]
+        self._ground = m.geom("ground").id
+        self._soles = {"stance": m.geom("stance_sole").id, "swing": m.geom("swing_sole").id}
+        self._foot = {"stance": m.body("stance_foot").id, "swing": m.body("swing_foot").id}
+        self._sole_site = m.site("stance_sole_frame").id
+        self._trunk = m.body("trunk").id
+        self._force6 = np.zeros(6)
+        self.stance_contact = FootContact.empty(self.n_runs)
+        self.swing_contact = FootContact.empty(self.n_runs)
+        self.reset(np.zeros((self.n_runs, 12)))
+
+    # --- state ------------------------------------------------------------
+
+    def _check(self, a: np.ndarray, cols: int, name: str) -> np.ndarray:
+        a = np.asarray(a, dtype=float)
+        if a.shape != (self.n_runs, cols):
+            raise ShapeError(f"{name} must have shape ({self.n_runs}, {cols}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} contains NaN or inf")
+        return a
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Stance sole flat at the origin, ``initial_depth`` into the ground, at rest; joints from x0."""
+        x0 = self._check(x0, 12, "x0")
+        for d, xi in zip(self.datas, x0):
+            mujoco.mj_resetData(self.model, d)
+            d.qpos[:3] = (0.0, -self.contact.initial_depth, 0.0)
+            d.qpos[3:9] = xi[:6]
+            d.qvel[3:9] = xi[6:]
+            mujoco.mj_forward(self.model, d)
+        self._badqacc = np.zeros(self.n_runs, dtype=int)
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array([np.concatenate([d.qpos[3:9], d.qvel[3:9]]) for d in self.datas])
+
+    @property
+    def base_state(self) -> np.ndarray:
+        """(B, 6) base coordinates and rates [base_x, base_z, base_pitch, and their rates] (m, rad, /s)."""
+        return np.array([np.concatenate([d.qpos[:3], d.qvel[:3]]) for d in self.datas])
+
+    @property
+    def foot_pose(self) -> np.ndarray:
+        """(B, 3) current stance sole frame in the world: (x [m], z [m], pitch [rad])."""
+        return np.array([self._sole_pose(d) for d in self.datas])
+
+    def kick(self, dx: np.ndarray) -> None:
+        dx = self._check(dx, 12, "dx")
+        for d, di in zip(self.datas, dx):
+            d.qpos[3:9] += di[:6]
+            d.qvel[3:9] += di[6:]
+
+    # --- one sample -------------------------------------------------------
+
+    def _sole_pose(self, d: mujoco.MjData) -> np.ndarray:
+        pos = d.site_xpos[self._sole_site]
+        return np.array([pos[0], pos[2], _pitch(d.site_xmat[self._sole_site].reshape(3, 3))])
+
+    def _contacts(self, d: mujoco.MjData, i: int) -> np.ndarray:
+        """Fill the foot contacts of run i from d's current contacts; return the total ground force."""
+        p = self.params
+        total = np.zeros(3)
+        for foot, report in (("stance", self.stance_contact), ("swing", self.swing_contact)):
+            geom, body = self._soles[foot], self._foot[foot]
+            force, moment = np.zeros(3), np.zeros(3)
+            heel = toe = False
+            origin, rot = d.xpos[body], d.xmat[body].reshape(3, 3)
+            for j in range(d.ncon):
+                con = d.contact[j]
+                if {con.geom1, con.geom2} != {geom, self._ground}:
+                    continue
+                mujoco.mj_contactForce(self.model, d, j, self._force6)
+                # Contact frame rows are (normal, tangent, tangent); the force
+                # acts on geom2 along +normal, on geom1 the opposite.
+                f = con.frame.reshape(3, 3).T @ self._force6[:3]
+                f = f if con.geom2 == geom else -f
+                force += f
+                moment += np.cross(con.pos, f)
+                x_local = (rot.T @ (con.pos - origin))[0]
+                heel |= x_local <= -p.heel_length + self.edge_tolerance
+                toe |= x_local >= p.toe_length - self.edge_tolerance
+            report.force[i] = force
+            report.cop[i] = (-moment[1] / force[2], moment[0] / force[2]) if force[2] > 0 else np.nan
+            report.heel[i], report.toe[i] = heel, toe
+            total += force
+        return total
+
+    def _fell(self, d: mujoco.MjData, i: int) -> bool:
+        warned = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        reset_by_mujoco = warned > self._badqacc[i]
+        self._badqacc[i] = warned
+        if reset_by_mujoco or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return True
+        pitch = self._sole_pose(d)[2]
+        hip_z = d.xpos[self._trunk][2]
+        return bool(abs(pitch) > self.fall.max_foot_pitch
+                    or hip_z < self.fall.min_hip_fraction * self.params.leg_length)
+
+    def step(self, tau: np.ndarray, active: np.ndarray | None = None) -> PlantStep:
+        B, m = self.n_runs, self.model
+        active = np.ones(B, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if active.shape != (B,):
+            raise ShapeError(f"active must have shape ({B},), got {active.shape}")
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (B, 6):
+            raise ShapeError(f"tau must have shape ({B}, 6), got {tau.shape}")
+        if not np.all(np.isfinite(tau[active])):
+            raise ValueError("tau contains NaN or inf on an active run")
+        acc = np.full((B, 6), np.nan)
+        force = np.full((B, 3), np.nan)
+        pose = np.full((B, 3), np.nan)
+        fallen = np.zeros(B, dtype=bool)
+        self.stance_contact = FootContact.empty(B)
+        self.swing_contact = FootContact.empty(B)
+        for i in np.flatnonzero(active):
+            d = self.datas[i]
+            d.ctrl[:] = tau[i]
+            mujoco.mj_forward(m, d)
+            acc[i] = d.qacc[3:9]
+            force[i] = self._contacts(d, i)
+            pose[i] = self._sole_pose(d)
+            mujoco.mj_step(m, d, self.nstep)
+            fallen[i] = self._fell(d, i)
+        return PlantStep(x=self.x, acceleration=acc, cop=self.stance_contact.cop.copy(), ground_force=force,
+                         foot_pose=pose, heel_contact=self.stance_contact.heel.copy(),
+                         toe_contact=self.stance_contact.toe.copy(), fallen=fallen,
+                         fall_offset=np.where(fallen, self.dt, np.nan))
