@@ -62,6 +62,13 @@ def test_mjcf_structure_mass_com_and_frames_match_stance_model(stance, rng):
             placement = data.oMf[model.getFrameId(name)]
             assert np.allclose(d.xpos[m.body(name).id], placement.translation, atol=1e-14), name
             assert np.allclose(d.xmat[m.body(name).id].reshape(3, 3), placement.rotation, atol=1e-14), name
+    # The base coordinates are the stance sole frame's pose.
+    d.qpos[:3] = (0.3, -0.02, 0.4)
+    mujoco.mj_kinematics(m, d)
+    site = m.site("stance_sole_frame").id
+    R = d.site_xmat[site].reshape(3, 3)
+    assert np.allclose([d.site_xpos[site][0], d.site_xpos[site][2], np.arctan2(R[0, 2], R[0, 0])],
+                       d.qpos[:3], atol=1e-14)
     # Only the two soles can touch anything, and only the ground.
     soles = {m.geom("stance_sole").id, m.geom("swing_sole").id}
     ground = m.geom("ground").id
@@ -226,6 +233,8 @@ def test_kick_reset_and_shapes(plan):
         plant.step(np.zeros((2, 5)))
     with pytest.raises(ValueError, match="NaN"):
         plant.step(np.full((2, 6), np.nan))
+    with pytest.raises(ValueError, match="limit"):
+        plant.step(np.full((2, 6), 1e12))
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -261,3 +270,33 @@ def test_params_flow_into_the_mjcf():
     assert np.isclose(m.site_pos[m.site("stance_toe").id][0], 0.09)
     size, pos = m.geom_size[m.geom("stance_sole").id], m.geom_pos[m.geom("stance_sole").id]
     assert np.isclose(pos[0] + size[0], 0.09) and np.isclose(pos[0] - size[0], -0.03)
+
+
+def test_bench_plants_smoke():
+    from t2biped.plants.bench import bench_plants
+
+    rows = bench_plants(batch_sizes=(1, 2), samples=2, repeats=1, verbose=False)
+    assert [r.batch for r in rows] == [1, 2]
+    assert all(r.mujoco_ms > 0 and r.rigid_ms > 0 and np.isfinite(r.ratio) for r in rows)
+    open_loop = bench_plants(batch_sizes=(1,), samples=2, repeats=1, mode="open_loop", verbose=False)
+    assert open_loop[0].mujoco_samples == 2
+    with pytest.raises(ParameterError, match="samples"):
+        bench_plants(samples=0, verbose=False)
+    with pytest.raises(ParameterError, match="mode"):
+        bench_plants(mode="fast", verbose=False)
+
+
+def test_divergence_is_a_sticky_fall(tmp_path, monkeypatch):
+    """A huge torque makes MuJoCo reset the data: a fall, now and at every later step."""
+    monkeypatch.chdir(tmp_path)
+    plant = MujocoPlant(n_runs=2)
+    plant.reset(np.zeros((2, 12)))
+    tau = np.zeros((2, 6))
+    tau[1, 5] = 1e6
+    out = plant.step(tau)
+    assert list(out.fallen) == [False, True] and list(plant.diverged) == [False, True]
+    assert out.fall_offset[1] == plant.dt and plant.warnings
+    again = plant.step(np.zeros((2, 6)))
+    assert list(again.fallen) == [False, True] and again.fall_offset[1] == 0.0
+    assert np.all(np.isnan(again.acceleration[1]))
+    assert not list(tmp_path.iterdir())  # no MUJOCO_LOG.TXT

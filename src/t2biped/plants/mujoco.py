@@ -58,7 +58,11 @@ class FallCriterion:
     far edge is 12 mm off the ground), the hip axis lower than
     ``min_hip_fraction`` of the straight-leg hip height
     (``BipedParams.leg_length``, 0.28 m), a non-finite state, or MuJoCo
-    having reset the data after a bad acceleration (its BADQACC warning).
+    having reset the data after a bad position, velocity or acceleration
+    (its BADQPOS / BADQVEL / BADQACC warnings).
+    The last one is sticky (:attr:`MujocoPlant.diverged`): MuJoCo has
+    replaced the state by its rest pose, so the run's state means nothing
+    any more and every later step of it reports a fall at offset 0.
     """
 
     max_foot_pitch: float = math.radians(10.0)
@@ -89,6 +93,10 @@ class FootContact:
     @classmethod
     def empty(cls, n: int) -> "FootContact":
         return cls(np.full((n, 3), np.nan), np.full((n, 2), np.nan), np.zeros(n, bool), np.zeros(n, bool))
+
+
+#: MuJoCo warnings after which it has reset the data (the state is lost).
+_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 def _pitch(rotation: np.ndarray) -> float:
@@ -154,7 +162,10 @@ class MujocoPlant(Plant):
             d.qpos[3:9] = xi[:6]
             d.qvel[3:9] = xi[6:]
             mujoco.mj_forward(self.model, d)
-        self._badqacc = np.zeros(self.n_runs, dtype=int)
+        self.diverged = np.zeros(self.n_runs, dtype=bool)
+        """(B,) bool: MuJoCo reset this run's data after an unstable acceleration."""
+        self.warnings: list[str] = []
+        """MuJoCo's warning messages since the last reset."""
 
     @property
     def x(self) -> np.ndarray:
@@ -167,8 +178,11 @@ class MujocoPlant(Plant):
 
     @property
     def foot_pose(self) -> np.ndarray:
-        """(B, 3) current stance sole frame in the world: (x [m], z [m], pitch [rad])."""
-        return np.array([self._sole_pose(d) for d in self.datas])
+        """(B, 3) current stance sole frame in the world: (x [m], z [m], pitch [rad]).
+
+        By construction of the MJCF this is ``qpos[0:3]`` (the pitch hinge
+        passes through the sole point under the ankle)."""
+        return np.array([d.qpos[:3] for d in self.datas])
 
     def kick(self, dx: np.ndarray) -> None:
         dx = self._check(dx, 12, "dx")
@@ -212,11 +226,11 @@ class MujocoPlant(Plant):
         return total
 
     def _fell(self, d: mujoco.MjData, i: int) -> bool:
-        warned = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        reset_by_mujoco = warned > self._badqacc[i]
-        self._badqacc[i] = warned
-        if reset_by_mujoco or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if any(d.warning[w].number > 0 for w in _DIVERGED):
+            self.diverged[i] = True
+        if self.diverged[i] or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             return True
+        mujoco.mj_kinematics(self.model, d)  # mj_step leaves xpos one substep behind qpos
         pitch = self._sole_pose(d)[2]
         hip_z = d.xpos[self._trunk][2]
         return bool(abs(pitch) > self.fall.max_foot_pitch
@@ -232,22 +246,34 @@ class MujocoPlant(Plant):
             raise ShapeError(f"tau must have shape ({B}, 6), got {tau.shape}")
         if not np.all(np.isfinite(tau[active])):
             raise ValueError("tau contains NaN or inf on an active run")
+        if np.any(np.abs(tau[active]) >= mujoco.mjMAXVAL):
+            # MuJoCo would silently zero such a control (its BADCTRL warning).
+            raise ValueError(f"tau beyond MuJoCo's limit of {mujoco.mjMAXVAL:g} N m on an active run")
         acc = np.full((B, 6), np.nan)
         force = np.full((B, 3), np.nan)
         pose = np.full((B, 3), np.nan)
         fallen = np.zeros(B, dtype=bool)
         self.stance_contact = FootContact.empty(B)
         self.swing_contact = FootContact.empty(B)
-        for i in np.flatnonzero(active):
-            d = self.datas[i]
-            d.ctrl[:] = tau[i]
-            mujoco.mj_forward(m, d)
-            acc[i] = d.qacc[3:9]
-            force[i] = self._contacts(d, i)
-            pose[i] = self._sole_pose(d)
-            mujoco.mj_step(m, d, self.nstep)
-            fallen[i] = self._fell(d, i)
+        stale = active & self.diverged
+        fallen[stale] = True
+        # MuJoCo's default warning handler prints and appends to
+        # ./MUJOCO_LOG.TXT; a divergence is reported through ``diverged``.
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self.warnings.append)
+        try:
+            for i in np.flatnonzero(active & ~self.diverged):
+                d = self.datas[i]
+                d.ctrl[:] = tau[i]
+                mujoco.mj_forward(m, d)
+                acc[i] = d.qacc[3:9]
+                force[i] = self._contacts(d, i)
+                pose[i] = self._sole_pose(d)
+                mujoco.mj_step(m, d, self.nstep)
+                fallen[i] = self._fell(d, i)
+        finally:
+            mujoco.set_mju_user_warning(previous)
         return PlantStep(x=self.x, acceleration=acc, cop=self.stance_contact.cop.copy(), ground_force=force,
                          foot_pose=pose, heel_contact=self.stance_contact.heel.copy(),
                          toe_contact=self.stance_contact.toe.copy(), fallen=fallen,
-                         fall_offset=np.where(fallen, self.dt, np.nan))
+                         fall_offset=np.where(fallen, np.where(stale, 0.0, self.dt), np.nan))
