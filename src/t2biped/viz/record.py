@@ -36,8 +36,11 @@ REPLAY_ARRAYS: dict[str, tuple[int, ...]] = {
     "zmp_true": (2,),
     "zmp_believed": (2,),
 }
-#: Optional arrays drawn when present.
-OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"trunk_target": (), "margin": ()}
+#: Optional arrays drawn when present. ``foot_pose`` (x [m], z [m], pitch
+#: [rad]) is the stance sole frame in the world (a contact plant's
+#: :attr:`t2biped.plants.PlantStep.foot_pose`): the true robot is drawn
+#: moved by it, so a tipping or sliding foot shows.
+OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"trunk_target": (), "margin": (), "foot_pose": (3,)}
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,8 @@ class ReplayRun:
     heel_x: float
     toe_x: float
     params: BipedParams
+    foot_pose: np.ndarray | None = None
+    """(N, 3) stance sole frame (x, z, pitch) of the true robot, or None (flat at the origin)."""
 
     @property
     def n_samples(self) -> int:
@@ -217,7 +222,7 @@ def prepare_run(record: RecordLike, label: str | None = None) -> ReplayRun:
         q_true=_floating(arrays["x_true"], params), q_est=_floating(arrays["x_est"], params),
         zmp_true=arrays["zmp_true"], zmp_believed=arrays["zmp_believed"],
         trunk_target=extras["trunk_target"], margin=extras["margin"],
-        heel_x=heel, toe_x=toe, params=params)
+        heel_x=heel, toe_x=toe, params=params, foot_pose=extras["foot_pose"])
 
 
 def _is_single(records: Any) -> bool:

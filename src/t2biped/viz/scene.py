@@ -172,6 +172,22 @@ def link_placements(q: np.ndarray, params: BipedParams) -> dict[str, np.ndarray]
     return out
 
 
+def foot_transforms(foot_pose: np.ndarray) -> np.ndarray:
+    r"""World transforms (N, 4, 4) that move the stance-rooted robot onto its sole pose.
+
+    The stance model has its sole frame at the origin (on y =
+    hip_half_width, which a pitch about y leaves alone). With the sole
+    frame at (x, z) pitched by :math:`\theta`, a point p of the flat robot
+    goes to :math:`R_y(\theta)\, p + (x, 0, z)`.
+    """
+    pose = np.asarray(foot_pose, dtype=float)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    out = np.tile(np.eye(4), (len(pose), 1, 1))
+    out[:, 0, 0], out[:, 0, 2], out[:, 2, 0], out[:, 2, 2] = c, s, -s, c
+    out[:, 0, 3], out[:, 2, 3] = pose[:, 0], pose[:, 1]
+    return out
+
+
 def _translation(x: float, y: float, z: float) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = (x, y, z)
@@ -220,6 +236,9 @@ class _Geometry:
         p = run.params
         self.run = run
         self.true = link_placements(run.q_true, p)
+        if run.foot_pose is not None:  # the true robot only: the estimate believes a flat foot
+            moved = foot_transforms(run.foot_pose)
+            self.true = {link: moved @ m for link, m in self.true.items()}
         self.est = link_placements(run.q_est, p)
         trunk_com_local = np.array([0.0, 0.0, p.trunk_com_fraction * p.trunk_length, 1.0])
         self.trunk_com = (self.true["trunk"] @ trunk_com_local)[:, :3]
