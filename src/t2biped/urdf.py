@@ -203,22 +203,26 @@ def generate(params: BipedParams | None = None, root: Root = "trunk") -> str:
 
 
 def write_all(out_dir: str | Path, params: BipedParams | None = None) -> list[Path]:
-    """Write both URDFs into ``out_dir`` (created) as a unit; return their paths.
+    """Write both URDFs and the MJCF (:mod:`t2biped.mjcf`, default contact
+    preset) into ``out_dir`` (created) as a unit; return their paths.
 
-    Both files are written to temporary files first and renamed only when
-    both are complete (:mod:`t2biped.fileio`): a failed write (a full disk)
-    changes neither, leaves no temporary file, and its ``OSError`` names the
-    URDF that failed. A target that is a directory or not a regular file
+    Every file is written to a temporary file first and renamed only when
+    all are complete (:mod:`t2biped.fileio`): a failed write (a full disk)
+    changes none, leaves no temporary file, and its ``OSError`` names the
+    file that failed. A target that is a directory or not a regular file
     (a FIFO, ``/dev/null``) is refused with a :class:`~t2biped.errors.PathError`.
     """
+    from .mjcf import MJCF_FILE, generate_mjcf  # mjcf imports this module
+
     out = check_output_dir(out_dir, "URDF folder")
     texts = {out / filename: generate(params, root=root)  # type: ignore[arg-type]
              for root, filename in URDF_FILES.items()}
+    texts[out / MJCF_FILE] = generate_mjcf(params)
     out.mkdir(parents=True, exist_ok=True)
     staged = []
     try:
         for path, text in texts.items():
-            staged.append(stage(path, text, what="URDF file"))
+            staged.append(stage(path, text, what="URDF file" if path.suffix == ".urdf" else "MJCF file"))
     except BaseException:
         discard(staged)
         raise
