@@ -39,6 +39,16 @@ the new stance ankle and the old one 0.1 m behind it, exactly the lift-off
 geometry with the legs swapped, so the final q is the initial q mirrored
 (q_end = -q_start reversed).
 
+Many steps
+----------
+``GaitParams.steps`` > 1 asks :func:`plan_walk` for a walk: the one-step
+plan repeated in each step's own stance frame (the gait is periodic there,
+checked by :meth:`GaitParams.check_periodic`), world positions shifted by
+the stance ankle, which advances ``step_advance`` = swing_end = 0.1 m per
+step. Each touch-down is kept once, as the first sample of the step it
+starts (after the support exchange of :mod:`t2biped.exchange`); see
+:class:`WalkPlan`.
+
 Joint angles (analytic two-link IK, knee forward)
 -------------------------------------------------
 Describe a leg hanging from the hip by the absolute pitches phi1 of its
@@ -156,11 +166,21 @@ class GaitParams:
     0.5 rad moves the trunk CoM up to l_c sin 0.5 = 0.042 m off the hip
     vertical, more than the paper's trunk sets ask of it relative to the
     hip, while the trunk stays clear of the thighs."""
+    steps: int = 1
+    """Number of single-support steps of a walk (an int >= 1); 1 is the
+    paper's single step. :func:`plan_step` always plans one step;
+    :func:`plan_walk` plans ``steps`` of them, the legs swapping roles at
+    every touch-down. With more than one step the gait must be periodic in
+    the stance frame (see :meth:`check_periodic`)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in ("profile", "hip_profile", "lift_profile"):
+                continue
+            if f.name == "steps":
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                    raise ParameterError(f"GaitParams.steps must be an int >= 1, got {value!r}")
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"GaitParams.{f.name} must be a number, got {value!r}")
@@ -188,6 +208,40 @@ class GaitParams:
         if self.lift_profile not in LIFT_PROFILES:
             raise ParameterError(f"GaitParams.lift_profile must be one of {LIFT_PROFILES}, "
                                  f"got {self.lift_profile!r}")
+        if self.steps > 1:
+            self.check_periodic()
+
+    def check_periodic(self) -> None:
+        """Raise ParameterError unless consecutive steps join without a jump.
+
+        At touch-down the swing ankle (at ``swing_end``) becomes the new
+        stance ankle, so the next step starts where this one ends only if,
+        measured from the new stance ankle,
+
+        * the old stance ankle is where a swing starts: -swing_end = swing_start;
+        * the hip is where a step starts: hip_end - swing_end = hip_start;
+        * the landing foot is at rest: ``profile`` is "quintic" or "cubic"
+          (the "linear" one lands at (swing_end - swing_start) / step_time,
+          while the new stance foot is welded at rest).
+
+        The hip's velocity is then continuous too ("linear": the same
+        constant speed; "quintic"/"cubic": zero at both ends). Called by
+        ``__post_init__`` when ``steps > 1``; tolerance 1e-12 m.
+        """
+        tol = 1e-12
+        if abs(self.swing_start + self.swing_end) > tol:
+            raise ParameterError(
+                f"GaitParams.swing_start must equal -swing_end for steps > 1 (the old stance ankle "
+                f"becomes the next swing start), got swing_start={self.swing_start!r}, "
+                f"swing_end={self.swing_end!r}")
+        if abs(self.hip_end - self.swing_end - self.hip_start) > tol:
+            raise ParameterError(
+                f"GaitParams.hip_start must equal hip_end - swing_end for steps > 1 (the hip at "
+                f"touch-down, seen from the new stance ankle), got hip_start={self.hip_start!r}, "
+                f"hip_end - swing_end={self.hip_end - self.swing_end!r}")
+        if self.profile == "linear":
+            raise ParameterError("GaitParams.profile must be 'quintic' or 'cubic' for steps > 1: a "
+                                 "'linear' swing lands at full speed on a foot that must be at rest")
 
     @property
     def samples(self) -> int:
@@ -198,6 +252,18 @@ class GaitParams:
     def times(self) -> np.ndarray:
         """Sample times k T, k = 0 .. samples - 1 (s); the last one is exactly Tc."""
         return np.linspace(0.0, self.step_time, self.samples)
+
+    @property
+    def walk_samples(self) -> int:
+        """Samples of a walk of ``steps`` steps: steps (samples - 1) + 1 (each
+        touch-down counted once, see :func:`plan_walk`); 41 for one step."""
+        return self.steps * (self.samples - 1) + 1
+
+    @property
+    def step_advance(self) -> float:
+        """World-x advance of the stance ankle per step (m): ``swing_end``
+        (the landing ankle, measured from the stance ankle). 0.1 m by default."""
+        return float(self.swing_end)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for JSON headers of run records."""
@@ -506,6 +572,162 @@ def plan_step(gait: GaitParams | None = None, params: BipedParams | None = None)
     if not isinstance(g, GaitParams):
         raise ParameterError(f"gait must be a GaitParams, got {type(g).__name__}")
     return plan_at(g.times, g, params)
+
+
+# --- many steps --------------------------------------------------------------
+
+#: Index of the legs in :attr:`WalkPlan.ankles` and :attr:`WalkPlan.stance_leg`:
+#: 0 = the leg that stands first (``l_`` of the trunk-rooted model), 1 = the other.
+LEGS: tuple[str, str] = ("l", "r")
+
+
+@dataclass(frozen=True)
+class WalkPlan:
+    """References of a walk of ``gait.steps`` steps (N = gait.walk_samples samples).
+
+    Joint arrays (rad, rad/s, rad/s^2) are in the stance-model coordinates
+    of the step in progress: [stance ankle, knee, hip, swing hip, knee,
+    ankle] of *its* stance leg, so the same one-step plan repeats every step.
+    Positions are (x, z) in metres in the **world** frame: origin on the
+    ground under the first stance ankle, x forward. Step s stands on the
+    ankle at world x = s * gait.step_advance (0, 0.1, 0.2, ... m), so
+    world = stance-frame + (stance_ankle_x, 0); velocities and
+    accelerations are the same in both frames (the offset is constant
+    within a step).
+
+    Exchange convention: step s covers t_step = 0 .. Tc; the touch-down
+    that ends step s is the same instant as the lift-off that starts step
+    s + 1, and it is kept **once, as the first sample of step s + 1**
+    (t_step = 0, new stance labels, i.e. after the support exchange). Only
+    the walk's very last sample belongs to the last step at t_step = Tc.
+    So sample k belongs to step min(k // (n - 1), steps - 1), with n =
+    gait.samples, and N = steps (n - 1) + 1. A controller acting on the
+    interval after sample k thus always finds the reference of the stance
+    leg it will stand on. With one step the arrays are exactly
+    :func:`plan_step`'s.
+    """
+
+    t: np.ndarray
+    """(N,) walk time s Tc + t_step (s)."""
+    t_step: np.ndarray
+    """(N,) time since the current step's lift-off (s), in [0, Tc]."""
+    step_index: np.ndarray
+    """(N,) int, the current step s = 0 .. steps - 1."""
+    stance_ankle_x: np.ndarray
+    """(N,) world x of the current stance ankle, s * step_advance (m)."""
+    q: np.ndarray
+    """(N, 6) joint angles, current stance model."""
+    qd: np.ndarray
+    """(N, 6) joint rates."""
+    qdd: np.ndarray
+    """(N, 6) joint accelerations."""
+    hip: np.ndarray
+    """(N, 2) world hip position."""
+    hip_d: np.ndarray
+    """(N, 2) hip velocity."""
+    hip_dd: np.ndarray
+    """(N, 2) hip acceleration."""
+    swing_ankle: np.ndarray
+    """(N, 2) world swing-ankle position."""
+    swing_ankle_d: np.ndarray
+    """(N, 2) swing-ankle velocity."""
+    swing_ankle_dd: np.ndarray
+    """(N, 2) swing-ankle acceleration."""
+    gait: GaitParams = field(default=DEFAULT_GAIT)
+    params: BipedParams = field(default=DEFAULT_PARAMS)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def stance_ankle(self) -> np.ndarray:
+        """(N, 2) world position of the current stance ankle (m)."""
+        return np.stack([self.stance_ankle_x, np.full_like(self.stance_ankle_x, self.params.ankle_height)], 1)
+
+    @property
+    def offset(self) -> np.ndarray:
+        """(N, 2) world minus stance-frame position: (stance_ankle_x, 0) (m)."""
+        return np.stack([self.stance_ankle_x, np.zeros_like(self.stance_ankle_x)], 1)
+
+    @property
+    def hip_local(self) -> np.ndarray:
+        """(N, 2) hip in the current stance frame (what the stance model's FK gives)."""
+        return self.hip - self.offset
+
+    @property
+    def swing_ankle_local(self) -> np.ndarray:
+        """(N, 2) swing ankle in the current stance frame."""
+        return self.swing_ankle - self.offset
+
+    @property
+    def stance_leg(self) -> np.ndarray:
+        """(N,) int, which physical leg stands (index into :data:`LEGS`):
+        step_index % 2, the legs alternating."""
+        return self.step_index % 2
+
+    @property
+    def ankles(self) -> np.ndarray:
+        """(N, 2, 2) world (x, z) of the physical ankles [leg 0, leg 1] (m),
+        whichever is standing: continuous across every exchange."""
+        out = np.empty((len(self), 2, 2))
+        rows = np.arange(len(self))
+        out[rows, self.stance_leg] = self.stance_ankle
+        out[rows, 1 - self.stance_leg] = self.swing_ankle
+        return out
+
+    @property
+    def trunk_pitch(self) -> np.ndarray:
+        """(N,) absolute trunk pitch q0 + q1 + q2 (rad)."""
+        return self.q[:, :3].sum(axis=1)
+
+    @property
+    def swing_foot_pitch(self) -> np.ndarray:
+        """(N,) absolute swing-foot pitch, the sum of all six angles (rad)."""
+        return self.q.sum(axis=1)
+
+    @property
+    def exchanges(self) -> np.ndarray:
+        """(steps - 1,) sample indices of the touch-downs inside the walk,
+        s (n - 1) for s = 1 .. steps - 1 (each the first sample of step s)."""
+        return np.arange(1, self.gait.steps) * (self.gait.samples - 1)
+
+
+def plan_walk(gait: GaitParams | None = None, params: BipedParams | None = None) -> WalkPlan:
+    """The walk of ``gait.steps`` steps at its sample times (see :class:`WalkPlan`).
+
+    Every step repeats :func:`plan_step` in its own stance frame; world
+    positions add the stance ankle's x, s * gait.step_advance. Sample k of
+    the walk is sample k - s (n - 1) of step s = min(k // (n - 1), steps - 1),
+    each touch-down kept once as the first sample of the step it starts.
+    With ``steps = 1`` every array equals plan_step's bit for bit. The
+    periodicity that makes the world geometry continuous at each exchange
+    is checked by :meth:`GaitParams.check_periodic` (for steps > 1).
+    """
+    g = DEFAULT_GAIT if gait is None else gait
+    if not isinstance(g, GaitParams):
+        raise ParameterError(f"gait must be a GaitParams, got {type(g).__name__}")
+    one = plan_step(g, params)
+    n, steps = g.samples, g.steps
+    N = g.walk_samples
+    k = np.arange(N)
+    step_index = np.minimum(k // (n - 1), steps - 1)
+    local = k - step_index * (n - 1)  # sample of the one-step plan
+    stance_x = step_index * g.step_advance
+    later = step_index > 0  # step 0 is left untouched, so steps = 1 is plan_step bit for bit
+
+    def shifted(a: np.ndarray, by: np.ndarray) -> np.ndarray:
+        out = a[local]  # fancy indexing: a copy
+        out[later, ..., 0] += by[later]
+        return out
+
+    t = one.t[local]
+    t[later] += step_index[later] * g.step_time
+    return WalkPlan(
+        t=t, t_step=one.t[local], step_index=step_index, stance_ankle_x=stance_x.astype(float),
+        q=one.q[local], qd=one.qd[local], qdd=one.qdd[local],
+        hip=shifted(one.hip, stance_x), hip_d=one.hip_d[local], hip_dd=one.hip_dd[local],
+        swing_ankle=shifted(one.swing_ankle, stance_x), swing_ankle_d=one.swing_ankle_d[local],
+        swing_ankle_dd=one.swing_ankle_dd[local], gait=g, params=one.params)
 
 
 # --- trunk: the IK box of Figure 2 -----------------------------------------
