@@ -407,7 +407,7 @@ def test_long_urdf_folder_and_html_name(tmp_path, record):
     from t2biped.viz import export_html
 
     folder = tmp_path / ("d" * 255)
-    assert [p.name for p in urdf.write_all(folder)] == ["biped7.urdf", "biped7_stance.urdf"]
+    assert [p.name for p in urdf.write_all(folder)] == ["biped7.urdf", "biped7_stance.urdf", "biped7_mujoco.xml"]
     page = tmp_path / ("p" * 250 + ".html")
     assert export_html(record, page) == page and page.stat().st_size > 1000
 

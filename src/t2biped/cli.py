@@ -142,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="t2biped", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("urdf", help="write biped7.urdf and biped7_stance.urdf")
+    p = sub.add_parser("urdf", help="write biped7.urdf, biped7_stance.urdf and biped7_mujoco.xml")
     p.add_argument("--out", type=path_arg, default=Path("urdf"), help="output folder (default: urdf)")
     p.set_defaults(func=_cmd_urdf)
 
