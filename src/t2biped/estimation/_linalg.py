@@ -72,6 +72,20 @@ def solve_lower(L: np.ndarray, B: np.ndarray, trans: bool = False) -> np.ndarray
     return _dtrsm(1.0, a, B, lower=lower, trans_a=t)
 
 
+def solve_upper(U: np.ndarray, B: np.ndarray, trans: bool = False) -> np.ndarray:
+    """Solve ``U X = B`` (or ``U^T X = B`` if ``trans``) for upper-triangular ``U``.
+
+    ``B`` has shape (n,) or (n, k); only the upper triangle of ``U`` is read.
+    """
+    if U.flags.c_contiguous:
+        a, lower, t = U.T, 1, 0 if trans else 1
+    else:
+        a, lower, t = U, 0, 1 if trans else 0
+    if B.ndim == 1:
+        return _dtrsv(a, B, lower=lower, trans=t)
+    return _dtrsm(1.0, a, B, lower=lower, trans_a=t)
+
+
 def qr_upper(A: np.ndarray) -> np.ndarray:
     """Upper-triangular ``R`` (n, n) of the QR factorization of ``A`` (M, n), M >= n.
 

@@ -34,7 +34,14 @@ exact on linear-Gaussian models::
 The cholupdates are :func:`~t2biped.estimation.cholupdate.cholupdate`
 (vectorized rank-k modification, no loop over columns or vectors).
 
-Two exact shortcuts, both equal to the equations above in exact arithmetic:
+Three exact shortcuts, all equal to the equations above in exact arithmetic:
+
+* Joint measurement update (default, whenever W0c >= 0 is folded into the QR,
+  see ``w0_in_qr``): Sy, U = K Sy and the downdated S come out of *one* QR
+  of the pre-array [sqrt(Wc) [Y - y^, X - x^-]; [sqrt(R), 0]] (the "array
+  algorithm", :meth:`SRUKF._correct_joint`), which replaces the QR of eq. 24,
+  the two triangular solves of eq. 26 and the m-column downdate of eq. 27
+  (measured at n = m = 12: update 30 -> 26 us). K is formed only when read.
 
 * ``w0_in_qr`` (default): when W0c >= 0 (the paper's alpha = 1, beta = 2
   gives W0c = 2), the rank-1 *update* by sqrt(W0c)(X*_0 - x^-) is done by
@@ -66,7 +73,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._linalg import qr_upper, solve_lower, tril_sign_normalized
+from ._linalg import qr_upper, solve_lower, solve_upper, tril_sign_normalized
 from .base import Estimator, MeasurementFunction, ProcessModel
 from .cholupdate import CholeskyUpdateError, cholupdate_or_refactor
 from .sigma_points import merwe_weights, sigma_offsets, unscented_mean
@@ -133,17 +140,23 @@ class SRUKF(Estimator):
         scale = np.full(2 * self._n + 1, math.sqrt(w.Wi))
         scale[0] = math.sqrt(w.Wc0) if self._fold_w0 else 0.0
         self._qr_scale = scale[:, None] if self._fold_w0 else scale[1:, None]
-        self.K: np.ndarray | None = None
+        self._K: np.ndarray | None = None
+        self._K_factors: tuple[np.ndarray, np.ndarray] | None = None
         self._noise_changed()
 
     def _noise_changed(self) -> None:
         # QR inputs [sqrt(W) D; sqrt(N)^T] with the constant noise block filled in once.
         rows = 2 * self._n + (1 if getattr(self, "_fold_w0", False) else 0)
         self._rows = rows
-        self._A_x = np.empty((rows + self._n, self._n))
+        n, m = self._n, self._m
+        self._A_x = np.empty((rows + n, n))
         self._A_x[rows:] = self._sqrtQ.T
-        self._A_y = np.empty((rows + self._m, self._m))
+        self._A_y = np.empty((rows + m, m))
         self._A_y[rows:] = self._sqrtR.T
+        # Joint ("array") measurement update when W0c >= 0 is folded (see _correct_joint):
+        # [sqrt(W) (Y - y^), sqrt(W) (X - x^-); sqrt(R)^T, 0].
+        self._A_j = np.zeros((rows + m, m + n))
+        self._A_j[rows:, :m] = self._sqrtR.T
 
     def _init_state(self, x0: np.ndarray, P0: np.ndarray, S0: np.ndarray) -> None:
         S0 = np.ascontiguousarray(S0)
@@ -178,15 +191,15 @@ class SRUKF(Estimator):
     def _sqrt_cov(self, D: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, int]:
         """Root of sum_i Wc_i D_i D_i^T + N from deviations D (2n+1, d).
 
-        ``A`` is the QR buffer whose last d rows hold sqrt(N)^T. QR of
-        [sqrt(Wi) D_{1:2n}; sqrt(N)^T] (eq. 19/24), then cholupdate with
-        W0c D_0 (eq. 20/25) -- or, if W0c >= 0 and ``w0_in_qr``, QR of
-        [sqrt(W0c) D_0; sqrt(Wi) D_{1:2n}; sqrt(N)^T] alone.
+        ``A`` is the QR buffer whose last d rows hold sqrt(N)^T. QR of [sqrt(Wi) D_{1:2n}; sqrt(N)^T] (eq. 19/24), then
+        cholupdate with W0c D_0 (eq. 20/25) -- or, if W0c >= 0 and
+        ``w0_in_qr``, QR of [sqrt(W0c) D_0; sqrt(Wi) D_{1:2n}; sqrt(N)^T] alone.
         """
+        rows = self._rows
         if self._fold_w0:
-            np.multiply(D, self._qr_scale, out=A[:self._rows])
+            np.multiply(D, self._qr_scale, out=A[:rows])
             return qr_upper(A).T, 0
-        np.multiply(D[1:], self._qr_scale, out=A[:self._rows])
+        np.multiply(D[1:], self._qr_scale, out=A[:rows])
         S = qr_upper(A).T
         S, rec = cholupdate_or_refactor(S, D[0], self._Wc0)
         return S, int(rec)
@@ -206,6 +219,17 @@ class SRUKF(Estimator):
         self.n_recoveries += rec
         self._commit_prior(x, S)
 
+    @property
+    def K(self) -> np.ndarray | None:
+        """Kalman gain (n, m) of the last update, K = Pxy Pyy^-1 (``None`` before any).
+
+        Computed on first access (the joint-QR update does not need it)."""
+        if self._K is None and self._K_factors is not None:
+            Sy_t, Kbar_t = self._K_factors                   # Sy^T (upper), (K Sy)^T
+            self._K = np.ascontiguousarray(solve_upper(Sy_t, Kbar_t).T)   # K^T = Sy^-T (K Sy)^T
+            self._K.flags.writeable = False
+        return self._K
+
     def update(self, y: Any) -> None:
         """Measurement update with ``y`` (m,); ``None`` (or NaN under "skip") skips it."""
         y = self._measurement(y)
@@ -213,22 +237,56 @@ class SRUKF(Estimator):
             self._skip_update()
             return
         x, S = self._x, self._cov
-        X = self._E @ S.T                                    # sigma points, redrawn from (x^-, S^-)
-        X += x
+        Dx = self._E @ S.T                                   # X - x^- = gamma [0, S, -S]^T, exactly
+        X = Dx + x                                           # sigma points, redrawn from (x^-, S^-)
         Y = self._eval_h(X, check_finite=False)
         try:
-            x_new, S_new, K, rec = self._correct(x, S, Y, y)
+            if self._fold_w0:
+                x_new, S_new, K_factors, rec = self._correct_joint(x, Dx, Y, y)
+                K = None
+            else:
+                x_new, S_new, K, rec = self._correct(x, S, Y, y)
+                K_factors = None
         except CholeskyUpdateError:
             self._diagnose("update", Y, "h(X)")
             raise
         self._check_result("update", x_new, S_new, Y, "h(X)")
         self.n_recoveries += rec
-        self.K = K
+        self._K, self._K_factors = K, K_factors
         self._commit_post(x_new, S_new)
+
+    def _correct_joint(self, x: np.ndarray, Dx: np.ndarray, Y: np.ndarray,
+                       y: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], int]:
+        r"""Measurement update (eq. 22-27) as one QR of the joint pre-array (W0c >= 0).
+
+        With all weights non-negative the columns sqrt(Wc_i) [Y_i - y^; X_i - x^-]
+        and [sqrt(R); 0] are a square root of the joint covariance
+        [[Pyy, Pyx], [Pxy, Pxx]] (Pxx = S^- S^-T exactly, since the sigma-point
+        deviations are +-gamma S^-). Lower-triangularizing it (one QR of the
+        transposed pre-array, the "array algorithm" of Kailath, Sayed and
+        Hassibi 2000, sec. 12.3) gives
+
+            [[Sy, 0], [Kb, S]],   Sy Sy^T = Pyy,  Kb = Pxy Sy^-T = K Sy,
+            S S^T = Pxx - Kb Kb^T = S^- S^-T - K Pyy K^T,
+
+        i.e. eq. 24-27 of van der Merwe and Wan (Sy, U = K Sy and the downdated
+        S) in one factorization, with no downdate that could fail.
+        x = x^- + K (y - y^) = x^- + Kb (Sy^-1 (y - y^)): one triangular solve.
+        Returns (x, S, (Sy^T, Kb^T) for the lazy K, recoveries = 0).
+        """
+        m, rows = self._m, self._rows
+        y_hat = unscented_mean(Y, self.weights.Wm)
+        A = self._A_j
+        np.multiply(Y - y_hat, self._qr_scale, out=A[:rows, :m])
+        np.multiply(Dx, self._qr_scale, out=A[:rows, m:])
+        Rt = qr_upper(A)                                     # upper (m + n, m + n) = [[Sy^T, Kb^T], [0, S^T]]
+        Sy_t, Kb_t = Rt[:m, :m], Rt[:m, m:]
+        x_new = x + solve_upper(Sy_t, y - y_hat, trans=True) @ Kb_t   # Kb (Sy^-1 (y - y^))
+        return x_new, Rt[m:, m:].T, (Sy_t, Kb_t), 0
 
     def _correct(self, x: np.ndarray, S: np.ndarray, Y: np.ndarray,
                  y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """Measurement-update arithmetic (eq. 22-27); returns (x, S, K, recoveries)."""
+        """Measurement-update arithmetic (eq. 22-27) with the literal downdate; returns (x, S, K, recoveries)."""
         y_hat = unscented_mean(Y, self.weights.Wm)
         Dy = Y - y_hat
         Sy, rec_y = self._sqrt_cov(Dy, self._A_y)
@@ -242,4 +300,6 @@ class SRUKF(Estimator):
         K = solve_lower(Sy, Ut, trans=True).T                # K^T = Sy^-T U^T
         x_new = x + K @ (y - y_hat)
         S_new, rec = cholupdate_or_refactor(S, Ut.T, -1.0, V=Vt.T)   # S S^T - U U^T
+        K = np.ascontiguousarray(K)
+        K.flags.writeable = False
         return x_new, np.ascontiguousarray(S_new), K, rec_y + int(rec)
