@@ -13,12 +13,16 @@ model given as batched callables (``f(X, u)``: (N, n) -> (N, n);
 :class:`EKF`           extended KF, analytic or batched finite-difference Jacobians
 :class:`ParticleFilter` bootstrap PF, systematic resampling, seeded
 :func:`cholupdate`     rank-k Cholesky update/downdate (SciPy has none)
+:class:`BatchSRUKF`    B runs of the SRUKF / UKF / EKF in lockstep (:mod:`.batch`):
+:class:`BatchUKF`      one model call per step for all runs, stacked linear algebra,
+:class:`BatchEKF`      a mask of active runs, per-run recovery and counters
 =====================  ==========================================================
 
 Benchmarks: :mod:`t2biped.estimation.bench` (``t2biped bench estimators``).
 """
 
 from .base import Estimator, NumericalError
+from .batch import BatchEKF, BatchSRUKF, BatchStepError, BatchUKF, jacobian_per_run
 from .cholupdate import CholeskyUpdateError, cholupdate, nearest_pd_cholesky
 from .ekf import EKF
 from .pf import ParticleFilter, systematic_resample
@@ -30,4 +34,5 @@ __all__ = [
     "Estimator", "NumericalError", "SRUKF", "UKF", "EKF", "ParticleFilter",
     "CholeskyUpdateError", "cholupdate", "nearest_pd_cholesky", "systematic_resample",
     "MerweWeights", "merwe_weights", "sigma_points", "unscented_mean",
+    "BatchSRUKF", "BatchUKF", "BatchEKF", "BatchStepError", "jacobian_per_run",
 ]
