@@ -352,7 +352,7 @@ class BatchEstimator:
 
     def _commit_prior(self, idx: np.ndarray | None, x: np.ndarray, cov: np.ndarray, rec: np.ndarray) -> None:
         if idx is None:
-            self._x, self._x_prior = self._merge(self._x, idx, x), self._merge(self._x_prior, idx, x)
+            self._x = self._x_prior = self._merge(self._x, idx, x)
             self._cov = self._cov_prior = self._merge(self._cov, idx, cov)
         else:   # masked runs keep both their current estimate and their last prior
             self._x, self._x_prior = self._merge(self._x, idx, x), self._merge(self._x_prior, idx, x)

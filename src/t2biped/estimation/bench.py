@@ -7,10 +7,18 @@ particle filter on
     T = 0.025 s, positions measured: m = 6, Q = R = 1e-3 I), with filterpy's
     ``UnscentedKalmanFilter`` (same sigma points, alpha = 1, beta = 2,
     kappa = 0) measured in the same run as the peer;
+(a') ``linear12_m12``: the same model with the whole state measured,
+    y = x + v (m = 12, the biped's measurement), filterpy again the peer;
 (b) ``biped``: the biped's process model :class:`t2biped.dynamics.BipedProcess`
     (12 states, 6 torques, defaults) with the paper's y = x + v and
     Q = R = 1e-3 I. The truth follows a computed-torque loop around a bent
     pose; every filter sees the same torques and measurements.
+
+(c) ``batched``: :class:`~t2biped.estimation.batch.BatchSRUKF` on the biped
+    for B = 1, 10, 100 runs in lockstep: cost per run per step, against the
+    "ABA floor" -- (2n + 1) x ``aba_calls_per_state`` ABA evaluations per run
+    and step, priced at the measured per-state cost of one batched ABA call
+    on B (2n + 1) states (the ratio shows what the filter adds to the model).
 
 Method: every filter runs the same pre-simulated sequence; each step is
 timed with ``perf_counter_ns``; a filter's figure is the median step over
@@ -42,13 +50,16 @@ LINEAR_DT = 0.025
 NOISE = 1e-3
 
 
-def linear12_model() -> dict[str, Any]:
+def linear12_model(m: int = 6) -> dict[str, Any]:
     """The 12-state benchmark model: six damped oscillators (position, rate),
     natural frequencies 1 ... 6 rad/s, damping ratio 0.05, exact ZOH
-    discretization over T = 0.025 s; positions measured."""
+    discretization over T = 0.025 s; positions measured (``m = 6``) or the
+    whole state, y = x + v like the biped (``m = 12``)."""
     from scipy.linalg import expm
 
-    n, m = 12, 6
+    if m not in (6, 12):
+        raise ValueError(f"m must be 6 (positions) or 12 (the whole state), got {m!r}")
+    n = 12
     Ac = np.zeros((n, n))
     for i in range(6):
         w = 1.0 + i
@@ -56,8 +67,11 @@ def linear12_model() -> dict[str, Any]:
         Ac[2 * i + 1, 2 * i] = -w * w
         Ac[2 * i + 1, 2 * i + 1] = -2 * 0.05 * w
     A = expm(Ac * LINEAR_DT)
-    C = np.zeros((m, n))
-    C[np.arange(m), 2 * np.arange(m)] = 1.0
+    if m == 12:
+        C = np.eye(n)
+    else:
+        C = np.zeros((m, n))
+        C[np.arange(m), 2 * np.arange(m)] = 1.0
     return dict(A=A, C=C, Q=NOISE * np.eye(n), R=NOISE * np.eye(m), x0=np.tile([0.5, 0.0], 6),
                 P0=0.01 * np.eye(n))
 
@@ -108,8 +122,8 @@ def _round_robin(makers: dict[str, Callable[[], Callable[[int], None]]], n_steps
     return {name: _summarize(passes[name], errors[name]) for name in makers}
 
 
-def _bench_linear(repeats: int, seed: int, rounds: int) -> dict[str, Any]:
-    mdl = linear12_model()
+def _bench_linear(repeats: int, seed: int, rounds: int, m: int = 6) -> dict[str, Any]:
+    mdl = linear12_model(m)
     A, C, Q, R, x0, P0 = (mdl[k] for k in ("A", "C", "Q", "R", "x0", "P0"))
     n, m = A.shape[0], C.shape[0]
     warmup = 20
@@ -196,13 +210,7 @@ def _bench_biped(repeats: int, seed: int, rounds: int) -> dict[str, Any]:
     warmup = 3
     steps = warmup + repeats
     rng = np.random.default_rng(seed)
-    kp, kd = 25.0, 10.0  # computed-torque gains of the truth's loop (1/s^2, 1/s)
-    xt, taus, ys = x0.copy(), np.empty((steps, nv)), np.empty((steps, n))
-    for k in range(steps):
-        q, v = xt[:nv], xt[nv:]
-        taus[k] = pin.rnea(model, data, q, v, kp * (q_ref - q) - kd * v)
-        xt = proc(xt, taus[k]) + rng.multivariate_normal(np.zeros(n), Q)
-        ys[k] = xt + rng.multivariate_normal(np.zeros(n), R)
+    taus, ys = _biped_truth(proc, x0, q_ref, Q, R, steps, rng)
 
     def ours(factory: Callable[[], Any]) -> Callable[[], Callable[[int], None]]:
         def make() -> Callable[[int], None]:
@@ -239,6 +247,82 @@ def _bench_biped(repeats: int, seed: int, rounds: int) -> dict[str, Any]:
                      "aba_per_state_per_step": proc.aba_calls_per_state}}
 
 
+def _biped_truth(proc: Any, x0: np.ndarray, q_ref: np.ndarray, Q: np.ndarray, R: np.ndarray, steps: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Torques and measurements y = x + v of a computed-torque loop around ``q_ref``."""
+    import pinocchio as pin
+
+    model, data, nv, n = proc.model, proc.model.createData(), proc.nv, proc.nx
+    kp, kd = 25.0, 10.0  # computed-torque gains of the truth's loop (1/s^2, 1/s)
+    xt, taus, ys = x0.copy(), np.empty((steps, nv)), np.empty((steps, n))
+    for k in range(steps):
+        q, v = xt[:nv], xt[nv:]
+        taus[k] = pin.rnea(model, data, q, v, kp * (q_ref - q) - kd * v)
+        xt = proc(xt, taus[k]) + rng.multivariate_normal(np.zeros(n), Q)
+        ys[k] = xt + rng.multivariate_normal(np.zeros(n), R)
+    return taus, ys
+
+
+#: Batch sizes of the batched-SRUKF benchmark.
+BATCH_SIZES = (1, 10, 100)
+
+
+def _bench_batched(repeats: int, seed: int, rounds: int, batch_sizes: tuple[int, ...]) -> dict[str, Any]:
+    """Per-run step cost of :class:`~.batch.BatchSRUKF` on the biped, and the ABA floor.
+
+    For each B: B runs (x0 and measurements perturbed per run) step in
+    lockstep; the per-run cost is the median step / B. The floor is the
+    ABA work the step cannot avoid, B (2n+1) states x ``aba_calls_per_state``
+    ABA evaluations, priced at the cost per state of one batched ABA call
+    on B (2n+1) states (``BipedProcess.acceleration``), measured in the same
+    round as the filter. Steps per pass: min(repeats, max(5, 2000 // B)).
+    """
+    from ..dynamics import BipedProcess
+    from .batch import BatchSRUKF
+
+    proc = BipedProcess()
+    n, nv = proc.nx, proc.nv
+    q_ref = np.array([0.1, -0.3, 0.2, -0.3, 0.5, -0.2])
+    Q, R = NOISE * np.eye(n), NOISE * np.eye(n)
+    x0, P0 = np.concatenate([q_ref, np.zeros(nv)]), NOISE * np.eye(n)
+    warmup = 2
+    n_steps = {B: min(repeats, max(5, 2000 // B)) for B in batch_sizes}
+    rng = np.random.default_rng(seed)
+    taus, ys = _biped_truth(proc, x0, q_ref, Q, R, warmup + max(n_steps.values()), rng)
+    pts = 2 * n + 1
+    out: dict[str, Any] = {"n": n, "m": n, "sigma_points": pts, "aba_per_state": proc.aba_calls_per_state,
+                           "sizes": {}}
+    for B in batch_sizes:
+        x0s = x0 + 0.01 * rng.standard_normal((B, n))
+        dy = 0.01 * rng.standard_normal((B, n))
+        U = np.repeat(taus[:, None, :], B, axis=1)
+        Xs = np.repeat(x0s, pts, axis=0) + 1e-3 * rng.standard_normal((B * pts, n))
+        q, v, tau = np.ascontiguousarray(Xs[:, :nv]), np.ascontiguousarray(Xs[:, nv:]), np.repeat(taus[:1], B * pts, 0)
+        step_med, floor_med = [], []
+        err = None
+        for _ in range(rounds):
+            flt = BatchSRUKF(proc, _identity, Q, R, x0s, P0)
+
+            def step(k: int) -> None:
+                flt.predict(U[k])
+                flt.update(ys[k] + dy)
+            times, err = _time_steps(step, n_steps[B], warmup)
+            if times.size:
+                step_med.append(float(np.median(times)) / B)
+            aba_calls = 3
+            t = [_per_call_us(lambda: proc.acceleration(q, v, tau), 1) for _ in range(aba_calls)]
+            floor_med.append(min(t) / (B * pts) * pts * proc.aba_calls_per_state)
+        per_run = min(step_med) if step_med else float("nan")
+        floor = min(floor_med)
+        out["sizes"][B] = {"us_per_run_step": per_run, "aba_floor_us_per_run_step": floor,
+                           "ratio_to_floor": per_run / floor, "steps": n_steps[B], "error": err}
+    return out
+
+
+def _identity(X: np.ndarray) -> np.ndarray:
+    return X
+
+
 def _per_call_us(fn: Callable[[], Any], n: int) -> float:
     fn()
     t0 = time.perf_counter_ns()
@@ -247,7 +331,8 @@ def _per_call_us(fn: Callable[[], Any], n: int) -> float:
     return (time.perf_counter_ns() - t0) / n / 1e3
 
 
-def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3) -> dict[str, Any]:
+def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3,
+                  batch_sizes: tuple[int, ...] = BATCH_SIZES) -> dict[str, Any]:
     """Time every filter on both benchmarks; see the module docstring.
 
     Parameters
@@ -259,12 +344,14 @@ def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3) -> dict[st
         Seed of the simulated truth, the noise and the PF.
     rounds : int
         Round-robin passes; each filter's figure is its best per-pass median.
+    batch_sizes : tuple of int
+        B of the batched-SRUKF section (default 1, 10, 100).
 
     Returns
     -------
     dict
-        ``{"meta", "linear12", "biped", "ratios", "targets"}``; times in
-        microseconds per predict + update.
+        ``{"meta", "linear12", "linear12_m12", "biped", "batched", "ratios",
+        "targets"}``; times in microseconds per predict + update.
     """
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"repeats must be a positive integer, got {repeats!r}")
@@ -276,19 +363,30 @@ def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3) -> dict[st
     import scipy
 
     lin = _bench_linear(repeats, seed, rounds)
+    lin12 = _bench_linear(repeats, seed, rounds, m=12)
     bip = _bench_biped(repeats, seed, rounds)
-    lf, bf = lin["filters"], bip["filters"]
+    bat = _bench_batched(repeats, seed, rounds, tuple(batch_sizes))
+    lf, bf, lf12 = lin["filters"], bip["filters"], lin12["filters"]
     ratios: dict[str, float | None] = {
         "linear12 filterpy UKF / SRUKF": (lf["filterpy UKF"]["us_median"] / lf["SRUKF"]["us_median"]
                                           if "filterpy UKF" in lf else None),
+        "linear12 m=12 filterpy UKF / SRUKF": (lf12["filterpy UKF"]["us_median"] / lf12["SRUKF"]["us_median"]
+                                               if "filterpy UKF" in lf12 else None),
         "linear12 UKF / SRUKF": lf["UKF"]["us_median"] / lf["SRUKF"]["us_median"],
         "linear12 UKF / SRUKF (literal cholupdate)":
             lf["UKF"]["us_median"] / lf["SRUKF (literal cholupdate)"]["us_median"],
         "biped UKF / SRUKF": bf["UKF"]["us_median"] / bf["SRUKF"]["us_median"],
     }
+    for B, r in bat["sizes"].items():
+        ratios[f"batched SRUKF per run / ABA floor, B = {B}"] = r["ratio_to_floor"]
     fp_ratio = ratios["linear12 filterpy UKF / SRUKF"]
+    fp12 = ratios["linear12 m=12 filterpy UKF / SRUKF"]
+    big = max(bat["sizes"]) if bat["sizes"] else None
     targets = {
         "SRUKF >= 5x faster than filterpy UKF (linear12)": None if fp_ratio is None else fp_ratio >= 5.0,
+        "SRUKF >= 5x faster than filterpy UKF (linear12, m = 12)": None if fp12 is None else fp12 >= 5.0,
+        f"batched SRUKF per run <= 1.5x ABA floor (B = {big})":
+            None if big is None else bat["sizes"][big]["ratio_to_floor"] <= 1.5,
         "SRUKF step on the biped < 1 ms": bf["SRUKF"]["us_median"] < 1000.0,
         "SRUKF no slower than UKF (linear12)": ratios["linear12 UKF / SRUKF"] >= 1.0,
         "SRUKF no slower than UKF (biped)": ratios["biped UKF / SRUKF"] >= 1.0,
@@ -303,7 +401,8 @@ def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3) -> dict[st
     meta = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
             "pinocchio": pinocchio.__version__, "filterpy": fp_version, "machine": platform.machine(),
             "cpus": os.cpu_count(), "repeats": repeats, "rounds": rounds, "seed": seed}
-    return {"meta": meta, "linear12": lin, "biped": bip, "ratios": ratios, "targets": targets}
+    return {"meta": meta, "linear12": lin, "linear12_m12": lin12, "biped": bip, "batched": bat,
+            "ratios": ratios, "targets": targets}
 
 
 def format_report(result: dict[str, Any]) -> str:
@@ -316,6 +415,7 @@ def format_report(result: dict[str, Any]) -> str:
         f"{meta['repeats']} steps x {meta['rounds']} rounds, seed {meta['seed']}",
     ]
     for key, title in (("linear12", "(a) 12-state linear-Gaussian model, m = 6"),
+                       ("linear12_m12", "(a') the same model, y = x + v (m = 12, the biped's measurement)"),
                        ("biped", "(b) biped process model (12 states), y = x + v")):
         sec = result[key]
         lines.append("")
@@ -337,8 +437,19 @@ def format_report(result: dict[str, Any]) -> str:
                          f"{c['batched_aba_us_per_state']:.2f} us/state; f on 2n+1 = 25 states "
                          f"{c['process_call_us_2n+1_states']:.0f} us "
                          f"({c['aba_per_state_per_step']} ABA per state)")
+    bat = result.get("batched")
+    if bat:
+        lines.append("")
+        lines.append(f"(c) BatchSRUKF on the biped, B runs in lockstep: us per run per predict + update; "
+                     f"ABA floor = {bat['sigma_points']} states x {bat['aba_per_state']} ABA x (batched ABA "
+                     "us/state)")
+        for B, r in bat["sizes"].items():
+            lines.append(f"  B = {B:<4d} {r['us_per_run_step']:9.1f} us/run   floor {r['aba_floor_us_per_run_step']:7.1f}"
+                         f" us   ratio {r['ratio_to_floor']:.2f}   ({r['steps']} steps)")
+            if r.get("error"):
+                lines.append(f"    ! {r['error']}")
     lines.append("")
-    lines.append("Ratios (> 1: SRUKF faster)")
+    lines.append("Ratios (> 1: SRUKF faster; batched: cost / floor)")
     for name, r in result["ratios"].items():
         lines.append(f"  {name:<44s} {'n/a' if r is None else f'{r:.2f}'}")
     lines.append("Targets")
