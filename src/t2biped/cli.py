@@ -129,6 +129,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from .fuzzy import bench
     elif args.what == "runner":
         from .experiments import bench  # type: ignore[no-redef]
+    elif args.what == "plants":
+        from .plants import bench  # type: ignore[no-redef]
     else:
         from .estimation import bench  # type: ignore[no-redef]
     result = bench.run_benchmark()
@@ -177,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
-    p.add_argument("what", choices=["fuzzy", "estimators", "runner"])
+    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants"])
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -124,6 +124,44 @@ def bench_plants(batch_sizes: tuple[int, ...] = (1, 20), samples: int | None = N
     return rows
 
 
+def bench_closed_loop(batch_sizes: tuple[int, ...] = (1, 10), repeats: int = 2) -> list[dict]:
+    """Wall time per run of the whole Figure 2 loop (:func:`t2biped.sim.simulate_many`,
+    T2FLC + SRUKF, calibrated preset, noise-free) on each plant: what a user waits for."""
+    from ..sim import SimConfig, simulate_many
+
+    rows = []
+    for batch in batch_sizes:
+        times = {}
+        for plant in ("rigid", "mujoco"):
+            config = SimConfig(preset="calibrated", process_noise=0.0, measurement_noise=0.0, plant=plant)
+            simulate_many(config, [0])  # warm-up: models, presets, plans
+            best = float("inf")
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                simulate_many(config, list(range(batch)))
+                best = min(best, time.perf_counter() - t0)
+            times[plant] = 1000.0 * best / batch
+        rows.append({"batch": batch, "rigid_ms": times["rigid"], "mujoco_ms": times["mujoco"],
+                     "ratio": times["mujoco"] / times["rigid"]})
+    return rows
+
+
+def run_benchmark() -> dict:
+    """Both benchmarks: the plants alone (computed torque) and the closed loop."""
+    return {"plants": bench_plants(verbose=False), "loop": bench_closed_loop()}
+
+
+def format_report(result: dict) -> str:
+    lines = ["plants alone, one 41-sample step (computed torque outside the timing):"]
+    lines += [f"  {row}" for row in result["plants"]]
+    lines.append("closed loop (simulate_many, t2flc+srukf@calibrated, noise-free), ms per run:")
+    for row in result["loop"]:
+        verdict = "met" if row["ratio"] <= 2.0 else "MISSED"
+        lines.append(f"  B = {row['batch']:>3}: rigid {row['rigid_ms']:7.1f}  mujoco {row['mujoco_ms']:7.1f}  "
+                     f"MuJoCo/rigid {row['ratio']:.2f}  (target <= 2: {verdict})")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # pragma: no cover
     for m in MODES:
         print(f"mode={m}")
