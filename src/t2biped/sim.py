@@ -472,6 +472,20 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         runs[b].error = SimulationError(message)
         active[b] = False
 
+    def step_estimators(method: str, argument: np.ndarray, out: np.ndarray, readout: str, k: int) -> None:
+        """Each active run's estimator ``method(argument[b])``, its ``readout`` into ``out[b]``;
+        a run whose estimator diverges fails alone."""
+        for b in np.flatnonzero(active):
+            est = runs[b].estimator
+            if est is None:
+                continue
+            try:
+                _estimator_call(getattr(est, method), argument[b], k, method)
+            except _Diverged as exc:
+                fail(b, str(exc))
+                continue
+            out[b] = np.asarray(getattr(est, readout), dtype=float)
+
     for k in range(n_samples):
         idx = np.flatnonzero(active)
         if idx.size == 0:
@@ -482,15 +496,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         rec["y_meas"][idx, k] = Y[idx]
         rec["x_prior"][idx, k] = x_prior[idx]
         belief = Y.copy()
-        for b in idx:
-            est = runs[b].estimator
-            if est is not None:
-                try:
-                    _estimator_call(est.update, Y[b], k, "update")
-                except _Diverged as exc:
-                    fail(b, str(exc))
-                    continue
-                belief[b] = np.asarray(est.x, dtype=float)
+        step_estimators("update", Y, belief, "x", k)
         idx = np.flatnonzero(active)
         rec["x_est"][idx, k] = belief[idx]
 
@@ -563,17 +569,10 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         idx = np.flatnonzero(active)
         if k + 1 == n_samples:
             break
-        for b in idx:
-            est = runs[b].estimator
-            if est is not None:
-                try:
-                    _estimator_call(est.predict, tau[b], k, "predict")
-                except _Diverged as exc:
-                    fail(b, str(exc))
-                    continue
-                x_prior[b] = np.asarray(est.x_prior, dtype=float)
-            else:
-                x_prior[b] = Y[b]  # no estimator: the last measurement is all it knows
+        if uses_estimator:
+            step_estimators("predict", tau, x_prior, "x_prior", k)
+        else:
+            x_prior[idx] = Y[idx]  # no estimator: the last measurement is all it knows
         idx = np.flatnonzero(active)
         if reading == "state":
             plant.kick(np.where(active[:, None], w_state[:, k], 0.0))
