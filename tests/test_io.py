@@ -133,7 +133,8 @@ def test_record_access(rng):
     assert record.n_samples == N
     assert record.x_true is record["x_true"]
     assert "tau" in record and "nope" not in record
-    assert set(record.extras) == {"a_true", "phase", "flc_inputs"}
+    assert set(record.extras) == {"a_true", "phase", "flc_inputs", "step_index", "stance_ankle_x"}
+    assert np.all(record["step_index"] == 0) and np.all(record["stance_ankle_x"] == 0)  # one step, filled in
     with pytest.raises(AttributeError, match="no attribute or array 'nope'"):
         record.nope
     with pytest.raises(KeyError, match="nope"):
@@ -395,12 +396,20 @@ def test_wrong_schema_version(tmp_path, rng):
     header["schema_version"] = 999
     write_raw(tmp_path / "future.npz", header, dict(record.arrays))
     with pytest.raises(RunFileError,
-                       match=r"written by schema version 999, .* reads schema version 1.*upgrade"):
+                       match=r"written by schema version 999, .* reads schema version 2.*upgrade"):
         load_run(tmp_path / "future.npz")
     header["schema_version"] = 0
     write_raw(tmp_path / "past.npz", header, dict(record.arrays))
     with pytest.raises(RunFileError, match="schema version 0"):
         load_run(tmp_path / "past.npz")
+    # a schema-1 file (one step, no step arrays) is read, the step arrays filled in
+    header["schema_version"] = 1
+    one = {k: v for k, v in record.arrays.items() if k not in ("step_index", "stance_ankle_x")}
+    header["arrays"] = [e for e in header["arrays"] if e["name"] in one]
+    write_raw(tmp_path / "v1.npz", header, one)
+    old = load_run(tmp_path / "v1.npz")
+    assert np.all(old["step_index"] == 0) and np.all(old["stance_ankle_x"] == 0)
+    np.testing.assert_array_equal(old["x_true"], record["x_true"])
     header["schema_version"] = "1"
     write_raw(tmp_path / "str.npz", header, dict(record.arrays))
     with pytest.raises(RunFileError, match="not an integer"):

@@ -6,7 +6,7 @@ references, torques, true and believed ZMP, margins -- together with the
 full configuration and the seed that produced it. Plots, tables and the
 Meshcat replay read records; they never re-simulate.
 
-File format (``SCHEMA_VERSION`` 1)
+File format (``SCHEMA_VERSION`` 2)
 ----------------------------------
 One ``.npz`` archive (a zip of ``.npy`` members, deflate-compressed) with
 
@@ -17,7 +17,9 @@ One ``.npz`` archive (a zip of ``.npy`` members, deflate-compressed) with
   execute code). Its keys:
 
   ``format``          ``"t2biped-run"``
-  ``schema_version``  ``1``
+  ``schema_version``  ``2`` (version 1 files, one step and no
+                      ``step_index`` / ``stance_ankle_x``, are migrated on
+                      load: every sample in step 0, stance ankle at x = 0)
   ``config``          the run's configuration (a JSON object)
   ``seed``            the run's seed (a non-negative integer)
   ``meta``            free JSON (heel/toe x, summary metrics, versions, ...)
@@ -67,7 +69,9 @@ __all__ = [
 #: Version of the file layout this module writes and reads. Bump it when the
 #: meaning or layout of a file changes, so old readers refuse new files
 #: loudly instead of misreading them.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Older schema versions :func:`load_run` migrates (see :func:`_migrate`).
+MIGRATABLE_VERSIONS = (1,)
 #: Value of the header's ``format`` key: tells a run file from any other .npz.
 FORMAT = "t2biped-run"
 #: Name of the archive member holding the JSON header.
@@ -91,6 +95,12 @@ REQUIRED_ARRAYS: dict[str, tuple[int | None, ...]] = {
     "zmp_believed": (2,),        # ZMP (x, y) the controller believes, from the estimate (m)
     "margin": (),                # ZMP stability margin of the true motion (m)
 }
+#: Arrays of schema version 2 that a record of one step may leave out, and
+#: their value there: ``step_index`` (the step of the walk each sample
+#: belongs to) and ``stance_ankle_x`` (world x of the current stance ankle,
+#: m; states and ZMPs are relative to it). A version-1 file (always one step
+#: on the stance foot at the origin) is read with these filled in.
+STEP_ARRAYS = {"step_index": 0, "stance_ankle_x": 0.0}
 
 # Array names become zip member names and attribute names: keep them plain
 # identifiers so that neither a path separator nor a dunder can sneak in.
@@ -194,6 +204,10 @@ def _check_arrays(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
     missing = [name for name in REQUIRED_ARRAYS if name not in arrays]
     if missing:
         raise RunRecordError(f"run record is missing required array(s): {', '.join(missing)}")
+    absent = [name for name in STEP_ARRAYS if name not in arrays]
+    if absent:  # a one-step record (or a schema-1 file): step 0 on the foot at the origin
+        n = np.asarray(arrays["t"]).shape[0] if np.ndim(arrays["t"]) else 0
+        arrays = dict(arrays, **{name: np.full(n, STEP_ARRAYS[name]) for name in absent})
     reserved = _reserved_names()
     out: dict[str, np.ndarray] = {}
     n_samples: int | None = None
@@ -555,7 +569,7 @@ def _parse_header(npz: Any, path: Path) -> dict[str, Any]:
     version = header.get("schema_version")
     if isinstance(version, bool) or not isinstance(version, int):
         raise RunFileError(f"{path}: header schema_version is {version!r}, not an integer")
-    if version != SCHEMA_VERSION:
+    if version != SCHEMA_VERSION and version not in MIGRATABLE_VERSIONS:
         hint = ("upgrade t2biped to read it" if version > SCHEMA_VERSION
                 else "no converter from that version exists; re-run the simulation")
         raise RunFileError(f"{path} was written by schema version {version}, this t2biped "
@@ -629,3 +643,4 @@ def load_run(path: str | os.PathLike[str]) -> RunRecord:
         return RunRecord(arrays, header["config"], header["seed"], header["meta"])
     except RunRecordError as exc:
         raise RunFileError(f"{p} holds an invalid run record: {exc}") from exc
+

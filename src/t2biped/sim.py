@@ -64,7 +64,7 @@ import pinocchio as pin
 from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, NOISE_READINGS, PLANTS, PRESETS
 from .control import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from .errors import ParameterError, SimulationError
-from .gait import GaitParams, plan_step, set_trunk_pitch, trunk_reference
+from .gait import GaitParams, plan_walk, set_trunk_pitch, trunk_reference
 from .io import RunRecord
 from .model import landmarks, mass_matrix, stance_model, total_com
 from .params import BipedParams, reject_unknown_fields
@@ -131,6 +131,16 @@ class SimConfig:
     plant: str = "rigid"
     """True dynamics: 'rigid' (the paper's: stance foot welded) or 'mujoco'
     (a contact simulation; :mod:`t2biped.plants.mujoco`)."""
+    impact_support: str = "auto"
+    """Multi-step walks on the rigid plant: which points of the old stance
+    foot may stay on the ground through the touch-down impact ('single':
+    none, released; 'toe', 'heel', 'flat'; 'auto': the first of those that
+    is consistent, :func:`t2biped.exchange.impact_map`)."""
+    stop_at_tip: bool = False
+    """End a run at its first tip (true ZMP off the sole) as at a physical
+    fall, instead of simulating on with the welded foot. Off for Table 3
+    (the paper's MZSM is over the whole step); on for walking experiments,
+    where a tip ends the walk."""
     kp: float = ComputedTorqueGains.kp
     kv: float = ComputedTorqueGains.kv
     pid: PIDGains = field(default_factory=PIDGains)
@@ -150,8 +160,11 @@ class SimConfig:
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
+        from .exchange import SUPPORTS
+
         for name, allowed in (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("preset", PRESETS),
-                              ("process_noise_on", NOISE_READINGS), ("plant", PLANTS)):
+                              ("process_noise_on", NOISE_READINGS), ("plant", PLANTS),
+                              ("impact_support", SUPPORTS)):
             if getattr(self, name) not in allowed:
                 raise ParameterError(f"SimConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv"):
@@ -176,6 +189,8 @@ class SimConfig:
                 continue
             if isinstance(value, bool) or not (isinstance(value, int) and value >= 1):
                 raise ParameterError(f"SimConfig.{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(self.stop_at_tip, bool):
+            raise ParameterError(f"SimConfig.stop_at_tip must be a bool, got {self.stop_at_tip!r}")
         if self.n_particles < 2:
             raise ParameterError(f"SimConfig.n_particles must be >= 2 (a particle filter needs at least "
                                  f"two particles to resample), got {self.n_particles}")
@@ -323,7 +338,8 @@ def make_plant(config: SimConfig, model: pin.Model, n_runs: int):
         return MujocoPlant(config.biped, dt=config.gait.dt, n_runs=n_runs)
     from .plants import RigidPlant
 
-    return RigidPlant(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps)
+    return RigidPlant(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps,
+                      params=config.biped, support=config.impact_support)
 
 
 def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
@@ -355,7 +371,11 @@ class _Run:
         self.pid = None
         self.n_samples = 0
         self.physical_fall = False
+        self.tip_stop = False
         self.fall_time = -1.0
+        self.energy_lost: list[float] = []
+        self.qd_jump: list[list[float]] = []
+        self.landing: list[list[float]] = []
 
 
 def _check_seed(seed: Any) -> int:
@@ -401,8 +421,9 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     p = config.biped
     model = stance_model(p)
     data = model.createData()
-    plan = plan_step(config.gait, p)
+    plan = plan_walk(config.gait, p)
     n_samples = plan.t.shape[0]
+    exchanges = set(int(k) for k in plan.exchanges)  # samples that start a new step
     dt = config.gait.dt
     filter_kwargs = {} if config.filter_substeps is None else {"substeps": config.filter_substeps}
     process = BipedProcess(stance_model(p), dt=dt, **filter_kwargs)
@@ -455,7 +476,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     rec = {name: rows(width) for name, width in (
         ("x_true", 12), ("y_meas", 12), ("x_est", 12), ("x_prior", 12), ("x_ref", 12), ("qdd_ref", 6),
         ("tau", 6), ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("x_lookahead", 12),
-        ("cop", 2), ("ground_force", 3), ("foot_pose", 3), ("swing_clearance", ()))}
+        ("cop", 2), ("ground_force", 3), ("foot_pose", 3), ("swing_clearance", ()), ("stance_ankle_x", ()))}
     rec["heel_contact"] = rows(dtype=bool, fill=False)
     rec["toe_contact"] = rows(dtype=bool, fill=False)
     rec["zmp_believed_valid"] = rows(dtype=bool, fill=True)
@@ -464,6 +485,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     flc_inputs = np.repeat(np.stack([plan.hip[:, 0], plan.swing_ankle[:, 0]], axis=1)[None], B, axis=0)
 
     plant.reset(np.repeat(x0[None], B, axis=0))
+    stance_x = np.zeros(B)
     x_prior = np.repeat(x0[None], B, axis=0)
     tau_prev = np.repeat(tau_ff[:1], B, axis=0)  # the torque that was holding the initial pose
     active = np.ones(B, dtype=bool)
@@ -471,6 +493,36 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     def fail(b: int, message: str) -> None:
         runs[b].error = SimulationError(message)
         active[b] = False
+
+    from .exchange import exchange_jacobian, impact_map
+
+    def impact(x: np.ndarray) -> np.ndarray:
+        """The support exchange on a state (impact, then the mirror map)."""
+        return impact_map(x, p, config.impact_support).x_post
+
+    def exchange_runs(k: int) -> None:
+        """Touch-down after the hold of sample k: plant, estimators, PID, records."""
+        ex = plant.exchange(active)
+        for b in np.flatnonzero(active):
+            run = runs[b]
+            # NaN (a contact plant: the contacts did the impact) is stored as None in JSON
+            run.energy_lost.append(None if np.isnan(ex.energy_lost[b]) else float(ex.energy_lost[b]))
+            run.qd_jump.append(None if np.isnan(ex.qd_jump[b]).any() else [float(v) for v in ex.qd_jump[b]])
+            run.landing.append([float(ex.landing_height[b]), float(ex.landing_pitch[b])])
+            stance_x[b] = ex.stance_x[b]
+            if run.pid is not None:
+                run.pid.reset()  # the integral's joints change roles with the legs
+            est = run.estimator
+            if est is None:
+                x_prior[b] = impact(x_prior[b])
+                continue
+            try:
+                J = exchange_jacobian(np.asarray(est.x, dtype=float), p, config.impact_support)
+                est.relabel(impact, J)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                fail(b, f"sample {k + 1}: the estimator diverged at the support exchange: {exc}")
+                continue
+            x_prior[b] = np.asarray(est.x_prior, dtype=float)
 
     def step_estimators(method: str, argument: np.ndarray, out: np.ndarray, readout: str, k: int) -> None:
         """Each active run's estimator ``method(argument[b])``, its ``readout`` into ``out[b]``;
@@ -493,6 +545,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         X = plant.x
         Y = X + V[:, k]
         rec["x_true"][idx, k] = X[idx]
+        rec["stance_ankle_x"][idx, k] = stance_x[idx]
         rec["y_meas"][idx, k] = Y[idx]
         rec["x_prior"][idx, k] = x_prior[idx]
         belief = Y.copy()
@@ -510,6 +563,10 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         if uses_estimator and idx.size:
             source = belief.copy()
             source[idx] = process(belief[idx], tau_prev[idx])
+            if k + 1 in exchanges:  # the sample predicted starts a new step: predict across the exchange
+                for b in idx:
+                    if np.all(np.isfinite(source[b])):
+                        source[b] = impact(source[b])
             for b in idx:
                 if not np.all(np.isfinite(source[b])):
                     fail(b, f"sample {k}: the estimator's prediction diverged (NaN or inf)")
@@ -566,6 +623,9 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
                 runs[b].physical_fall = True
                 runs[b].fall_time = float(plan.t[k] + step.fall_offset[b])
                 active[b] = False
+            elif config.stop_at_tip and config.plant == "rigid" and margin(rec["zmp_true"][b, k, 0], heel, toe) < 0:
+                runs[b].tip_stop = True
+                active[b] = False
         idx = np.flatnonzero(active)
         if k + 1 == n_samples:
             break
@@ -576,6 +636,8 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         idx = np.flatnonzero(active)
         if reading == "state":
             plant.kick(np.where(active[:, None], w_state[:, k], 0.0))
+        if k + 1 in exchanges and idx.size:
+            exchange_runs(k)
         X_next = plant.x
         for b in idx:
             if not np.all(np.isfinite(X_next[b])):
@@ -595,11 +657,16 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
                       margin_believed=margin(arrays["zmp_believed"][:, 0], heel, toe),
                       trunk_target=trunk_target[b, :n].copy(), lean_ref=lean[b, :n].copy(),
                       flc_inputs=flc_inputs[b, :n].copy(), w_state=w_state[b, :n].copy(),
-                      tau_disturbance=tau_dist[b, :n].copy(), foot_pitch=arrays["foot_pose"][:, 2].copy())
+                      tau_disturbance=tau_dist[b, :n].copy(), foot_pitch=arrays["foot_pose"][:, 2].copy(),
+                      step_index=plan.step_index[:n].copy())
         meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": dt,
                 "estimator_recoveries": int(getattr(run.estimator, "n_recoveries", 0) or 0),
                 "plant": config.plant, "process_noise_on": reading,
                 "physical_fall": bool(run.physical_fall), "physical_fall_time": float(run.fall_time),
+                "stopped_at_tip": bool(run.tip_stop), "steps": int(config.gait.steps),
+                "touchdown_samples": sorted(k for k in exchanges if k < n),
+                "impact_energy_loss": run.energy_lost, "impact_velocity_jump": run.qd_jump,
+                "touchdown_landing": run.landing,
                 "planned_samples": int(n_samples), "torque_noise_std": tau_sigma.tolist()}
         meta.update(run_metrics(arrays, heel, toe, meta))
         out.append(RunRecord(arrays=arrays, config=config.to_dict(), seed=run.seed, meta=meta))
@@ -627,6 +694,9 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     sample (-1 if none). ``fell``: on the rigid plant, tipped or a
     physical fall (vertical reaction <= 0); on a contact plant, the
     plant's own fall criterion. ``fall_time`` (s, -1 if none).
+    ``steps_walked``: whole steps completed before the fall (all of them
+    for a walk that does not fall); ``mzsm_per_step`` the MZSM of each step
+    run; ``impact_energy_loss`` (J) one entry per touch-down.
 
     MSE: the paper's (1/Nr) sum_r sum_k [x(k) - x^_r(k)]^2 is read per
     sample, (1/N) sum_k, since its Figure 4 values (~4e-4 rad^2) are below
@@ -648,6 +718,14 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     else:
         fell = physical
         fall_time = float(meta.get("physical_fall_time", -1.0)) if physical else -1.0
+    step_index = np.asarray(arrays["step_index"]) if "step_index" in arrays else np.zeros(len(t), dtype=int)
+    steps = int(meta.get("steps", 1))
+    if fell:
+        fall_sample = first_tip if (tipped and meta.get("plant", "rigid") == "rigid") else len(t) - 1
+        steps_walked = int(step_index[fall_sample]) if len(t) else 0
+    else:
+        steps_walked = steps if meta.get("planned_samples", len(t)) == len(t) else int(step_index[-1])
+    per_step = [float(m[step_index == s].mean()) for s in range(int(step_index.max()) + 1)] if len(t) else []
     clearance = arrays["swing_clearance"] if "swing_clearance" in arrays else np.array([np.nan])
     pitch = arrays["foot_pitch"] if "foot_pitch" in arrays else np.zeros(1)
     return {"mzsm": float(m.mean()), "min_margin": float(m.min()),
@@ -655,6 +733,8 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
             "min_swing_clearance": float(np.min(clearance)), "fell": bool(fell), "fall_time": fall_time,
             "physical_fall": physical, "max_foot_pitch": float(np.max(np.abs(pitch))),
             "completed": int(len(t)) == int(meta.get("planned_samples", len(t))),
+            "steps_walked": steps_walked, "mzsm_per_step": per_step,
+            "impact_energy_loss": [e for e in meta.get("impact_energy_loss", []) if e is not None],
             "mse": float(per_joint.mean()), "mse_per_joint": per_joint.tolist()}
 
 

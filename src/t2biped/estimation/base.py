@@ -220,6 +220,39 @@ class Estimator(abc.ABC):
         self._cov_post = self._cov
         self.n_skipped_updates += 1
 
+    # --- a known deterministic map of the state ------------------------------
+    def relabel(self, g: Callable[[np.ndarray], np.ndarray], jacobian: Any) -> None:
+        r"""Carry the current estimate across a known map :math:`x \mapsto g(x)`.
+
+        Used at a support exchange (:mod:`t2biped.exchange`): the impact and
+        the relabelling of the legs act on the state between two samples.
+        Mean :math:`\hat x \leftarrow g(\hat x)`; covariance
+        :math:`P \leftarrow J P J^T`, :math:`J = \partial g/\partial x` at
+        :math:`\hat x` (``jacobian``, n x n): the first-order propagation of
+        a Gaussian through a deterministic map, no noise added. Prior,
+        posterior and current read-outs all become the mapped estimate, so
+        the filter goes on exactly as one started fresh at
+        (:math:`g(\hat x)`, :math:`J P J^T`). The SRUKF keeps a triangular
+        root (QR of :math:`(J S)^T`); the particle filter maps each particle.
+        """
+        J = np.asarray(jacobian, dtype=float)
+        if J.shape != (self._n, self._n):
+            raise ShapeError(f"{self.name}.relabel: jacobian must be ({self._n}, {self._n}), got {J.shape}")
+        x = np.asarray(g(np.array(self._x)), dtype=float)
+        if x.shape != (self._n,):
+            raise ShapeError(f"{self.name}.relabel: g(x) must have shape ({self._n},), got {x.shape}")
+        cov = self._relabel_cov(J)
+        self._check_finite(f"{self.name}.relabel", x, cov)
+        x.flags.writeable = False
+        cov.flags.writeable = False
+        self._x = self._x_prior = self._x_post = x
+        self._cov = self._cov_prior = self._cov_post = cov
+
+    def _relabel_cov(self, J: np.ndarray) -> np.ndarray:
+        """The stored covariance representation mapped by J (P -> J P J^T)."""
+        P = J @ self._cov @ J.T
+        return 0.5 * (P + P.T)
+
     # --- read-outs ---------------------------------------------------------
     @property
     def dim_x(self) -> int:

@@ -37,7 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, ShapeError
 from ._linalg import solve_lower
 from .base import Estimator, MeasurementFunction, ProcessModel
 
@@ -150,6 +150,26 @@ class ParticleFilter(Estimator):
         P0.flags.writeable = False
         self._x = self._x_prior = self._x_post = x0
         self._cov = self._cov_prior = self._cov_post = P0
+
+    def relabel(self, g, jacobian) -> None:
+        """Carry the particles across a known map x -> g(x) (see
+        :meth:`Estimator.relabel`): each particle is mapped exactly, the
+        weights are unchanged, and the mean and covariance are their moments.
+        ``jacobian`` is only checked for its shape (the map needs none)."""
+        J = np.asarray(jacobian, dtype=float)
+        if J.shape != (self._n, self._n):
+            raise ShapeError(f"{self.name}.relabel: jacobian must be ({self._n}, {self._n}), got {J.shape}")
+        X = np.array([g(p) for p in self._particles], dtype=float)
+        x, P = self._moments(X, self.weights)
+        self._check_finite(f"{self.name}.relabel", x, P)
+        X.flags.writeable = False
+        self._particles = X
+        if getattr(self, "_Xf", None) is not None:
+            self._Xf = np.array([g(p) for p in self._Xf], dtype=float)
+        x.flags.writeable = False
+        P.flags.writeable = False
+        self._x = self._x_prior = self._x_post = x
+        self._cov = self._cov_prior = self._cov_post = P
 
     @property
     def particles(self) -> np.ndarray:

@@ -168,6 +168,11 @@ class SRUKF(Estimator):
     def _to_P(self, S: np.ndarray) -> np.ndarray:
         return S @ S.T
 
+    def _relabel_cov(self, J: np.ndarray) -> np.ndarray:
+        # (J S)(J S)^T = R^T R for R the triangle of the QR of (J S)^T: the
+        # mapped root stays lower-triangular without forming J P J^T.
+        return np.ascontiguousarray(tril_sign_normalized(qr_upper(np.ascontiguousarray((J @ self._cov).T)).T))
+
     @property
     def S(self) -> np.ndarray:
         """Lower-triangular root of :attr:`P` (non-negative diagonal), P = S S^T."""

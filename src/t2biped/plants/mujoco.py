@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import ParameterError, ShapeError
 from ..mjcf import DEFAULT_CONTACT, ContactParams, generate_mjcf
 from ..params import BipedParams, DEFAULT_PARAMS
-from .plant import Plant, PlantStep
+from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["MujocoPlant", "FallCriterion", "FootContact", "ContactParams"]
 
@@ -189,6 +189,47 @@ class MujocoPlant(Plant):
         for d, di in zip(self.datas, dx):
             d.qpos[3:9] += di[:6]
             d.qvel[3:9] += di[6:]
+
+    def exchange(self, mask: np.ndarray) -> Exchange:
+        """Re-root at the planned touch-down: the landing (swing) foot becomes the root.
+
+        The contacts have already done the impact during the last hold; this
+        is a relabelling of the same physical state. The new base is the
+        landing foot's sole point under its ankle, with that foot's pitch and
+        velocity; the joints are mirrored (q+_i = -q-_(5-i), the same on the
+        rates), which keeps every link's absolute pitch (the base pitch
+        carries the landing foot's orientation, so no flat foot is assumed).
+        Both feet are the same box, so the old stance foot simply becomes the
+        body called ``swing_foot``.
+        """
+        from ..exchange import mirror_q
+
+        B = self.n_runs
+        out = Exchange(stance_x=np.full(B, np.nan), energy_lost=np.full(B, np.nan),
+                       qd_jump=np.full((B, 6), np.nan), landing_height=np.full(B, np.nan),
+                       landing_pitch=np.full(B, np.nan))
+        m, h = self.model, self.params.ankle_height
+        body = self._foot["swing"]
+        twist = np.zeros(6)
+        for i in np.flatnonzero(mask):
+            d = self.datas[i]
+            mujoco.mj_forward(m, d)
+            rot = d.xmat[body].reshape(3, 3)
+            r = rot @ np.array([0.0, 0.0, -h])  # ankle -> sole point under it
+            sole = d.xpos[body] + r
+            # XBODY: at the body frame origin (the ankle); BODY would be at its CoM
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, body, twist, 0)
+            omega, v_ankle = twist[:3], twist[3:]
+            v_sole = v_ankle + np.cross(omega, r)
+            q, qd = d.qpos[3:9].copy(), d.qvel[3:9].copy()
+            pitch = _pitch(rot)
+            out.landing_height[i], out.landing_pitch[i] = sole[2], pitch
+            d.qpos[:3] = (sole[0], sole[2], pitch)
+            d.qvel[:3] = (v_sole[0], v_sole[2], omega[1])
+            d.qpos[3:9], d.qvel[3:9] = mirror_q(q), mirror_q(qd)
+            mujoco.mj_forward(m, d)
+            out.stance_x[i] = d.qpos[0]
+        return out
 
     # --- one sample -------------------------------------------------------
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Plant", "PlantStep"]
+__all__ = ["Plant", "PlantStep", "Exchange"]
 
 
 @dataclass
@@ -59,6 +59,22 @@ class PlantStep:
     """(B,) bool: the robot fell during this hold (see the plant's fall criterion)."""
     fall_offset: np.ndarray
     """(B,) seconds from the start of the hold to the detected fall; NaN where not fallen."""
+
+
+@dataclass
+class Exchange:
+    """What a support exchange did, per run (NaN / 0 where the run was not exchanged)."""
+
+    stance_x: np.ndarray
+    """(B,) world x of the new stance ankle [m]."""
+    energy_lost: np.ndarray
+    """(B,) kinetic energy the touch-down dissipated [J] (NaN where the contacts did it)."""
+    qd_jump: np.ndarray
+    """(B, 6) joint-rate jump of the impact, old labels [rad/s] (NaN where the contacts did it)."""
+    landing_height: np.ndarray
+    """(B,) height of the landing sole above the ground at touch-down [m]."""
+    landing_pitch: np.ndarray
+    """(B,) pitch of the landing foot at touch-down [rad]."""
 
 
 class Plant(abc.ABC):
@@ -98,3 +114,9 @@ class Plant(abc.ABC):
     @abc.abstractmethod
     def kick(self, dx: np.ndarray) -> None:
         """Add ``dx`` (B, 12) to the joint state (an instantaneous state disturbance)."""
+
+    @abc.abstractmethod
+    def exchange(self, mask: np.ndarray) -> Exchange:
+        """Support exchange at touch-down for the runs where ``mask`` (B,) is True:
+        the swing foot becomes the stance foot, and :attr:`x` is from then on in
+        the new stance model's coordinates (the mirror map of :mod:`t2biped.exchange`)."""

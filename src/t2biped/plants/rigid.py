@@ -10,6 +10,13 @@ physical fall this plant can see is the foot being pulled off the ground:
 a vertical ground reaction :math:`F_z \le 0` at the start of a hold
 (``fall_offset`` 0).
 
+Support exchange (:meth:`RigidPlant.exchange`): double support is
+instantaneous; the landing foot hits the ground inelastically
+(:func:`t2biped.exchange.impact_map`, Pinocchio's impulse dynamics with a
+contact on the landing foot; ``support`` says which points of the old
+stance foot may stay on the ground, default "auto": the first consistent of
+released, toe, heel, flat), then the legs are relabelled by the mirror map.
+
 The centre of pressure reported is the welded model's ZMP where it exists
 (:math:`F_z > 0`); the foot pose is the origin, both edges in contact.
 """
@@ -20,9 +27,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import BipedProcess
-from ..errors import ShapeError
+from ..errors import ParameterError, ShapeError
+from ..params import BipedParams
 from ..zmp import ground_wrench
-from .plant import Plant, PlantStep
+from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["RigidPlant"]
 
@@ -34,7 +42,15 @@ class RigidPlant(Plant):
     ``substeps``: Dormand-Prince 5 steps per sample.
     """
 
-    def __init__(self, model: pin.Model, dt: float, n_runs: int = 1, substeps: int = 10) -> None:
+    def __init__(self, model: pin.Model, dt: float, n_runs: int = 1, substeps: int = 10,
+                 params: BipedParams | None = None, support: str = "auto") -> None:
+        from ..exchange import SUPPORTS
+
+        if support not in SUPPORTS:
+            raise ParameterError(f"support must be one of {SUPPORTS}, got {support!r}")
+        self.params = BipedParams() if params is None else params
+        self.support = support
+        self.stance_x = np.zeros(int(n_runs))
         self.model = model
         self.data = model.createData()
         self.dt = float(dt)
@@ -47,6 +63,25 @@ class RigidPlant(Plant):
         if x0.shape != (self.n_runs, 12):
             raise ShapeError(f"x0 must have shape ({self.n_runs}, 12), got {x0.shape}")
         self._x = x0.copy()
+        self.stance_x = np.zeros(self.n_runs)
+
+    def exchange(self, mask: np.ndarray) -> Exchange:
+        from ..exchange import impact_map
+
+        B = self.n_runs
+        out = Exchange(stance_x=self.stance_x.copy(), energy_lost=np.full(B, np.nan),
+                       qd_jump=np.full((B, 6), np.nan), landing_height=np.full(B, np.nan),
+                       landing_pitch=np.full(B, np.nan))
+        x = self._x.copy()
+        for b in np.flatnonzero(mask):
+            res = impact_map(x[b], self.params, self.support)
+            x[b] = res.x_post
+            self.stance_x[b] += res.stance_shift
+            out.energy_lost[b], out.qd_jump[b] = res.energy_lost, res.qd_jump
+            out.landing_height[b], out.landing_pitch[b] = res.landing_height, res.landing_pitch
+        self._x = x
+        out.stance_x = self.stance_x.copy()
+        return out
 
     @property
     def x(self) -> np.ndarray:
