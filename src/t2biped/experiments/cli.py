@@ -199,6 +199,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return code
 
 
+def _list_of(allowed: tuple[str, ...], what: str):
+    """argparse type: a comma-separated list of distinct values of ``allowed``."""
+
+    def parse(text: str) -> list[str]:
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        bad = [t for t in items if t not in allowed]
+        if not items or bad or len(set(items)) != len(items):
+            raise argparse.ArgumentTypeError(f"give distinct {what} from {', '.join(allowed)}, got {text!r}")
+        return items
+
+    return parse
+
+
+def cmd_walk(args: argparse.Namespace) -> int:
+    from .walk import run_walk
+
+    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
+    _check_folders(args)
+    extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
+    with output_set():
+        result = run_walk(args.seeds, steps=args.steps, first_seed=args.first_seed, noise=args.noise,
+                          presets=presets, readings=args.readings, plants=args.plants,
+                          backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
+                          progress=_progress(args), sim_extra=extra)
+    return _finish(result, "walk")
+
+
 def add_parsers(subparsers: Any) -> None:
     """Register ``table3``, ``filters`` and ``sweep`` on ``subparsers``."""
     from .sweep import DEFAULT_SWEEP_CONFIGS
@@ -258,3 +285,22 @@ def add_parsers(subparsers: Any) -> None:
                         "(default 1e-3)")
     add_physics_arguments(p)
     p.set_defaults(func=cmd_sweep)
+
+    p = subparsers.add_parser(
+        "walk", help="walking experiment: steps walked before a fall, survival over many steps",
+        description="Every Table 3 configuration walks --steps steps of the periodic gait, per noise "
+                    "reading and plant; a tip ends a walk on the rigid plant, the fall criterion on "
+                    "MuJoCo. Writes walk.csv, walk.md and survival.png.")
+    _common(p, seeds=100, out="out")
+    p.add_argument("--steps", type=_positive_int, default=10, metavar="N", help="steps to walk (default 10)")
+    p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
+                   help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
+    p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
+                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated)")
+    p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=["model", "state"],
+                   metavar="LIST", help="where w enters, comma-separated (default: model,state)")
+    p.add_argument("--plants", type=_list_of(PLANTS, "plants"), default=["rigid", "mujoco"], metavar="LIST",
+                   help="plants, comma-separated (default: rigid,mujoco)")
+    p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR",
+                   help="variance the estimators assume for w (default: the paper's, that of --noise)")
+    p.set_defaults(func=cmd_walk)

@@ -59,7 +59,8 @@ MAX_CHUNK = 16
 #: Keys of a successful simulate-run's summary (all deterministic in the seed).
 SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
                 "tipped", "first_tip_sample", "min_swing_clearance", "fell", "fall_time",
-                "physical_fall", "max_foot_pitch", "completed",
+                "physical_fall", "max_foot_pitch", "completed", "steps_walked", "mzsm_per_step",
+                "impact_energy_loss",
                 "mse", "mse_per_joint", "estimator_recoveries")
 
 
@@ -212,6 +213,9 @@ def summary_from_record(record: Any) -> dict[str, Any]:
         "physical_fall": bool(s["physical_fall"]),
         "max_foot_pitch": float(s["max_foot_pitch"]),
         "completed": bool(s["completed"]),
+        "steps_walked": int(s["steps_walked"]),
+        "mzsm_per_step": [float(v) for v in s["mzsm_per_step"]],
+        "impact_energy_loss": [float(v) for v in s["impact_energy_loss"]],
         "mse": float(s["mse"]),
         "mse_per_joint": [float(v) for v in s["mse_per_joint"]],
         "estimator_recoveries": int(record.meta.get("estimator_recoveries", 0) or 0),

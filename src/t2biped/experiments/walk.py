@@ -1,0 +1,181 @@
+"""The walking experiment: how many steps does each configuration walk?
+
+Every Table 3 configuration, for each noise reading and plant, walks
+``steps`` steps of the paper's periodic gait (:func:`t2biped.gait.plan_walk`)
+from ``n_seeds`` seeds, with a tip ending the walk on the rigid plant
+(``SimConfig.stop_at_tip``: the true ZMP off the sole is a tipping foot)
+and the contact plant's own fall criterion on MuJoCo. Per cell:
+
+* steps walked before the fall, mean and 95% t-interval (a walk that does
+  not fall counts all ``steps``);
+* the survival curve: the fraction of runs still walking at the start of
+  step s (s = 0 .. steps), with Wilson 95% intervals;
+* the MZSM of each step, over the runs that reached it.
+
+Outputs: ``walk.csv`` (one row per cell), ``walk.md`` and ``survival.png``
+(survival against step number, one panel per reading and plant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..choices import NOISE_READINGS, PLANTS
+from .aggregate import group_results
+from .configs import PAPER_NOISE, ConfigSpec, table3_configs
+from .output import ensure_dir, fmt_ci, markdown_table, save_figure, write_csv, atomic_write_text
+from .runner import Backend, GridResult, RunSpec, run_grid
+from .stats import mean_ci, rate_ci
+
+__all__ = ["walk_specs", "walk_rows", "run_walk", "WalkResult", "WALK_COLUMNS", "survival_figure"]
+
+WALK_COLUMNS = ["configuration", "display", "reading", "plant", "noise", "steps", "seeds", "n_runs", "n_ok",
+                "n_failed", "steps_walked_mean", "steps_walked_ci_low", "steps_walked_ci_high",
+                "completed_rate", "completed_ci_low", "completed_ci_high", "survival", "mzsm_per_step",
+                "impact_energy_loss_mean_j", "deduplicated"]
+
+
+def walk_specs(configs: Sequence[ConfigSpec], seeds: Sequence[int], *, steps: int, noise: float,
+               readings: Sequence[str], plants: Sequence[str], save_dir: str | Path | None = None,
+               sim_extra: dict[str, Any] | None = None) -> list[RunSpec]:
+    """Specs of the walk grid: plant x reading x configuration x seed."""
+    options = {"save_dir": str(Path(save_dir).resolve())} if save_dir is not None else {}
+    extra = dict(sim_extra or {})
+    return [RunSpec(config=c.sim_kwargs(noise, noise, process_noise_on=reading, plant=plant, stop_at_tip=True,
+                                        gait={"steps": int(steps)}, **extra),
+                    seed=int(s), group=c.label, options=options)
+            for plant in plants for reading in readings for c in configs for s in seeds]
+
+
+def walk_rows(grid: GridResult, configs: Sequence[ConfigSpec], *, steps: int, noise: float,
+              readings: Sequence[str], plants: Sequence[str]) -> list[dict[str, Any]]:
+    groups = group_results(grid.results, lambda r: (r.spec.config["plant"], r.spec.config["process_noise_on"],
+                                                    r.group))
+    rows = []
+    for plant in plants:
+        for reading in readings:
+            for c in configs:
+                results = groups.get((plant, reading, c.label), [])
+                ok = [r for r in results if r.ok]
+                walked = [int(r.summary["steps_walked"]) for r in ok]
+                ci = mean_ci(walked)
+                done = rate_ci(sum(w >= steps for w in walked), len(ok))
+                survival = [sum(w >= s for w in walked) / len(ok) if ok else math.nan for s in range(steps + 1)]
+                per_step = []
+                for s in range(steps):
+                    vals = [r.summary["mzsm_per_step"][s] for r in ok if len(r.summary["mzsm_per_step"]) > s]
+                    per_step.append(float(np.mean(vals)) if vals else math.nan)
+                losses = [e for r in ok for e in r.summary["impact_energy_loss"]]
+                rows.append({
+                    "configuration": c.label, "display": c.display, "reading": reading, "plant": plant,
+                    "noise": float(noise), "steps": int(steps),
+                    "seeds": f"{min(r.seed for r in results)}-{max(r.seed for r in results)}" if results else "",
+                    "n_runs": len(results), "n_ok": len(ok), "n_failed": len(results) - len(ok),
+                    "steps_walked_mean": ci.mean, "steps_walked_ci_low": ci.low, "steps_walked_ci_high": ci.high,
+                    "completed_rate": done.rate, "completed_ci_low": done.low, "completed_ci_high": done.high,
+                    "survival": survival, "mzsm_per_step": per_step,
+                    "impact_energy_loss_mean_j": float(np.mean(losses)) if losses else math.nan,
+                    "deduplicated": any(r.deduplicated for r in results)})
+    return rows
+
+
+def survival_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """Fraction of runs still walking at the start of each step, a panel per (plant, reading)."""
+    from .plots import _figure
+
+    panels = sorted({(r["plant"], r["reading"]) for r in rows})
+    cols = min(3, len(panels))
+    nrows = math.ceil(len(panels) / cols)
+    fig = _figure(4.2 * cols, 3.2 * nrows)
+    axes = np.atleast_1d(fig.subplots(nrows, cols, sharey=True, squeeze=False)).ravel()
+    for ax, (plant, reading) in zip(axes, panels):
+        mine = [r for r in rows if (r["plant"], r["reading"]) == (plant, reading)]
+        for r in mine:
+            s = np.arange(len(r["survival"]))
+            ax.step(s, r["survival"], where="post", label=r["configuration"], lw=1.4)
+        ax.set_title(f"{plant} plant, w on {reading}", fontsize=9)
+        ax.set_xlabel("step")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("fraction still walking")
+    for ax in axes[len(panels):]:
+        ax.set_axis_off()
+    axes[0].legend(fontsize=6, loc="upper right")
+    fig.suptitle(f"Survival over {rows[0]['steps'] if rows else 0} steps (noise {rows[0]['noise'] if rows else 0:g})",
+                 fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult) -> str:
+    headers = ["configuration", "plant", "reading", "steps walked [95% CI]", "walked all [95% CI]",
+               "MZSM of step 1, 2, ...", "ok/failed"]
+    body = []
+    for r in rows:
+        per = ", ".join("-" if math.isnan(v) else f"{v:.4f}" for v in r["mzsm_per_step"][:5])
+        if r["plant"] != "rigid":  # the flat-foot ZMP of a foot already rotating means nothing
+            per = "n/a"
+        body.append([r["display"] + (f" ({r['configuration'].split('@')[1]})" if "@" in r["configuration"] else ""),
+                     r["plant"], r["reading"],
+                     fmt_ci(r["steps_walked_mean"], r["steps_walked_ci_low"], r["steps_walked_ci_high"], ".2f"),
+                     f"{r['completed_rate']:.2f} [{r['completed_ci_low']:.2f}, {r['completed_ci_high']:.2f}]"
+                     if r["n_ok"] else "-",
+                     per + (" ..." if len(r["mzsm_per_step"]) > 5 and per != "n/a" else ""),
+                     f"{r['n_ok']}/{r['n_failed']}" + (" (det.)" if r["deduplicated"] else "")])
+    steps = rows[0]["steps"] if rows else 0
+    lines = [f"# Walking: steps walked before a fall, {steps} steps planned", "",
+             markdown_table(headers, body, ["l", "l", "l", "r", "r", "l", "r"]), "",
+             "- A walk ends at its first tip on the rigid plant (true ZMP off the sole) and at the "
+             "contact plant's fall criterion on MuJoCo (foot tilt > 10 deg or hip below half the leg).",
+             "- steps walked: whole steps completed before the fall; mean over runs, 95% t-interval. "
+             "walked all: fraction of runs completing every step, Wilson 95% interval.",
+             "- MZSM of step s: over the runs that reached it, up to their fall (rigid plant only: on "
+             "MuJoCo the flat-foot ZMP of a rotating foot is not a margin; read the falls).",
+             f"- Run on {grid.backend}, {len(grid.results)} runs in {grid.wall_s:.1f} s; survival.png "
+             "draws the survival curves."]
+    return "\n".join(lines) + "\n"
+
+
+@dataclass
+class WalkResult:
+    rows: list[dict[str, Any]]
+    grid: GridResult
+    markdown: str
+    files: list[Path] = field(default_factory=list)
+
+
+def run_walk(n_seeds: int = 100, *, steps: int = 10, first_seed: int = 0, noise: float = PAPER_NOISE,
+             presets: Sequence[str] = ("paper", "calibrated"), readings: Sequence[str] = ("model", "state"),
+             plants: Sequence[str] = ("rigid", "mujoco"), configs: Sequence[ConfigSpec] | None = None,
+             backend: Backend | None = None, out_dir: str | Path | None = None,
+             save_runs: str | Path | None = None, progress: bool | None = None,
+             sim_extra: dict[str, Any] | None = None) -> WalkResult:
+    """Run the walk grid; with ``out_dir`` write walk.csv, walk.md, survival.png."""
+    for name, value, low in (("--seeds", n_seeds, 1), ("--steps", steps, 1), ("--first-seed", first_seed, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    for name, values, allowed in (("--readings", readings, NOISE_READINGS), ("--plants", plants, PLANTS)):
+        values = list(values)
+        bad = [v for v in values if v not in allowed]
+        if not values or bad or len(set(values)) != len(values):
+            raise ValueError(f"{name}: give distinct values of {', '.join(allowed)}, got {', '.join(values)}")
+    configs = list(configs) if configs is not None else table3_configs(presets)
+    if out_dir is not None:
+        ensure_dir(out_dir)
+    seeds = range(first_seed, first_seed + n_seeds)
+    specs = walk_specs(configs, seeds, steps=steps, noise=noise, readings=readings, plants=plants,
+                       save_dir=save_runs, sim_extra=sim_extra)
+    grid = run_grid(specs, backend, progress=progress, desc="walk")
+    rows = walk_rows(grid, configs, steps=steps, noise=noise, readings=readings, plants=plants)
+    result = WalkResult(rows, grid, walk_markdown(rows, grid))
+    if out_dir is not None:
+        out = ensure_dir(out_dir)
+        result.files = [write_csv(out / "walk.csv", rows, WALK_COLUMNS),
+                        atomic_write_text(out / "walk.md", result.markdown),
+                        survival_figure(rows, out / "survival.png")]
+    return result
