@@ -131,6 +131,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from .experiments import bench  # type: ignore[no-redef]
     elif args.what == "plants":
         from .plants import bench  # type: ignore[no-redef]
+    elif args.what == "integrators":
+        from . import integration as bench  # type: ignore[no-redef]
     else:
         from .estimation import bench  # type: ignore[no-redef]
     result = bench.run_benchmark()
@@ -179,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
-    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants"])
+    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants", "integrators"])
     p.set_defaults(func=_cmd_bench)
     return parser
 

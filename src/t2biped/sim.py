@@ -144,9 +144,13 @@ class SimConfig:
     kp: float = ComputedTorqueGains.kp
     kv: float = ComputedTorqueGains.kv
     pid: PIDGains = field(default_factory=PIDGains)
-    plant_substeps: int = 10
-    """Integrator substeps per sample of the rigid plant (the dynamics'
-    default method, Dormand-Prince 5)."""
+    plant_substeps: int = 4
+    """Integrator substeps per sample of the rigid plant (Dormand-Prince 5).
+    Measured on states of closed-loop runs against DOP853
+    (:mod:`t2biped.integration`, ``t2biped bench integrators``): DP5 x 3 is
+    9.4e-9 rad per sample, x 4 2.6e-9, x 10 3.4e-11; the bar is 1e-8, and x 4
+    keeps a 4x margin on it at 24 ABA calls per sample (x 10: 60). Table 3
+    moves by < 1e-6 m between x 4 and x 10 (README)."""
     filter_substeps: int | None = None
     """Integrator substeps of the estimators' process model; None = the
     dynamics default (2 Dormand-Prince 5 steps)."""

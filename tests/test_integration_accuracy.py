@@ -1,0 +1,31 @@
+"""The integrators' defaults are the cheapest DP5 choices meeting the measured bars."""
+
+import pytest
+
+from t2biped.dynamics import DEFAULT_SUBSTEPS
+from t2biped.integration import FILTER_BAR, PLANT_BAR, choose, measure, sample_states
+from t2biped.sim import SimConfig
+
+
+@pytest.fixture(scope="module")
+def rows():
+    X, U = sample_states()
+    cands = [("dp5", n) for n in (1, 2, 3, SimConfig().plant_substeps)]
+    return {r.substeps: r for r in measure(X, U, candidates=sorted(set(cands)))}
+
+
+def test_plant_default_meets_its_bar_with_margin(rows):
+    assert rows[SimConfig().plant_substeps].max_angle_error <= PLANT_BAR / 2
+
+
+def test_filter_default_meets_its_bar_and_one_substep_fewer_has_no_margin(rows):
+    # DP5 x 1 sits at the bar (1.0-1.2e-6 rad, depending on the states); x 2 has a 17x margin
+    assert rows[DEFAULT_SUBSTEPS].max_angle_error <= FILTER_BAR / 10
+    assert rows[DEFAULT_SUBSTEPS - 1].max_angle_error > FILTER_BAR / 2
+    assert choose(list(rows.values()), FILTER_BAR / 2).substeps == DEFAULT_SUBSTEPS
+
+
+def test_error_falls_at_the_method_order(rows):
+    # global error of a 5th-order method over a fixed T ~ h^5: halving h divides it by ~2^5 = 32;
+    # we ask for at least 2^4 (the states are not in the asymptotic regime everywhere)
+    assert rows[1].max_angle_error / rows[2].max_angle_error > 16
