@@ -28,6 +28,8 @@ from t2biped.fuzzy.preset import (
     available_presets,
     load_preset,
     preset_from_dict,
+    preset_to_toml,
+    write_preset,
 )
 from t2biped.fuzzy.sets import GaussianSet, IT2GaussianUncertMean
 from t2biped.fuzzy.system import T1FLC, T2FLC
@@ -43,6 +45,8 @@ __all__ = [
     "Variable",
     "available_presets",
     "load_preset",
+    "preset_to_toml",
+    "write_preset",
     "preset_from_dict",
     "T2FLC",
     "T1FLC",

@@ -22,6 +22,9 @@ are those of the application; metres for the biped)::
     [rules]                             # one row per ankle label (all of them):
     VB = ["US", "VS", "S", "B", "UB", "EB", "EB"]   # trunk label per hip set
 
+    [provenance]                        # optional: how the preset was made
+    optimizer = "..."                   # KEY = string, number, bool or a list of them
+
 so ``rules[a][j]`` is the consequent of "IF hip is hip_set[j] AND ankle is
 a".  Every cell must be filled (the table is a full grid, as Table 2 is).
 The variable names ``hip``, ``ankle`` and ``trunk`` are fixed: a controller
@@ -31,6 +34,10 @@ typo cannot silently drop a setting.
 TOML is read with :mod:`tomllib` (Python >= 3.11) or, on Python 3.10, with
 the ``tomli`` package if it is installed; JSON presets and dicts need
 nothing.  Presets are data, not code: loading one never executes anything.
+
+:func:`preset_to_toml` / :func:`write_preset` write a preset back as TOML
+(floats with ``repr``, which reads back exactly, so write -> load gives the
+same sets bit for bit); the ``[provenance]`` table, if any, is written last.
 """
 
 from __future__ import annotations
@@ -52,6 +59,8 @@ __all__ = [
     "load_preset",
     "preset_from_dict",
     "available_presets",
+    "preset_to_toml",
+    "write_preset",
     "PRESET_DIR",
 ]
 
@@ -124,6 +133,9 @@ class FuzzyPreset:
     trunk: Variable
     rules: tuple[tuple[str, ...], ...]
     frames: Mapping[str, str] = field(default_factory=dict)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    """Free record of how the preset was made (the ``[provenance]`` table):
+    string keys, values strings, numbers, bools or lists of them."""
 
     def rule_table(self) -> dict[str, tuple[str, ...]]:
         """``{ankle label: (trunk label per hip set)}``, the ``[rules]`` table."""
@@ -142,8 +154,9 @@ class FuzzyPreset:
         ]
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form, accepted back by :func:`preset_from_dict`."""
-        return {
+        """Plain-data form, accepted back by :func:`preset_from_dict`
+        (``provenance`` only when there is one)."""
+        out = {
             "name": self.name,
             "description": self.description,
             "frames": dict(self.frames),
@@ -151,6 +164,9 @@ class FuzzyPreset:
             "output": {"trunk": self.trunk.to_dict()},
             "rules": {a: list(row) for a, row in self.rule_table().items()},
         }
+        if self.provenance:
+            out["provenance"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.provenance.items()}
+        return out
 
 
 # ----------------------------------------------------------------------------
@@ -229,7 +245,7 @@ def preset_from_dict(data: Mapping[str, Any], name: str | None = None) -> FuzzyP
         Any schema violation, with the path of the offending field.
     """
     top = _expect_table(data, "preset")
-    _check_keys(top, "preset", {"inputs", "output", "rules"}, {"name", "description", "frames"})
+    _check_keys(top, "preset", {"inputs", "output", "rules"}, {"name", "description", "frames", "provenance"})
     pname = top.get("name", name if name is not None else "custom")
     if not isinstance(pname, str) or not pname:
         raise ParameterError(f"name must be a non-empty string, got {pname!r}")
@@ -240,6 +256,8 @@ def preset_from_dict(data: Mapping[str, Any], name: str | None = None) -> FuzzyP
     for k, v in frames_t.items():
         if not isinstance(v, str):
             raise ParameterError(f"frames.{k} must be a string, got {v!r}")
+
+    provenance = _provenance(top.get("provenance", {}))
 
     inputs = _expect_table(top["inputs"], "inputs")
     _check_keys(inputs, "inputs", set(INPUT_NAMES), set())
@@ -275,7 +293,112 @@ def preset_from_dict(data: Mapping[str, Any], name: str | None = None) -> FuzzyP
         trunk=trunk,
         rules=tuple(rows),
         frames=dict(frames_t),
+        provenance=provenance,
     )
+
+
+def _provenance_value(v: Any, where: str) -> Any:
+    if isinstance(v, (str, bool, int, float)):
+        return v
+    if isinstance(v, (list, tuple)):
+        return [_provenance_value(x, f"{where}[{i}]") for i, x in enumerate(v)]
+    raise ParameterError(f"{where} must be a string, number, bool or a list of them, got {type(v).__name__}")
+
+
+def _provenance(obj: Any) -> dict[str, Any]:
+    table = _expect_table(obj, "provenance")
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if not isinstance(k, str) or not k:
+            raise ParameterError(f"provenance: keys must be non-empty strings, got {k!r}")
+        out[k] = _provenance_value(v, f"provenance.{k}")
+    return out
+
+
+# ----------------------------------------------------------------------------
+# Writing TOML (the subset the schema needs).
+# ----------------------------------------------------------------------------
+
+_BARE_KEY = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
+
+
+def _toml_string(text: str) -> str:
+    out = ['"']
+    for ch in text:
+        code = ord(ch)
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def _toml_key(key: str) -> str:
+    return key if key and set(key) <= _BARE_KEY else _toml_string(key)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(float(value))
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ParameterError(f"cannot write {type(value).__name__} {value!r} to TOML")
+
+
+def preset_to_toml(preset: "FuzzyPreset | Mapping[str, Any] | str | os.PathLike[str]", header: str = "") -> str:
+    """TOML text of a preset (anything :func:`load_preset` accepts).
+
+    ``header``: comment lines put first (each line prefixed with ``# ``).
+    Floats are written with ``repr``, so loading the text gives the same
+    numbers exactly; the output is a pure function of the preset (no date).
+    """
+    p = load_preset(preset)
+    lines = [("# " + line).rstrip() for line in header.splitlines()] if header else []
+    if lines:
+        lines.append("")
+    lines += [f"name = {_toml_value(p.name)}", f"description = {_toml_value(p.description)}", ""]
+    if p.frames:
+        lines += ["[frames]"] + [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in p.frames.items()] + [""]
+    for section, var in (("inputs", p.hip), ("inputs", p.ankle), ("output", p.trunk)):
+        lines += [f"[{section}.{var.name}]", f"sigma = {_toml_value(var.sigma)}",
+                  f"universe = {_toml_value(list(var.universe))}", "", f"[{section}.{var.name}.sets]"]
+        lines += [f"{_toml_key(lab)} = {_toml_value([m1, m2])}" for lab, m1, m2 in var.sets] + [""]
+    lines += ["[rules]"] + [f"{_toml_key(a)} = {_toml_value(list(row))}" for a, row in p.rule_table().items()]
+    if p.provenance:
+        lines += ["", "[provenance]"] + [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in p.provenance.items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_preset(preset: "FuzzyPreset | Mapping[str, Any]", path: str | os.PathLike[str],
+                 header: str = "") -> Path:
+    """Write ``preset`` as TOML at ``path`` (must end in .toml), atomically
+    (temporary file, then rename); return the path. A bad path raises
+    :class:`~t2biped.errors.PathError` naming it."""
+    from t2biped.fileio import atomic_write, check_output_path
+
+    target = check_output_path(path, "preset file")
+    if target.suffix.lower() != ".toml":
+        raise ParameterError(f"preset file must end in .toml, got {target.name!r}")
+    return atomic_write(target, preset_to_toml(preset, header), what="preset file")
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
