@@ -28,7 +28,7 @@ def test_info_prints_summary_and_zmp_trace(capsys):
 @pytest.mark.parametrize("args, message", [
     (["info", "--samples", "1"], "--samples"),
     (["info", "--samples", "many"], "invalid int"),
-    (["walk"], "invalid choice"),
+    (["stroll"], "invalid choice"),
     ([], "required"),
 ])
 def test_user_mistakes_exit_2_without_traceback(args, message):

@@ -52,7 +52,7 @@ def test_state_reading_residual_is_the_recorded_kick(runs):
     dt = rec.meta["dt"]
     for k in range(0, rec.n_samples - 1, 4):
         residual = rec["x_true"][k + 1] - flow(rec["x_true"][k], rec["tau"][k], dt)
-        np.testing.assert_allclose(residual, rec["w_state"][k], atol=1e-8)
+        np.testing.assert_allclose(residual, rec["w_state"][k], atol=1e-7)  # the plant DP5 x 4: < 5e-8 rad/s
         assert np.linalg.norm(residual) > 1e-3  # the kick is the paper's 0.032 per component
 
 

@@ -103,7 +103,7 @@ def test_tuned_preset_file_is_reproducible_and_records_its_provenance(tmp_path):
     tip, mzsm = obj.evaluate(obj.space.encode(p))
     assert (prov["train_tip_rate"], prov["train_mean_mzsm"]) == pytest.approx((tip, mzsm), rel=1e-9)
     # x0 (calibrated) was in the population: the result is no worse.
-    assert res.fun <= obj(obj.space.encode("calibrated"))
+    assert res.fun <= obj(obj.space.encode("calibrated")) + 1e-12  # rounding of the FLC build
     # The in-memory preset equals the file's.
     mem = tuned_preset(obj, res, provenance=prov)
     assert (mem.hip, mem.ankle, mem.trunk) == (p.hip, p.ankle, p.trunk)

@@ -140,6 +140,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def preset_arg(text: str) -> str:
+    """argparse type: a built-in preset name or an existing .toml preset file."""
+    if text in PRESETS:
+        return text
+    if text.endswith(".toml"):
+        if not Path(text).is_file():
+            raise argparse.ArgumentTypeError(f"no preset file {text!r}")
+        return str(Path(text).resolve())
+    raise argparse.ArgumentTypeError(f"choose from {', '.join(PRESETS)} or give a PRESET.toml, got {text!r}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .experiments.cli import add_physics_arguments
 
@@ -160,9 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
     p.add_argument("--controller", choices=CONTROLLERS, default="t2flc")
     p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
-    p.add_argument("--preset", choices=PRESETS, default="calibrated",
-                   help="fuzzy preset (t1flc/t2flc only; default calibrated, the one that keeps "
-                        "this robot's foot flat noise-free)")
+    p.add_argument("--preset", type=preset_arg, default="calibrated",
+                   help="fuzzy preset (t1flc/t2flc only): paper, calibrated (default: the one that "
+                        "keeps this robot's foot flat noise-free) or a tuned PRESET.toml")
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)

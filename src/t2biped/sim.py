@@ -101,7 +101,8 @@ class SimConfig:
     (bootstrap particle filter) or 'pf-optimal' (optimal importance density
     for the linear measurement y = x + v)."""
     preset: str = "paper"
-    """Fuzzy preset: 'paper' (Table 2, mapped by a FrameMap) or 'calibrated'."""
+    """Fuzzy preset: 'paper' (Table 2, mapped by a FrameMap), 'calibrated', or
+    the path of a preset file ending in .toml (a tuned one, in our frames)."""
     process_noise: float = 1e-3
     """Variance of w(k) on each joint angle (rad^2). Paper: 1e-3."""
     process_noise_rates: float | None = None
@@ -131,6 +132,16 @@ class SimConfig:
     plant: str = "rigid"
     """True dynamics: 'rigid' (the paper's: stance foot welded) or 'mujoco'
     (a contact simulation; :mod:`t2biped.plants.mujoco`)."""
+    model_error: float = 0.0
+    """Relative half-width e of the plant's model error (0 <= e < 1): every
+    link's mass, inertia and CoM position of the *plant* scaled by a factor
+    uniform in [1 - e, 1 + e], drawn from the run's seed
+    (:func:`t2biped.uncertainty.plant_params_for_seed`); the controllers and
+    estimators keep the nominal model (eq. 33's M^, C^, G^). 0: the nominal
+    plant, bit for bit."""
+    payload: float = 0.0
+    """Extra mass carried at the plant's trunk CoM (kg, >= 0); unknown to the
+    controllers and estimators."""
     impact_support: str = "auto"
     """Multi-step walks on the rigid plant: which points of the old stance
     foot may stay on the ground through the touch-down impact ('single':
@@ -166,16 +177,30 @@ class SimConfig:
     def __post_init__(self) -> None:
         from .exchange import SUPPORTS
 
-        for name, allowed in (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("preset", PRESETS),
+        if isinstance(self.preset, str) and self.preset.endswith(".toml"):
+            from pathlib import Path
+
+            if not Path(self.preset).is_file():
+                raise ParameterError(f"SimConfig.preset: no preset file {self.preset!r}")
+            preset_choices: tuple = (self.preset,)
+        else:
+            preset_choices = PRESETS
+        for name, allowed in (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("preset", preset_choices),
                               ("process_noise_on", NOISE_READINGS), ("plant", PLANTS),
                               ("impact_support", SUPPORTS)):
             if getattr(self, name) not in allowed:
                 raise ParameterError(f"SimConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv"):
+        for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv", "payload",
+                     "model_error"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
                                                and value >= 0):
                 raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
+        if not self.model_error < 1:
+            raise ParameterError(f"SimConfig.model_error must lie in [0, 1), got {self.model_error!r}")
+        if self.plant == "mujoco" and (self.model_error or self.payload):
+            raise ParameterError("SimConfig.model_error and payload need plant='rigid' (the MuJoCo plant "
+                                 "builds one model for its batch; a perturbed MuJoCo plant is not built yet)")
         if not self.noise_floor > 0:
             raise ParameterError(f"SimConfig.noise_floor must be > 0, got {self.noise_floor!r}")
         for name in ("process_noise_rates", "process_noise_torque", "filter_process_noise"):
@@ -218,7 +243,7 @@ class SimConfig:
         plant_noise = self.process_noise_on != "model" and (self.process_noise > 0 or self.rate_noise > 0
                                                              or bool(self.process_noise_torque))
         random_filter = self.estimator in ("pf", "pf-optimal")
-        return not plant_noise and self.measurement_noise == 0 and not random_filter
+        return not plant_noise and self.measurement_noise == 0 and not random_filter and self.model_error == 0
 
     def to_dict(self) -> dict[str, Any]:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -334,16 +359,24 @@ def make_flc(config: SimConfig):
     return TrunkCompensator(flc, frame_map)
 
 
-def make_plant(config: SimConfig, model: pin.Model, n_runs: int):
-    """The configured true dynamics for a batch of ``n_runs`` runs."""
+def make_plant(config: SimConfig, model: pin.Model, n_runs: int, seeds: Sequence[int] | None = None):
+    """The configured true dynamics for a batch of ``n_runs`` runs (``seeds``
+    draw each run's plant under model error)."""
     if config.plant == "mujoco":
         from .plants.mujoco import MujocoPlant
 
         return MujocoPlant(config.biped, dt=config.gait.dt, n_runs=n_runs)
     from .plants import RigidPlant
 
+    run_params = None
+    if config.model_error or config.payload:
+        from .uncertainty import plant_params_for_seed
+
+        seeds = range(n_runs) if seeds is None else seeds
+        run_params = [plant_params_for_seed(config.biped, config.model_error, config.payload, int(s))
+                      for s in seeds]
     return RigidPlant(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps,
-                      params=config.biped, support=config.impact_support)
+                      params=config.biped, support=config.impact_support, run_params=run_params)
 
 
 def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
@@ -431,7 +464,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     dt = config.gait.dt
     filter_kwargs = {} if config.filter_substeps is None else {"substeps": config.filter_substeps}
     process = BipedProcess(stance_model(p), dt=dt, **filter_kwargs)
-    plant = make_plant(config, model, B)
+    plant = make_plant(config, model, B, seeds)
     reading = config.process_noise_on
 
     flc = make_flc(config) if compensator is None else compensator
@@ -614,9 +647,14 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
             x = X[b]
             marks = landmarks(model, data, x[:6])
             rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
-            force, moment = ground_wrench(model, data, x[:6], x[6:], step.acceleration[b])
-            if force[2] > 0:
-                rec["zmp_true"][b, k] = (-moment[1] / force[2], moment[0] / force[2])
+            if step.zmp is not None:  # the plant's own model (the true one under model error)
+                zmp_b = step.zmp[b]
+            else:
+                force, moment = ground_wrench(model, data, x[:6], x[6:], step.acceleration[b])
+                zmp_b = (np.array([-moment[1] / force[2], moment[0] / force[2]]) if force[2] > 0
+                         else np.full(2, np.nan))
+            if np.all(np.isfinite(zmp_b)):
+                rec["zmp_true"][b, k] = zmp_b
             else:  # the foot is pulled off the ground: no ZMP; the CoM projection is recorded
                 rec["zmp_true"][b, k] = total_com(model, data, x[:6])[1][:2]
             a_believed = pin.aba(model, data, belief[b, :6], belief[b, 6:], tau[b])

@@ -59,6 +59,10 @@ class PlantStep:
     """(B,) bool: the robot fell during this hold (see the plant's fall criterion)."""
     fall_offset: np.ndarray
     """(B,) seconds from the start of the hold to the detected fall; NaN where not fallen."""
+    zmp: np.ndarray | None = None
+    """(B, 2) *start*: the flat-foot ZMP of the plant's own model, where the
+    plant computes it (the rigid plant: its CoP), NaN where F_z <= 0; None
+    lets the loop compute it from the joint state with the nominal model."""
 
 
 @dataclass

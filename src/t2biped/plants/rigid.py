@@ -43,7 +43,8 @@ class RigidPlant(Plant):
     """
 
     def __init__(self, model: pin.Model, dt: float, n_runs: int = 1, substeps: int = 10,
-                 params: BipedParams | None = None, support: str = "auto") -> None:
+                 params: BipedParams | None = None, support: str = "auto",
+                 run_params: "list[BipedParams] | None" = None) -> None:
         from ..exchange import SUPPORTS
 
         if support not in SUPPORTS:
@@ -56,6 +57,23 @@ class RigidPlant(Plant):
         self.dt = float(dt)
         self.n_runs = int(n_runs)
         self.process = BipedProcess(model, dt=dt, substeps=substeps)
+        # Model error: each run's own plant (``run_params``); runs sharing
+        # parameters share one batched process. The exchange always uses the
+        # nominal geometry, which model error does not change.
+        self._groups: list[tuple[np.ndarray, BipedProcess, pin.Model, pin.Data]] = []
+        if run_params is not None:
+            from ..model import stance_model
+
+            if len(run_params) != self.n_runs:
+                raise ParameterError(f"run_params needs {self.n_runs} entries, got {len(run_params)}")
+            keys = [p.to_dict().__repr__() for p in run_params]
+            for key in dict.fromkeys(keys):
+                members = np.array([i for i, k in enumerate(keys) if k == key])
+                m = stance_model(run_params[members[0]])
+                self._groups.append((members, BipedProcess(m, dt=dt, substeps=substeps), m, m.createData()))
+        else:
+            self._groups.append((np.arange(self.n_runs), self.process, model, self.data))
+        self._impact_params = [self.params] * self.n_runs if run_params is None else list(run_params)
         self._x = np.zeros((self.n_runs, 12))
 
     def reset(self, x0: np.ndarray) -> None:
@@ -74,7 +92,7 @@ class RigidPlant(Plant):
                        landing_pitch=np.full(B, np.nan))
         x = self._x.copy()
         for b in np.flatnonzero(mask):
-            res = impact_map(x[b], self.params, self.support)
+            res = impact_map(x[b], self._impact_params[b], self.support)
             x[b] = res.x_post
             self.stance_x[b] += res.stance_shift
             out.energy_lost[b], out.qd_jump[b] = res.energy_lost, res.qd_jump
@@ -99,24 +117,26 @@ class RigidPlant(Plant):
         force = np.full((B, 3), np.nan)
         cop = np.full((B, 2), np.nan)
         fallen = np.zeros(B, dtype=bool)
-        if idx.size:
-            acc[idx] = self.process.acceleration(np.ascontiguousarray(x[idx, :6]),
-                                                 np.ascontiguousarray(x[idx, 6:]), tau[idx])
-        model, data = self.model, self.data
-        for i in idx:
-            f, m = ground_wrench(model, data, x[i, :6], x[i, 6:], acc[i])
-            force[i] = f
-            if f[2] > 0:
-                cop[i] = (-m[1] / f[2], m[0] / f[2])
-            else:
-                fallen[i] = True
-        moving = idx[~fallen[idx]]
         x_next = x.copy()
-        if moving.size:
-            x_next[moving] = self.process(x[moving], tau[moving])
+        for members, process, model, data in self._groups:
+            run = members[active[members]]
+            if not run.size:
+                continue
+            acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
+                                            tau[run])
+            for i in run:
+                f, m = ground_wrench(model, data, x[i, :6], x[i, 6:], acc[i])
+                force[i] = f
+                if f[2] > 0:
+                    cop[i] = (-m[1] / f[2], m[0] / f[2])
+                else:
+                    fallen[i] = True
+            moving = run[~fallen[run]]
+            if moving.size:
+                x_next[moving] = process(x[moving], tau[moving])
         self._x = x_next
         contact = active & ~fallen
         return PlantStep(x=x_next.copy(), acceleration=acc, cop=cop, ground_force=force,
                          foot_pose=np.where(active[:, None], 0.0, np.nan) * np.ones((B, 3)),
                          heel_contact=contact.copy(), toe_contact=contact.copy(), fallen=fallen,
-                         fall_offset=np.where(fallen, 0.0, np.nan))
+                         fall_offset=np.where(fallen, 0.0, np.nan), zmp=cop.copy())
