@@ -22,9 +22,28 @@ back in spec order whatever order they finish in.
 Failures are per run: an exception inside a run (a robot that falls raises
 :class:`~t2biped.errors.SimulationError`; anything else is caught too) is
 kept in that run's result with its type and message, and the rest of the
-grid carries on. Only a failure of the machinery itself (a worker process
-killed, a scheduler lost) marks the runs of the affected chunk as failed
-(Dask) or stops the grid (joblib).
+grid carries on. A failure of the machinery is not a result: a joblib/loky
+worker that dies (``kill -9``, the OOM killer; ``TerminatedWorkerError``)
+makes the grid resubmit the chunks that had not come back, at most
+``Backend.retries`` times per grid (a line on stderr each time, counted in
+:attr:`GridResult.retries`); Dask reschedules the tasks of a lost worker
+itself. Runs still lost after that are failed results marked
+``transient``, never stored, and run again on ``resume``.
+
+Results store and resume (:mod:`.store`): with ``store=``, every chunk's
+results are written to the SQLite store (one transaction) as soon as the
+chunk comes back; with ``resume=True`` the specs already stored under the
+same key are taken from it instead of run. Numbers do not depend on it.
+
+Interrupts: while :func:`run_grid` runs in the main thread, SIGINT (Ctrl-C)
+and SIGTERM stop the grid: the workers are stopped, every finished chunk is
+in the store (a signal that arrives during a store transaction waits for
+its commit), and :class:`GridInterrupted` (a ``KeyboardInterrupt``) is
+raised carrying the partial :class:`GridResult` -- or, with
+``partial=True``, that partial result is returned (``GridResult.interrupted``
+names the signal). Worker processes of the joblib backend ignore SIGINT
+(a Ctrl-C at a terminal reaches the whole process group): the main process
+stops them.
 
 Tasks are sent in chunks of several runs (``Backend.chunk_size``; by default
 about four chunks per worker, at most :data:`MAX_CHUNK` runs each) so that
@@ -42,20 +61,30 @@ import json
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import time
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 __all__ = [
     "RunSpec", "RunResult", "GridResult", "Backend", "run_grid", "run_spec", "run_chunk",
-    "summary_from_record", "run_file_name", "MAX_CHUNK", "SUMMARY_KEYS",
+    "summary_from_record", "run_file_name", "MAX_CHUNK", "SUMMARY_KEYS", "GridInterrupted",
+    "DEFAULT_RETRIES",
 ]
 
 #: Largest number of runs sent to a worker in one task (about 1 s of work).
 MAX_CHUNK = 16
+#: Resubmissions of unfinished chunks after joblib/loky workers died, per grid.
+DEFAULT_RETRIES = 2
+#: Environment variable (testing aid): seconds every chunk sleeps before it
+#: returns, in whichever process runs it, so that a test can interrupt a grid
+#: midway. Never changes a number.
+DELAY_ENV = "T2BIPED_TEST_CHUNK_DELAY_S"
 #: Keys of a successful simulate-run's summary (all deterministic in the seed).
 SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
                 "tipped", "first_tip_sample", "min_swing_clearance", "fell", "fall_time",
@@ -74,7 +103,10 @@ class RunSpec:
     closed-loop run driven by ``config['estimator']``, with the estimator
     ``options['replay_estimator']`` replayed on its measurements and torques,
     see :mod:`.replay`). ``options``: ``save_dir`` (write the run record
-    there, file name :func:`run_file_name`), ``replay_estimator``.
+    there, file name :func:`run_file_name`), ``replay_estimator``;
+    ``test_kill_once`` (testing aid: a file path; the worker running the
+    spec kills itself with SIGKILL if that file does not exist yet, after
+    creating it).
     """
 
     config: Mapping[str, Any]
@@ -125,6 +157,11 @@ class RunResult:
     deduplicated: bool = False
     """The run's configuration is deterministic (no noise reaches it): it was
     not simulated again, its summary is that of the first seed's run."""
+    from_store: bool = False
+    """Taken from the results store (``resume``), not run by this grid."""
+    transient: bool = False
+    """Lost to the machinery (a worker that died, a failed Dask task), not a
+    result of the run: never stored, run again on ``resume``."""
 
     @property
     def ok(self) -> bool:
@@ -142,14 +179,55 @@ class RunResult:
         return f"{self.spec.describe()}: {self.error_type}: {self.error}"
 
 
+class GridInterrupted(KeyboardInterrupt):
+    """A grid stopped by SIGINT or SIGTERM; ``grid`` holds the runs that
+    finished (all of them in the store, if there was one)."""
+
+    def __init__(self, grid: "GridResult") -> None:
+        super().__init__(f"grid interrupted by {grid.interrupted}: "
+                         f"{len(grid.results)} of {grid.n_specs} runs finished")
+        self.grid = grid
+
+
 @dataclass
 class GridResult:
-    """All results of a grid, in spec order, and how the grid was run."""
+    """The results of a grid, in spec order, and how the grid was run.
+
+    ``results`` holds every spec's result -- or, when the grid was
+    interrupted (``interrupted`` is then ``"SIGINT"`` or ``"SIGTERM"``),
+    only those of the runs that finished, still in spec order (``n_specs``
+    is the grid's size). ``n_from_store``: results taken from the store
+    (resume); ``retries``: resubmissions after workers died, with a line
+    each in ``retry_notes``; ``store``: path of the results store, if any.
+    """
 
     results: list[RunResult]
     wall_s: float
     backend: str
     n_workers: int
+    n_specs: int = -1
+    interrupted: str | None = None
+    n_from_store: int = 0
+    retries: int = 0
+    retry_notes: list[str] = field(default_factory=list)
+    store: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.n_specs < 0:
+            self.n_specs = len(self.results)
+
+    @property
+    def partial(self) -> bool:
+        """Some specs have no result (the grid was interrupted)."""
+        return len(self.results) < self.n_specs
+
+    def partial_line(self) -> str:
+        """'PARTIAL: k of n runs ...' for the top of a table, '' when complete."""
+        if not self.partial:
+            return ""
+        why = f" (interrupted by {self.interrupted})" if self.interrupted else ""
+        return (f"PARTIAL: {len(self.results)} of {self.n_specs} runs{why}; the cells count only the "
+                "finished runs. Run the same command with --resume to complete it.")
 
     @property
     def failures(self) -> list[RunResult]:
@@ -351,9 +429,19 @@ def _run_lockstep(items: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
     return results
 
 
+def _test_hooks(chunk: Sequence[tuple[int, RunSpec]]) -> None:
+    """Fault injection for the tests (``test_kill_once``; see :class:`RunSpec`)."""
+    for _, spec in chunk:
+        marker = spec.options.get("test_kill_once")
+        if marker and not os.path.exists(marker):
+            Path(marker).write_text(f"killed pid {os.getpid()}\n")
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
 def run_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
     """Execute several specs (the unit of work sent to a worker); consecutive
     simulate-specs of one configuration run in lockstep."""
+    _test_hooks(chunk)
     out: list[RunResult] = []
     i = 0
     while i < len(chunk):
@@ -366,7 +454,21 @@ def run_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
         else:
             out.append(run_spec(chunk[i][1], chunk[i][0]))
         i = j
+    delay = os.environ.get(DELAY_ENV)
+    if delay:
+        time.sleep(float(delay))
     return out
+
+
+def _worker_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
+    """:func:`run_chunk` in a joblib worker process, which leaves SIGINT to
+    the main process (a terminal's Ctrl-C reaches every process of the
+    group; the main process stops the workers)."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # pragma: no cover - not the main thread of the worker
+        pass
+    return run_chunk(chunk)
 
 
 def _deterministic(spec: RunSpec) -> bool:
@@ -412,19 +514,24 @@ class Backend:
     ``distributed.LocalCluster`` with that many single-threaded worker
     processes on 127.0.0.1, and close it afterwards. ``chunk_size``: runs
     per task (None: automatic). At most one of ``scheduler`` and
-    ``dask_local``; with either, ``jobs`` must be left None.
+    ``dask_local``; with either, ``jobs`` must be left None. ``retries``:
+    how many times per grid the chunks that had not finished are resubmitted
+    after joblib/loky worker processes died (0: never).
     """
 
     jobs: int | None = None
     scheduler: str | None = None
     dask_local: int | None = None
     chunk_size: int | None = None
+    retries: int = DEFAULT_RETRIES
 
     def __post_init__(self) -> None:
         for name in ("jobs", "dask_local", "chunk_size"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise ValueError(f"{_option(name)} must be an integer >= 1, got {value!r}")
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
+            raise ValueError(f"--retries must be an integer >= 0, got {self.retries!r}")
         if self.scheduler is not None and self.dask_local is not None:
             raise ValueError("give either --scheduler ADDR or --dask-local N, not both")
         if self.jobs is not None and (self.scheduler is not None or self.dask_local is not None):
@@ -459,11 +566,12 @@ def _option(name: str) -> str:
     return {"jobs": "--jobs", "dask_local": "--dask-local", "chunk_size": "chunk_size"}[name]
 
 
-def _chunks(specs: Sequence[RunSpec], n_workers: int,
+def _chunks(indexed: Sequence[tuple[int, RunSpec]], n_workers: int,
             chunk_size: int | None) -> list[list[tuple[int, RunSpec]]]:
+    """``(index, spec)`` pairs cut into the tasks sent to workers."""
     if chunk_size is None:
-        chunk_size = max(1, min(MAX_CHUNK, math.ceil(len(specs) / (4 * max(1, n_workers)))))
-    indexed = list(enumerate(specs))
+        chunk_size = max(1, min(MAX_CHUNK, math.ceil(len(indexed) / (4 * max(1, n_workers)))))
+    indexed = list(indexed)
     return [indexed[i:i + chunk_size] for i in range(0, len(indexed), chunk_size)]
 
 
@@ -481,12 +589,54 @@ def _iter_serial(chunks):
         yield run_chunk(chunk)
 
 
-def _iter_joblib(chunks, n_jobs: int):
-    from joblib import Parallel, delayed
+def _lost(chunk: Sequence[tuple[int, RunSpec]], error_type: str, message: str) -> list[RunResult]:
+    """Failed, transient results for the runs of a chunk the machinery lost."""
+    return [RunResult(index=i, spec=s, error_type=error_type, error=message, transient=True)
+            for i, s in chunk]
 
-    parallel = Parallel(n_jobs=n_jobs, backend="loky", batch_size=1, pre_dispatch="2*n_jobs",
-                        return_as="generator_unordered")
-    yield from parallel(delayed(run_chunk)(chunk) for chunk in chunks)
+
+def _note(text: str) -> None:
+    """A line on stderr that does not break a tqdm bar."""
+    try:
+        from tqdm.auto import tqdm
+
+        tqdm.write(text, file=sys.stderr)
+    except ImportError:  # pragma: no cover - dependency declared
+        print(text, file=sys.stderr)
+
+
+def _iter_joblib(chunks, n_jobs: int, retries: int, notes: list[str]):
+    """Chunks on a loky pool; after a worker died, the chunks that had not
+    come back go to a fresh pool, at most ``retries`` times (``notes``
+    receives a line per retry); then they come back as transient failures."""
+    from joblib import Parallel, delayed
+    from joblib.externals.loky.process_executor import BrokenProcessPool
+
+    remaining = {chunk[0][0]: chunk for chunk in chunks}
+    while remaining:
+        parallel = Parallel(n_jobs=n_jobs, backend="loky", batch_size=1, pre_dispatch="2*n_jobs",
+                            return_as="generator_unordered")
+        stream = parallel(delayed(_worker_chunk)(chunk) for chunk in list(remaining.values()))
+        try:
+            for chunk_results in stream:
+                remaining.pop(chunk_results[0].index, None)
+                yield chunk_results
+        except BrokenProcessPool as exc:  # TerminatedWorkerError: a worker was killed
+            n_runs = sum(len(c) for c in remaining.values())
+            what = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": ")
+            if len(notes) >= retries:
+                message = (f"a worker process died {len(notes) + 1} times ({what}); retries exhausted "
+                           f"(--retries {retries}); run again with --resume")
+                _note(f"t2biped: {message}: {n_runs} runs in {len(remaining)} chunks not done")
+                for chunk in list(remaining.values()):
+                    yield _lost(chunk, type(exc).__name__, message)
+                return
+            note = (f"a worker process died ({what}); resubmitting {len(remaining)} unfinished chunks "
+                    f"({n_runs} runs), retry {len(notes) + 1} of {retries}")
+            notes.append(note)
+            _note(f"t2biped: {note}")
+        finally:
+            stream.close()  # on an interrupt: joblib aborts and stops its workers
 
 
 class _DaskSession:
@@ -549,15 +699,67 @@ def _iter_dask(session: _DaskSession, chunks):
             except (KeyboardInterrupt, SystemExit):
                 raise
             except Exception as exc:  # noqa: BLE001 - a lost worker fails its chunk only
-                yield [RunResult(index=i, spec=s, error_type=type(exc).__name__,
-                                 error=f"the Dask task failed: {exc}")
-                       for i, s in owner[future.key]]
+                yield _lost(owner[future.key], type(exc).__name__, f"the Dask task failed: {exc}")
     finally:
         session.client.cancel([f for f in futures if not f.done()])
 
 
+class _SignalGuard:
+    """While a grid runs: SIGINT and SIGTERM raise KeyboardInterrupt in the
+    main thread, except inside :meth:`critical` (a store transaction), where
+    the signal is held until the block ends. Installed only in the main
+    thread, and not over a signal the process ignores (``nohup``)."""
+
+    def __init__(self) -> None:
+        self.signame: str | None = None
+        self._depth = 0
+        self._pending = False
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> "_SignalGuard":
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(signum) is not signal.SIG_IGN:
+                    self._old[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for signum, handler in self._old.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+        self._old.clear()
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.signame = signal.Signals(signum).name
+        if self._depth:
+            self._pending = True
+            return
+        raise KeyboardInterrupt(self.signame)
+
+    @contextmanager
+    def critical(self):
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            if self._pending and not self._depth:
+                self._pending = False
+                raise KeyboardInterrupt(self.signame)
+
+
+def _quiet_dask_shutdown() -> None:
+    """After an interrupt, closing a cluster with tasks in flight makes
+    distributed log errors (with tracebacks) about closed streams: silence
+    them, the interrupt is reported once by the caller."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
 def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
-             progress: bool | None = None, desc: str = "runs", deduplicate: bool = True) -> GridResult:
+             progress: bool | None = None, desc: str = "runs", deduplicate: bool = True,
+             store: "Any" = None, resume: bool = False, partial: bool = False) -> GridResult:
     """Run every spec on ``backend``; results in spec order.
 
     ``progress``: True shows a tqdm bar on stderr, False hides it, None
@@ -566,50 +768,95 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
     runs for its first seed only; the other seeds get a copy of that result
     marked ``deduplicated`` (not with ``save_dir``, where every record is
     written).
+
+    ``store``: a :class:`~t2biped.experiments.store.ResultStore` or the
+    path of one (created if absent, closed at the end): each chunk's
+    results are written to it as soon as the chunk is back. ``resume``:
+    specs whose key is in the store are not run; their stored results are
+    used (``from_store``). ``partial``: on SIGINT/SIGTERM return the
+    finished runs (``GridResult.interrupted`` set) instead of raising
+    :class:`GridInterrupted`.
     """
+    from .store import open_store
+
     all_specs = list(specs)
     for s in all_specs:
         if not isinstance(s, RunSpec):
             raise TypeError(f"run_grid expects RunSpec items, got {type(s).__name__}")
+    if resume and store is None:
+        raise ValueError("resume needs a results store (store=PATH)")
     to_run, copies = _deduplicate(all_specs) if deduplicate else (list(range(len(all_specs))), {})
-    specs = [all_specs[i] for i in to_run]
     backend = Backend() if backend is None else backend
-    results: list[RunResult | None] = [None] * len(specs)
     t0 = time.perf_counter()
+    db, owned = open_store(store)
+    results: dict[int, RunResult] = {}
+    notes: list[str] = []
+    n_workers = backend.n_jobs if backend.kind != "dask" else 1
+    guard = _SignalGuard()
+    try:
+        if resume:
+            results.update(db.get({i: all_specs[i] for i in to_run}))
+        n_from_store = len(results)
+        pending = [(i, all_specs[i]) for i in to_run if i not in results]
 
-    def collect(stream, bar) -> None:
-        n_failed = 0
-        for chunk_results in stream:
-            for r in chunk_results:
-                results[r.index] = r
-                n_failed += 0 if r.ok else 1
-            bar.update(len(chunk_results))
-            if n_failed:
-                bar.set_postfix(failed=n_failed, refresh=False)
+        def collect(stream, bar) -> None:
+            n_failed = 0
+            for chunk_results in stream:
+                with guard.critical():  # a signal waits for this commit
+                    if db is not None:
+                        db.put(chunk_results)
+                    for r in chunk_results:
+                        results[r.index] = r
+                        n_failed += 0 if r.ok else 1
+                bar.update(len(chunk_results))
+                if n_failed:
+                    bar.set_postfix(failed=n_failed, refresh=False)
 
-    if backend.kind == "dask":
-        with _DaskSession(backend) as session:
-            n_workers = session.n_workers()
-            chunks = _chunks(specs, n_workers, backend.chunk_size)
-            with _progress(len(specs), desc, progress) as bar:
-                collect(_iter_dask(session, chunks), bar)
-    else:
-        n_workers = backend.n_jobs
-        chunks = _chunks(specs, n_workers, backend.chunk_size)
-        stream = _iter_serial(chunks) if n_workers == 1 else _iter_joblib(chunks, n_workers)
-        with _progress(len(specs), desc, progress) as bar:
-            collect(stream, bar)
-    missing = [i for i, r in enumerate(results) if r is None]
-    if missing:  # pragma: no cover - every backend yields every chunk
-        raise RuntimeError(f"{len(missing)} runs returned no result (first: {specs[missing[0]].describe()})")
-    full: list[RunResult | None] = [None] * len(all_specs)
-    for position, i in enumerate(to_run):
-        r = results[position]
-        r.index = i  # type: ignore[union-attr]
-        full[i] = r
+        with guard:
+            try:
+                if backend.kind == "dask":
+                    with _DaskSession(backend) as session:
+                        n_workers = session.n_workers()
+                        chunks = _chunks(pending, n_workers, backend.chunk_size)
+                        stream = _iter_dask(session, chunks)
+                        try:
+                            with _progress(len(pending), desc, progress) as bar:
+                                collect(stream, bar)
+                        except KeyboardInterrupt:
+                            _quiet_dask_shutdown()
+                            raise
+                        finally:
+                            stream.close()  # cancels the futures not done
+                else:
+                    chunks = _chunks(pending, n_workers, backend.chunk_size)
+                    stream = (_iter_serial(chunks) if n_workers == 1
+                              else _iter_joblib(chunks, n_workers, backend.retries, notes))
+                    try:
+                        with _progress(len(pending), desc, progress) as bar:
+                            collect(stream, bar)
+                    finally:
+                        stream.close()
+            except KeyboardInterrupt:
+                guard.signame = guard.signame or "SIGINT"
+    finally:
+        if owned:
+            db.close()
     for i, source in copies.items():
-        r = full[source]
-        full[i] = RunResult(index=i, spec=all_specs[i], summary=None if r.summary is None else dict(r.summary),
-                            timing={}, error_type=r.error_type, error=r.error, fell=r.fell, deduplicated=True)
-    return GridResult(results=full, wall_s=time.perf_counter() - t0,  # type: ignore[arg-type]
-                      backend=backend.describe(), n_workers=n_workers)
+        r = results.get(source)
+        if r is not None:
+            results[i] = RunResult(index=i, spec=all_specs[i],
+                                   summary=None if r.summary is None else dict(r.summary), timing={},
+                                   error_type=r.error_type, error=r.error, fell=r.fell,
+                                   deduplicated=True, transient=r.transient)
+    interrupted = guard.signame
+    if interrupted is None and len(results) != len(all_specs):  # pragma: no cover
+        missing = next(i for i in range(len(all_specs)) if i not in results)
+        raise RuntimeError(f"{len(all_specs) - len(results)} runs returned no result "
+                           f"(first: {all_specs[missing].describe()})")
+    grid = GridResult(results=[results[i] for i in sorted(results)], wall_s=time.perf_counter() - t0,
+                      backend=backend.describe(), n_workers=n_workers, n_specs=len(all_specs),
+                      interrupted=interrupted, n_from_store=n_from_store, retries=len(notes),
+                      retry_notes=notes, store=None if db is None else str(db.path))
+    if interrupted is not None and not partial:
+        raise GridInterrupted(grid)
+    return grid
