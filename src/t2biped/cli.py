@@ -1,17 +1,20 @@
 """The ``t2biped`` command line.
 
 A user's mistake (bad option, missing file, invalid value) prints one line
-on stderr and exits with status 2; it never shows a traceback.
+on stderr and exits with status 2; it never shows a traceback. Ctrl-C
+(SIGINT) or SIGTERM prints one line and exits with status 130, whatever the
+command was doing (importing, simulating, writing: files are written
+atomically, so none is left half-written).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from pathlib import Path
-from typing import Callable, Sequence
-
-import numpy as np
+from typing import Any, Callable, Sequence
 
 from .argtypes import float_in_range, int_at_least, int_in_range, path_arg
 from .choices import CONTROLLERS, ESTIMATORS, PRESETS
@@ -40,6 +43,8 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 
 def _cmd_info(args: argparse.Namespace) -> int:
     """Model summary and a ZMP trace along a smooth sway of the stance leg."""
+    import numpy as np
+
     from .model import landmarks, stance_model, summary
     from .zmp import margin, zmp
 
@@ -184,9 +189,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_INTERRUPTED = 130
+
+
+def _sigterm_as_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt("SIGTERM")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run ``t2biped ARGS``; return the exit status (0, 1 failed, 2 usage, 130 interrupted)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # SIGTERM (a batch system, `kill`) stops like Ctrl-C: one line, status 130.
+    previous = None
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None)):
+        previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    args: argparse.Namespace | None = None
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        args.argv = argv
+        return _dispatch(args)
+    except KeyboardInterrupt as exc:
+        signame = str(exc) if str(exc) in ("SIGINT", "SIGTERM") else "SIGINT"
+        message = getattr(args, "interrupt_message", None)
+        command = f" {args.command}" if args is not None else ""
+        print(message(signame) if message else f"t2biped{command}: interrupted by {signame}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

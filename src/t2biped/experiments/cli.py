@@ -8,12 +8,26 @@ message naming the option; the main program prints it and exits with 2.
 Exit status of a handler: 0 when the files are written (runs that failed,
 e.g. a PID robot that fell, are data: counted in the tables and listed on
 stderr), 1 when every run of the grid failed (nothing to tabulate: most
-likely a broken installation, the first errors are printed).
+likely a broken installation, the first errors are printed), 130 when
+SIGINT (Ctrl-C) or SIGTERM stopped the grid.
+
+Results store and interrupts (:mod:`.store`): every finished run is kept in
+``--store`` (default ``OUT/results.sqlite``) as soon as its chunk is done.
+``--resume`` takes the runs already there (same configuration, seed and
+t2biped code) instead of running them, and gives the same tables as an
+uninterrupted run. Without ``--resume`` every run is run again and its row
+in the store replaced (the results are the same; other rows are kept);
+``--fresh`` deletes the store first; ``--no-store`` keeps none. On SIGINT
+or SIGTERM the workers stop, the finished runs stay in the store, the
+tables are written from them with a ``PARTIAL: k of n runs`` line at the
+top of the Markdown, one line on stderr gives the command that resumes,
+and the exit status is 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -23,7 +37,8 @@ from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS
 
 from .output import output_set
 
-__all__ = ["add_parsers", "backend_from_args", "cmd_table3", "cmd_filters", "cmd_sweep"]
+__all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_command", "cmd_table3",
+           "cmd_filters", "cmd_sweep"]
 
 
 _int_at_least = int_at_least  # the one integer type, shared with the other CLIs
@@ -55,9 +70,24 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                    help="also save every run record (.npz) in DIR (on a remote Dask cluster: "
                         "on the workers' file system)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    st = p.add_argument_group("results store (every finished run, kept as soon as its chunk is done)")
+    st.add_argument("--resume", action="store_true",
+                    help="take the runs already in the store (same configuration, seed and t2biped "
+                         "code) instead of running them: completes an interrupted grid, same tables")
+    st.add_argument("--fresh", action="store_true",
+                    help="delete the store first (default without --resume: run every run again and "
+                         "replace its stored row, keeping the others)")
+    sx = st.add_mutually_exclusive_group()
+    sx.add_argument("--store", type=path_arg, default=None, metavar="FILE",
+                    help="SQLite file of the store (default: OUT/results.sqlite)")
+    sx.add_argument("--no-store", action="store_true",
+                    help="keep no store (an interrupt then loses the finished runs' numbers)")
     b = p.add_argument_group("where the runs execute (default: a process pool on every core)")
     b.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
                    help="local worker processes (default: all cores; 1 = serial, in this process)")
+    b.add_argument("--retries", type=_nonneg_int, default=2, metavar="N",
+                   help="resubmit the unfinished chunks up to N times per grid when local worker "
+                        "processes die (killed, out of memory); default 2")
     x = b.add_mutually_exclusive_group()
     x.add_argument("--dask-local", type=_positive_int, default=None, metavar="N",
                    help="start a Dask LocalCluster with N worker processes (127.0.0.1 only)")
@@ -106,7 +136,65 @@ def _sim_extra(args: argparse.Namespace) -> dict[str, Any]:
 def backend_from_args(args: argparse.Namespace):
     from .runner import Backend
 
-    return Backend(jobs=args.jobs, scheduler=args.scheduler, dask_local=args.dask_local)
+    return Backend(jobs=args.jobs, scheduler=args.scheduler, dask_local=args.dask_local,
+                   retries=getattr(args, "retries", 2))
+
+
+def store_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """Keyword arguments ``store``, ``resume``, ``fresh`` of run_table3 & co.,
+    checked before any run (the messages name the options)."""
+    if args.no_store and (args.resume or args.fresh):
+        raise ValueError(f"--no-store excludes {'--resume' if args.resume else '--fresh'} "
+                         "(there is no store to resume from or to delete)")
+    if args.resume and args.fresh:
+        raise ValueError("--resume and --fresh exclude each other (resume keeps the stored runs, "
+                         "fresh deletes them)")
+    if args.no_store:
+        return {"store": None, "resume": False, "fresh": False}
+    path = args.store if args.store is not None else Path(args.out) / "results.sqlite"
+    if path.is_dir():
+        raise ValueError(f"--store {path} is a folder; give a file name (e.g. {path / 'results.sqlite'})")
+    if args.resume and not path.exists():
+        print(f"t2biped {args.command}: no results store at {path} yet; running every run",
+              file=sys.stderr)
+    return {"store": path, "resume": args.resume, "fresh": args.fresh}
+
+
+def resume_command(args: argparse.Namespace) -> str:
+    """The command line that resumes this invocation (its arguments, without
+    --fresh, with --resume)."""
+    argv = getattr(args, "argv", None)
+    if argv is None:
+        return f"the same t2biped {args.command} command with --resume"
+    argv = [a for a in argv if a != "--fresh"]
+    if "--resume" not in argv:
+        argv.append("--resume")
+    main = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
+    prog = [sys.executable, "-m", "t2biped"] if main == "__main__.py" else ["t2biped"]
+    return shlex.join(prog + argv)
+
+
+def interrupted_line(args: argparse.Namespace, grid: Any = None, signame: str | None = None) -> str:
+    """The one line printed when a signal stopped an experiment."""
+    signame = signame or (grid.interrupted if grid is not None else None) or "SIGINT"
+    what = f"t2biped {args.command}: interrupted by {signame}"
+    if grid is not None:
+        what += f" after {len(grid.results)} of {grid.n_specs} runs"
+    if getattr(args, "no_store", False):
+        return what + "; --no-store: the finished runs were not kept, run the command again"
+    store = args.store if args.store is not None else Path(args.out) / "results.sqlite"
+    tables = "; tables marked PARTIAL" if grid is not None and grid.partial else ""
+    return f"{what}, kept in {store}{tables}. To resume: {resume_command(args)}"
+
+
+def _run_experiment(args: argparse.Namespace, run: Any) -> Any:
+    """``run()`` inside an output set (the files of the experiment are
+    replaced together or not at all). ``args.interrupt_message`` tells the
+    main program what to print if a KeyboardInterrupt escapes (a second
+    Ctrl-C while the tables are written): the resume command."""
+    args.interrupt_message = lambda signame: interrupted_line(args, signame=signame)
+    with output_set():
+        return run()
 
 
 def _check_folders(args: argparse.Namespace) -> None:
@@ -123,18 +211,25 @@ def _progress(args: argparse.Namespace) -> bool | None:
     return False if args.no_progress else None
 
 
-def _finish(result: Any, what: str) -> int:
+def _finish(result: Any, what: str, args: argparse.Namespace | None = None) -> int:
     grid = result.grid
     for path in result.files:
         print(f"wrote {path}")
+    stored = f", {grid.n_from_store} taken from {grid.store}" if grid.n_from_store else ""
     print(f"{what}: {len(grid.results)} runs on {grid.backend} in {grid.wall_s:.1f} s "
-          f"({grid.n_ok} ok, {len(grid.failures)} failed)")
+          f"({grid.n_ok} ok, {len(grid.failures)} failed{stored})")
+    for note in grid.retry_notes:
+        print(f"t2biped {what}: {note}", file=sys.stderr)
     if grid.failures:
         print(grid.failure_report(limit=5), file=sys.stderr)
     unsaved = [r for r in grid.results if r.save_error]
     if unsaved:
         print(f"t2biped {what}: {len(unsaved)} run record(s) could not be saved (their numbers are in the "
               f"tables); first: {unsaved[0].save_error}", file=sys.stderr)
+    if grid.interrupted is not None:
+        if args is not None:
+            print(interrupted_line(args, grid), file=sys.stderr)
+        return 130
     if grid.n_ok == 0:
         print(f"t2biped {what}: every run failed; the tables hold no statistics", file=sys.stderr)
         return 1
@@ -154,14 +249,16 @@ def cmd_table3(args: argparse.Namespace) -> int:
     if len(set(presets)) != len(presets):
         raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
     _check_folders(args)
+    noises = parse_noise_list(args.noise)
+    backend = backend_from_args(args)
+    stored = store_from_args(args)
     # output_set: table3.csv, table3.md and table3_runs.csv are replaced
     # together or not at all.
-    with output_set():
-        result = run_table3(args.seeds, first_seed=args.first_seed, presets=presets,
-                            noises=parse_noise_list(args.noise), backend=backend_from_args(args),
-                            out_dir=args.out, save_runs=args.save_runs, progress=_progress(args),
-                            readings=args.readings, plant=args.plant, filter_q=args.filter_q)
-    return _finish(result, "table3")
+    result = _run_experiment(args, lambda: run_table3(
+        args.seeds, first_seed=args.first_seed, presets=presets, noises=noises, backend=backend,
+        out_dir=args.out, save_runs=args.save_runs, progress=_progress(args), readings=args.readings,
+        plant=args.plant, filter_q=args.filter_q, partial=True, **stored))
+    return _finish(result, "table3", args)
 
 
 def cmd_filters(args: argparse.Namespace) -> int:
@@ -171,27 +268,28 @@ def cmd_filters(args: argparse.Namespace) -> int:
     if len(set(estimators)) != len(estimators):
         raise ValueError(f"--estimators: an estimator is listed twice ({args.estimators})")
     _check_folders(args)
-    with output_set():
-        result = run_filters(args.seeds, first_seed=args.first_seed, estimators=estimators,
-                             controller=args.controller, preset=args.preset, noise=args.noise,
-                             n_particles=args.particles, driver=args.driver,
-                             backend=backend_from_args(args), out_dir=args.out,
-                             save_runs=args.save_runs, progress=_progress(args),
-                             sim_extra=_sim_extra(args))
-    return _finish(result, "filters")
+    backend = backend_from_args(args)
+    stored = store_from_args(args)
+    result = _run_experiment(args, lambda: run_filters(
+        args.seeds, first_seed=args.first_seed, estimators=estimators, controller=args.controller,
+        preset=args.preset, noise=args.noise, n_particles=args.particles, driver=args.driver,
+        backend=backend, out_dir=args.out, save_runs=args.save_runs, progress=_progress(args),
+        sim_extra=_sim_extra(args), partial=True, **stored))
+    return _finish(result, "filters", args)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import run_sweep
 
     _check_folders(args)
-    with output_set():
-        result = run_sweep(args.configs, min_var=args.min, max_var=args.max, points=args.points,
-                           n_seeds=args.seeds, first_seed=args.first_seed, vary=args.vary,
-                           fixed=args.fixed, backend=backend_from_args(args), out_dir=args.out,
-                           save_runs=args.save_runs, progress=_progress(args),
-                           sim_extra=_sim_extra(args))
-    code = _finish(result, "sweep")
+    backend = backend_from_args(args)
+    stored = store_from_args(args)
+    result = _run_experiment(args, lambda: run_sweep(
+        args.configs, min_var=args.min, max_var=args.max, points=args.points, n_seeds=args.seeds,
+        first_seed=args.first_seed, vary=args.vary, fixed=args.fixed, backend=backend,
+        out_dir=args.out, save_runs=args.save_runs, progress=_progress(args),
+        sim_extra=_sim_extra(args), partial=True, **stored))
+    code = _finish(result, "sweep", args)
     for label, bp in result.breaks.items():
         neg = "not in range" if bp["mzsm_negative"] is None else f"{bp['mzsm_negative']:.3g}"
         fall = "no fall" if bp["first_fall"] is None else f"first fall at {bp['first_fall']:.3g}"

@@ -37,7 +37,8 @@ from .aggregate import STAT_COLUMNS, group_results, group_stats
 from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_TIME, PAPER_NOISE, ConfigSpec
 from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
 from .runner import _KINDS, Backend, GridResult, RunSpec, run_grid
-from .table3 import RUN_COLUMNS, runs_rows
+from .store import prepare_store
+from .table3 import RUN_COLUMNS, partial_header, run_line, runs_rows
 
 __all__ = ["FILTERS", "filters_specs", "filters_rows", "run_filters", "FiltersResult",
            "FILTERS_COLUMNS", "figure3_record"]
@@ -126,6 +127,7 @@ def filters_markdown(rows: Sequence[dict[str, Any]], grid: GridResult, n_seeds: 
             f"(preset {r0['preset']}); each estimator replayed on that run's measurements and torques")
     noise = r0["process_noise"]
     lines = [
+        *partial_header(grid),
         "# Figure 4: estimation error and cost of EKF, UKF, SRUKF and PF",
         "",
         markdown_table(headers, body),
@@ -142,7 +144,7 @@ def filters_markdown(rows: Sequence[dict[str, Any]], grid: GridResult, n_seeds: 
         "- ok/failed: a failed run is one where the robot fell (SimulationError) or the "
         "estimator raised; statistics are over the successful runs only.",
         f"- {figure3_note}",
-        f"- Run on {grid.backend}, {len(grid.results)} runs in {grid.wall_s:.1f} s.",
+        run_line(grid),
     ]
     failed = [row for row in rows if row["n_failed"]]
     if failed:
@@ -178,8 +180,14 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
                 controller: str = "t2flc", preset: str = "paper", noise: float = PAPER_NOISE,
                 n_particles: int = 200, driver: str | None = None, backend: Backend | None = None,
                 out_dir: str | Path | None = None, save_runs: str | Path | None = None,
-                progress: bool | None = None, sim_extra: dict[str, Any] | None = None) -> FiltersResult:
-    """Run the filters grid; with ``out_dir`` write CSV, Markdown, Figures 3 and 4."""
+                progress: bool | None = None, sim_extra: dict[str, Any] | None = None,
+                store: Any = True, resume: bool = False, fresh: bool = False,
+                partial: bool = False) -> FiltersResult:
+    """Run the filters grid; with ``out_dir`` write CSV, Markdown, Figures 3 and 4.
+
+    ``store``, ``resume``, ``fresh``, ``partial``: as in
+    :func:`~t2biped.experiments.table3.run_table3`.
+    """
     from .plots import figure3, figure4, placeholder_figure
 
     if n_seeds < 1:
@@ -204,9 +212,11 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
     if save_runs is not None:
         ensure_dir(save_runs)
     seeds = range(first_seed, first_seed + n_seeds)
+    db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
     specs = filters_specs(estimators, seeds, controller=controller, preset=preset, noise=noise,
                           n_particles=n_particles, driver=driver, save_dir=save_runs, sim_extra=sim_extra)
-    grid = run_grid(specs, backend, progress=progress, desc="filters")
+    grid = run_grid(specs, backend, progress=progress, desc="filters", store=db, resume=resume,
+                    partial=partial)
     rows = filters_rows(grid, estimators, controller=controller, preset=preset, noise=noise,
                         n_particles=n_particles, driver=driver)
     fig_est = "srukf" if "srukf" in estimators else estimators[0]

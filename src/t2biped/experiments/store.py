@@ -304,3 +304,35 @@ def open_store(store: "ResultStore | str | os.PathLike[str] | None") -> tuple["R
     if store is None or isinstance(store, ResultStore):
         return store, False
     return ResultStore(store), True
+
+
+def prepare_store(store: "ResultStore | str | os.PathLike[str] | bool | None",
+                  out_dir: "str | os.PathLike[str] | None", *, resume: bool = False,
+                  fresh: bool = False) -> "ResultStore | Path | None":
+    """The store an experiment uses, from its ``store`` argument.
+
+    ``True`` (the experiments' default): ``out_dir/results.sqlite``, or no
+    store without ``out_dir``; ``None``/``False``: no store; a path or an
+    open :class:`ResultStore`: that one. ``fresh`` deletes the file first
+    (a new, empty store); ``resume`` needs a store, and excludes ``fresh``.
+    """
+    if resume and fresh:
+        raise ValueError("--resume and --fresh exclude each other (resume keeps the stored runs, "
+                         "fresh deletes them)")
+    if store is True:
+        store = None if out_dir is None else Path(os.fspath(out_dir)) / DEFAULT_STORE_NAME
+    elif store is False:
+        store = None
+    if store is None:
+        if resume:
+            raise ValueError("--resume needs a results store (it is kept in the --out folder "
+                             "unless --no-store is given)")
+        return None
+    if isinstance(store, ResultStore):
+        if fresh:
+            raise ValueError("fresh=True needs a store path, not an open store")
+        return store
+    path = Path(os.fspath(store))
+    if fresh:
+        remove_store(path)
+    return path

@@ -30,7 +30,8 @@ from .aggregate import STAT_COLUMNS, group_results, group_stats
 from .configs import PAPER_NOISE, ConfigSpec, parse_config_list
 from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
 from .runner import Backend, GridResult, RunSpec, run_grid
-from .table3 import RUN_COLUMNS, runs_rows
+from .store import prepare_store
+from .table3 import RUN_COLUMNS, partial_header, run_line, runs_rows
 
 __all__ = ["DEFAULT_SWEEP_CONFIGS", "variance_grid", "sweep_specs", "sweep_rows",
            "break_points", "run_sweep", "SweepResult", "SWEEP_COLUMNS"]
@@ -137,6 +138,7 @@ def sweep_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec]
         bp_rows.append([c.label, *(fmt(bp[k], ".3g") if bp[k] is not None else "not in range"
                                    for k in ("mzsm_negative", "first_fall", "half_fell"))])
     lines = [
+        *partial_header(grid),
         "# MZSM against noise",
         "",
         f"Swept: {_vary_text(vary, fixed)}. Cells: MZSM (m) from the true ZMP, mean "
@@ -156,7 +158,7 @@ def sweep_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec]
         "out of the MZSM statistics.",
         "- Process noise w acts on the true state: no estimator removes it, so it sets a floor "
         "under every configuration; try --vary process / --vary measurement to separate the two.",
-        f"- Run on {grid.backend}, {len(grid.results)} runs in {grid.wall_s:.1f} s.",
+        run_line(grid),
     ]
     return "\n".join(lines) + "\n"
 
@@ -175,8 +177,13 @@ def run_sweep(configs: str | Sequence[str] | Sequence[ConfigSpec] = DEFAULT_SWEE
               first_seed: int = 0, vary: str = "both", fixed: float = PAPER_NOISE,
               backend: Backend | None = None, out_dir: str | Path | None = None,
               save_runs: str | Path | None = None, progress: bool | None = None,
-              sim_extra: dict[str, Any] | None = None) -> SweepResult:
-    """Run the sweep grid; with ``out_dir`` write sweep.csv, sweep.md, sweep.png."""
+              sim_extra: dict[str, Any] | None = None, store: Any = True, resume: bool = False,
+              fresh: bool = False, partial: bool = False) -> SweepResult:
+    """Run the sweep grid; with ``out_dir`` write sweep.csv, sweep.md, sweep.png.
+
+    ``store``, ``resume``, ``fresh``, ``partial``: as in
+    :func:`~t2biped.experiments.table3.run_table3`.
+    """
     from .plots import sweep_figure
 
     if isinstance(configs, str) or (configs and isinstance(list(configs)[0], str)):
@@ -198,9 +205,11 @@ def run_sweep(configs: str | Sequence[str] | Sequence[ConfigSpec] = DEFAULT_SWEE
     if save_runs is not None:
         ensure_dir(save_runs)
     seeds = range(first_seed, first_seed + n_seeds)
+    db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
     specs = sweep_specs(configs, variances, seeds, vary=vary, fixed=fixed, save_dir=save_runs,
                         sim_extra=sim_extra)
-    grid = run_grid(specs, backend, progress=progress, desc="sweep")
+    grid = run_grid(specs, backend, progress=progress, desc="sweep", store=db, resume=resume,
+                    partial=partial)
     rows = sweep_rows(grid, configs, variances, vary=vary, fixed=fixed)
     breaks = {c.label: break_points(rows, c.label) for c in configs}
     result = SweepResult(rows, grid, sweep_markdown(rows, configs, variances, grid, n_seeds, vary, fixed),

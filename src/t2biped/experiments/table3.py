@@ -16,7 +16,10 @@ and the paper's Table 3 value. Statistics are over the successful runs.
 Outputs: ``table3.csv`` (one row per configuration and noise level, full
 precision), ``table3.md`` (the paper's layout: a row per configuration, a
 column group per noise level), and optionally every run record
-(``save_runs``) and ``table3_runs.csv`` (one row per run).
+(``save_runs``) and ``table3_runs.csv`` (one row per run of this
+invocation). Every finished run is also kept in the results store
+(``results.sqlite`` in the output folder, :mod:`.store`), from which
+``resume=True`` completes an interrupted grid.
 """
 
 from __future__ import annotations
@@ -31,9 +34,10 @@ from ..choices import NOISE_READINGS
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt, fmt_ci, markdown_table, write_csv, atomic_write_text
 from .runner import Backend, GridResult, RunSpec, run_grid
+from .store import prepare_store
 
 __all__ = ["table3_specs", "table3_rows", "run_table3", "write_table3", "Table3Result",
-           "TABLE3_COLUMNS", "RUN_COLUMNS", "runs_rows"]
+           "TABLE3_COLUMNS", "RUN_COLUMNS", "runs_rows", "partial_header", "run_line"]
 
 TABLE3_COLUMNS = ["configuration", "display", "controller", "estimator", "preset", "reading", "plant",
                   "process_noise", "measurement_noise", "seeds", *STAT_COLUMNS,
@@ -115,6 +119,20 @@ def runs_rows(grid: GridResult) -> list[dict[str, Any]]:
     return out
 
 
+def partial_header(grid: GridResult) -> list[str]:
+    """The first lines of an interrupted grid's Markdown ('PARTIAL: k of n
+    runs ...' and a blank line); none for a complete grid."""
+    line = grid.partial_line()
+    return [line, ""] if line else []
+
+
+def run_line(grid: GridResult) -> str:
+    """'- Run on BACKEND, N runs in T s.' (and how many came from the store)."""
+    stored = f" ({grid.n_from_store} taken from the results store)" if grid.n_from_store else ""
+    retries = f"; {grid.retries} resubmission(s) after a worker died" if grid.retries else ""
+    return f"- Run on {grid.backend}, {len(grid.results)} runs{stored} in {grid.wall_s:.1f} s{retries}."
+
+
 def _noise_title(noise: float) -> str:
     if noise == 0.0:
         return "no noise"
@@ -149,7 +167,8 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
     plant = rows[0]["plant"] if rows else "rigid"
     fq = next((r.spec.config.get("filter_process_noise") for r in grid.results), None)
     q_text = "the paper's (Q = the w of the noise level)" if fq is None else f"{fq:g} on every component"
-    lines = ["# Table 3: mean ZMP stability margin (MZSM), per reading of the process noise", "",
+    lines = [*partial_header(grid),
+             "# Table 3: mean ZMP stability margin (MZSM), per reading of the process noise", "",
              f"Plant: {plant}. Estimators' Q: {q_text}. One table per reading of where the paper's w enters; v always "
              "reaches the controllers through the measurement.", ""]
     for reading in readings:
@@ -184,7 +203,7 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
         "every seed.",
         "- paper: Wang et al. (2013), Table 3 (no computed-torque-only row there; its fuzzy rows "
         "are shown beside both of our presets).",
-        f"- Run on {grid.backend}, {len(grid.results)} runs in {grid.wall_s:.1f} s.",
+        run_line(grid),
     ]
     failed = [row for row in rows if row["n_failed"]]
     if failed:
@@ -219,8 +238,17 @@ def run_table3(n_seeds: int = 100, *, first_seed: int = 0, presets: Sequence[str
                out_dir: str | Path | None = None, save_runs: str | Path | None = None,
                progress: bool | None = None, configs: Sequence[ConfigSpec] | None = None,
                readings: Sequence[str] = NOISE_READINGS, plant: str = "rigid",
-               filter_q: float | None = None) -> Table3Result:
-    """Run the Table 3 grid per reading, aggregate it and (with ``out_dir``) write the files."""
+               filter_q: float | None = None, store: Any = True, resume: bool = False,
+               fresh: bool = False, partial: bool = False) -> Table3Result:
+    """Run the Table 3 grid per reading, aggregate it and (with ``out_dir``) write the files.
+
+    ``store``, ``resume``, ``fresh``: the results store
+    (:func:`~t2biped.experiments.store.prepare_store`; by default
+    ``out_dir/results.sqlite``). ``partial``: when SIGINT/SIGTERM stops the
+    grid, aggregate and write the finished runs (the Markdown says PARTIAL;
+    ``result.grid.interrupted`` is set) instead of raising
+    :class:`~t2biped.experiments.runner.GridInterrupted`.
+    """
     if n_seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {n_seeds}")
     if first_seed < 0:
@@ -233,8 +261,10 @@ def run_table3(n_seeds: int = 100, *, first_seed: int = 0, presets: Sequence[str
         ensure_dir(out_dir)  # fail before the runs, not after
     if save_runs is not None:
         ensure_dir(save_runs)
+    db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
     specs = table3_specs(configs, noises, seeds, save_runs, readings, plant, filter_q)
-    grid = run_grid(specs, backend, progress=progress, desc="table3")
+    grid = run_grid(specs, backend, progress=progress, desc="table3", store=db, resume=resume,
+                    partial=partial)
     rows = table3_rows(grid, configs, noises, readings)
     result = Table3Result(rows, grid, table3_markdown(rows, configs, noises, grid, n_seeds, readings))
     if out_dir is not None:

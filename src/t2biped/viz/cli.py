@@ -104,7 +104,7 @@ def replay_main(args: argparse.Namespace) -> int:
         vis = replay(records, speed=args.speed, play=play, offset=offset, port=args.port,
                      open_browser=args.open_browser)
     except KeyboardInterrupt:  # Ctrl-C while starting: replay() has stopped its server
-        print("\ninterrupted", file=sys.stderr)
+        print("t2biped replay: interrupted while starting the server", file=sys.stderr)
         return 130
     window = vis.window
     try:
@@ -132,10 +132,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m t2biped.viz ...``: one line on stderr and status 2 for a user's mistake."""
+    """``python -m t2biped.viz ...``: one line on stderr and status 2 for a user's mistake;
+    Ctrl-C stops a running server with status 0 (the way to stop it) and
+    anything else (loading, writing --html) with one line and status 130."""
     args = build_parser().parse_args(argv)
     try:
         return replay_main(args)
+    except KeyboardInterrupt:
+        print("t2biped replay: interrupted", file=sys.stderr)
+        return 130
     except (ValueError, ImportError) as exc:
         print(f"t2biped replay: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
