@@ -109,6 +109,23 @@ def test_store_round_trips_summaries_failures_and_copies_exactly(tmp_path):
     assert [(r.group, r.error_type) for r in failed] == [("bad-kp", "ParameterError")]
 
 
+def test_resume_with_save_runs_reruns_only_the_runs_whose_record_is_missing(tmp_path):
+    records = tmp_path / "records"
+    path = tmp_path / "s.sqlite"
+    specs = _specs(save_dir=str(records))[3:6]
+    first = run_grid(specs, Backend(jobs=1), progress=False, store=path)
+    assert all(r.saved and Path(r.saved).is_file() for r in first.results)
+    Path(first.results[1].saved).unlink()
+    again = run_grid(specs, Backend(jobs=1), progress=False, store=path, resume=True)
+    assert [r.from_store for r in again.results] == [True, False, True]
+    assert [r.saved for r in again.results] == [r.saved for r in first.results]
+    assert [r.summary for r in again.results] == [r.summary for r in first.results]
+    assert Path(first.results[1].saved).is_file()
+    # without save_dir the stored runs are used, and no record path is claimed
+    plain = run_grid(_specs()[3:6], Backend(jobs=1), progress=False, store=path, resume=True)
+    assert plain.n_from_store == 3 and all(r.saved is None for r in plain.results)
+
+
 def test_key_is_configuration_seed_and_result_options_not_the_record_folder():
     spec = _specs()[3]
     same = RunSpec(dict(spec.config), spec.seed, group="another label", options={"save_dir": "/x"})
@@ -189,15 +206,16 @@ def _start(args: list[str], delay: float | None = None) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
 
 
-@pytest.mark.parametrize("jobs, signum, group", [
-    ("1", signal.SIGINT, False),
-    ("2", signal.SIGINT, True),   # a terminal's Ctrl-C: the whole process group, workers too
-    ("2", signal.SIGTERM, False),
-])
+@pytest.mark.parametrize("where, signum, group", [
+    (["--jobs", "1"], signal.SIGINT, False),
+    (["--jobs", "2"], signal.SIGINT, True),   # a terminal's Ctrl-C: the whole process group, workers too
+    (["--jobs", "2"], signal.SIGTERM, False),
+    (["--dask-local", "2"], signal.SIGINT, True),
+], ids=["serial-SIGINT", "joblib-Ctrl-C", "joblib-SIGTERM", "dask-Ctrl-C"])
 def test_an_interrupted_grid_keeps_its_runs_and_resumes_to_the_same_tables(
-        reference, tmp_path, jobs, signum, group):
+        reference, tmp_path, where, signum, group):
     out = tmp_path / "out"
-    proc = _start([*TABLE3, "--jobs", jobs, "--out", str(out)], delay=0.5)
+    proc = _start([*TABLE3, *where, "--out", str(out)], delay=0.5)
     try:
         deadline = time.monotonic() + 30
         while store_rows(out / "results.sqlite") == 0 and time.monotonic() < deadline:
@@ -224,10 +242,14 @@ def test_an_interrupted_grid_keeps_its_runs_and_resumes_to_the_same_tables(
     runs = list(csv.DictReader(io.StringIO((out / "table3_runs.csv").read_text())))
     assert len(runs) == k
     assert store_rows(out / "results.sqlite") == sum(1 for r in runs if r["deduplicated"] == "0")
-    # the command printed resumes, here run in this process
+    # the command printed resumes (run here in this process, serially for
+    # the Dask case: a second cluster would only cost time)
     argv = resume[0].split("To resume: ", 1)[1].split()
-    assert argv[argv.index("t2biped") + 1:] == [*TABLE3, "--jobs", jobs, "--out", str(out), "--resume"]
-    assert main(argv[argv.index("t2biped") + 1:]) == 0
+    argv = argv[argv.index("t2biped") + 1:]
+    assert argv == [*TABLE3, *where, "--out", str(out), "--resume"]
+    if "--dask-local" in argv:
+        argv[argv.index("--dask-local"):argv.index("--dask-local") + 2] = ["--jobs", "1"]
+    assert main(argv) == 0
     assert comparable(out) == comparable(reference)
 
 

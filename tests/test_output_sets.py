@@ -22,7 +22,10 @@ OLD = {"table3.csv": "old csv", "table3.md": "old md", "table3_runs.csv": "old r
 
 
 def contents(folder: Path) -> dict[str, str]:
-    return {p.name: p.read_text() for p in sorted(folder.iterdir())}
+    """The folder's files, but the results store: it is not part of the set
+    (each chunk's runs are committed to it as soon as they finish)."""
+    return {p.name: p.read_text() for p in sorted(folder.iterdir())
+            if not p.name.startswith("results.sqlite")}
 
 
 @pytest.fixture

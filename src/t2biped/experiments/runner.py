@@ -639,6 +639,26 @@ def _iter_joblib(chunks, n_jobs: int, retries: int, notes: list[str]):
             stream.close()  # on an interrupt: joblib aborts and stops its workers
 
 
+def _ignore_sigint() -> None:
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # pragma: no cover - not the worker's main thread
+        pass
+
+
+def _make_ignore_sigint_plugin():
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        """Worker plugin: the worker process ignores SIGINT (setup runs in
+        the worker's event loop, its main thread)."""
+
+        def setup(self, worker: Any) -> None:
+            _ignore_sigint()
+
+    return IgnoreSigint()
+
+
 class _DaskSession:
     """A Dask client (and the LocalCluster it owns, if any), closed on exit."""
 
@@ -663,6 +683,9 @@ class _DaskSession:
                                             dashboard_address="127.0.0.1:0",
                                             scheduler_kwargs={"dashboard": False})
                 self.client = Client(self.cluster)
+                # Our workers leave SIGINT to this process (a terminal's
+                # Ctrl-C reaches them too); workers restarted later as well.
+                self.client.register_plugin(_make_ignore_sigint_plugin(), name="t2biped-ignore-sigint")
             else:
                 self.client = Client(self.backend.scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:
@@ -747,14 +770,24 @@ class _SignalGuard:
                 raise KeyboardInterrupt(self.signame)
 
 
-def _quiet_dask_shutdown() -> None:
-    """After an interrupt, closing a cluster with tasks in flight makes
-    distributed log errors (with tracebacks) about closed streams: silence
-    them, the interrupt is reported once by the caller."""
+def _silence_distributed_logs() -> None:
     import logging
 
     for name in ("distributed", "tornado", "asyncio"):
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _quiet_dask_shutdown(session: "_DaskSession") -> None:
+    """After an interrupt, closing a cluster with tasks in flight makes
+    distributed log warnings and errors (some with tracebacks) about
+    cancelled tasks and closed streams: silence them here and, for our own
+    LocalCluster, in its workers; the interrupt is reported once by the caller."""
+    _silence_distributed_logs()
+    if session.cluster is not None and session.client is not None:
+        try:
+            session.client.run(_silence_distributed_logs)
+        except Exception:  # noqa: BLE001 - best effort, the cluster is closed next
+            pass
 
 
 def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
@@ -823,7 +856,7 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
                             with _progress(len(pending), desc, progress) as bar:
                                 collect(stream, bar)
                         except KeyboardInterrupt:
-                            _quiet_dask_shutdown()
+                            _quiet_dask_shutdown(session)
                             raise
                         finally:
                             stream.close()  # cancels the futures not done
