@@ -216,10 +216,9 @@ def _finish(result: Any, what: str, args: argparse.Namespace | None = None) -> i
     for path in result.files:
         print(f"wrote {path}")
     stored = f", {grid.n_from_store} taken from {grid.store}" if grid.n_from_store else ""
+    retried = (f", {grid.retries} resubmission(s) after worker processes died" if grid.retries else "")
     print(f"{what}: {len(grid.results)} runs on {grid.backend} in {grid.wall_s:.1f} s "
-          f"({grid.n_ok} ok, {len(grid.failures)} failed{stored})")
-    for note in grid.retry_notes:
-        print(f"t2biped {what}: {note}", file=sys.stderr)
+          f"({grid.n_ok} ok, {len(grid.failures)} failed{stored}{retried})")
     if grid.failures:
         print(grid.failure_report(limit=5), file=sys.stderr)
     unsaved = [r for r in grid.results if r.save_error]

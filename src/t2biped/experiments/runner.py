@@ -69,7 +69,10 @@ import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .store import ResultStore
 
 __all__ = [
     "RunSpec", "RunResult", "GridResult", "Backend", "run_grid", "run_spec", "run_chunk",
@@ -104,9 +107,10 @@ class RunSpec:
     ``options['replay_estimator']`` replayed on its measurements and torques,
     see :mod:`.replay`). ``options``: ``save_dir`` (write the run record
     there, file name :func:`run_file_name`), ``replay_estimator``;
-    ``test_kill_once`` (testing aid: a file path; the worker running the
-    spec kills itself with SIGKILL if that file does not exist yet, after
-    creating it).
+    ``test_kill_once`` (testing aid, for process pools only: a file path;
+    the process running the spec kills itself with SIGKILL if that file
+    does not exist yet, after creating it). Only ``replay_estimator``
+    enters the results store's key (:data:`.store.RESULT_OPTIONS`).
     """
 
     config: Mapping[str, Any]
@@ -792,7 +796,8 @@ def _quiet_dask_shutdown(session: "_DaskSession") -> None:
 
 def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
              progress: bool | None = None, desc: str = "runs", deduplicate: bool = True,
-             store: "Any" = None, resume: bool = False, partial: bool = False) -> GridResult:
+             store: "ResultStore | str | os.PathLike[str] | None" = None, resume: bool = False,
+             partial: bool = False) -> GridResult:
     """Run every spec on ``backend``; results in spec order.
 
     ``progress``: True shows a tqdm bar on stderr, False hides it, None
@@ -847,7 +852,9 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
 
         with guard:
             try:
-                if backend.kind == "dask":
+                if not pending:  # everything came from the store: no workers to start
+                    pass
+                elif backend.kind == "dask":
                     with _DaskSession(backend) as session:
                         n_workers = session.n_workers()
                         chunks = _chunks(pending, n_workers, backend.chunk_size)
