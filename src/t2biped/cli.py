@@ -181,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
     p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants"])
     p.set_defaults(func=_cmd_bench)
+
+    from .figures import add_figures_parser  # light: numpy only until it runs
+
+    add_figures_parser(sub)
     return parser
 
 

@@ -1,0 +1,545 @@
+"""Every image the README and the documentation site show, rebuilt from scratch.
+
+``t2biped figures --out docs/img`` makes its own runs with fixed seeds and
+draws, deterministically where the renderer allows (matplotlib's Agg
+canvas and Pillow are; the headless browser's WebGL is close to it):
+
+=========================  =====================================================
+``replay.png``             the Meshcat replay of the main job's run, true robot
+                           (blue) and estimated robot (orange), shot by headless
+                           Chromium (:func:`t2biped.viz.browser.screenshot`);
+                           skipped, with a message, when no Chromium is found
+``step.gif``               the same step animated: stick figures of the true and
+                           the estimated robot, the stance sole, the true and the
+                           believed ZMP (matplotlib frames, Pillow writes the GIF)
+``strip_none.png``         the classic locomotion strip of one step: the robot every
+``strip_state.png``        few samples, shifted, the ZMP against the sole, and the
+``strip_model.png``        ZMP's path in time against the sole, samples where it
+``strip_torque.png``       left the sole marked; one per noise reading, calibrated
+                           preset, T2FLC + SRUKF, the paper's noise (and noise-free)
+``figure3.png``            Figures 3 and 4 of :mod:`t2biped.experiments.plots`, from
+``figure4.png``            a small ``filters`` run (``--seeds``, default 10) under the
+                           ``model`` reading, loop driven by SRUKF + T2FLC
+=========================  =====================================================
+
+Images that do not exist yet are listed in :data:`TODO` (name, what it
+will show, what it waits for); no placeholder image is written for them.
+
+From Python::
+
+    from t2biped.figures import make_figures
+    report = make_figures("docs/img", seeds=10)
+    report.written, report.skipped
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["IMAGES", "TODO", "STRIP_READINGS", "FiguresReport", "make_figures", "stick_points",
+           "draw_stick", "strip_figure", "step_gif", "replay_screenshot", "main_job_config",
+           "strip_config", "add_figures_parser"]
+
+#: Every image :func:`make_figures` writes, by file name, with what it shows.
+IMAGES: dict[str, str] = {
+    "replay.png": "Meshcat replay of the main job's run (true blue, estimate orange), headless Chromium",
+    "step.gif": "the main job's step animated: true and estimated stick figures, sole, ZMP",
+    "strip_none.png": "one step, noise-free, calibrated T2FLC + SRUKF",
+    "strip_state.png": "one step, w added to the true state ('state' reading)",
+    "strip_model.png": "one step, w only in the filter's Q ('model' reading)",
+    "strip_torque.png": "one step, w as a random joint torque ('torque' reading)",
+    "figure3.png": "Figure 3: true vs SRUKF-estimated joint angles ('model' reading)",
+    "figure4.png": "Figure 4: MSE and time per estimator beside the paper's ('model' reading)",
+}
+
+#: Images the site will show once their experiment exists: (file name, what
+#: it will show, what it waits for). Add a drawing function and an entry in
+#: :data:`IMAGES` when the experiment lands, and remove it from here.
+TODO: list[tuple[str, str, str]] = [
+    ("survival.png", "survival curve of the walking experiment: fraction of runs still walking "
+                     "after each step of a multi-step walk, per configuration and noise reading",
+     "the multi-step walking experiment (plan_walk + support exchange in the loop)"),
+    ("t1_vs_t2.png", "T1FLC against T2FLC: margin and falls as the type-2 sets' footprint of "
+                     "uncertainty widens",
+     "the T1-vs-T2 experiment (a sweep over the uncertain means' width)"),
+]
+
+#: Noise readings of the strips, in order; None is the noise-free run.
+STRIP_READINGS: tuple[str | None, ...] = (None, "state", "model", "torque")
+
+#: Seed of every single run drawn here (the README's main job uses seed 0).
+SEED = 0
+
+_TRUE = "#1f5fbf"
+_EST = "#ff8c1a"
+_ZMP = "#2ca02c"
+_OFF = "#d62728"
+_BELIEVED = "#d62728"
+
+
+# ---------------------------------------------------------------------------
+# runs
+# ---------------------------------------------------------------------------
+
+def main_job_config():
+    """The README's first command: T2FLC + SRUKF, calibrated, paper noise, ``model`` reading."""
+    from .sim import SimConfig
+
+    return SimConfig(controller="t2flc", estimator="srukf", preset="calibrated",
+                     process_noise=1e-3, measurement_noise=1e-3, process_noise_on="model")
+
+
+def strip_config(reading: str | None):
+    """The strip's run: calibrated T2FLC + SRUKF, the paper's noise under ``reading``
+    (None: noise-free)."""
+    from .sim import SimConfig
+
+    if reading is None:
+        return SimConfig(controller="t2flc", estimator="srukf", preset="calibrated",
+                         process_noise=0.0, measurement_noise=0.0)
+    return SimConfig(controller="t2flc", estimator="srukf", preset="calibrated",
+                     process_noise=1e-3, measurement_noise=1e-3, process_noise_on=reading)
+
+
+# ---------------------------------------------------------------------------
+# stick figures
+# ---------------------------------------------------------------------------
+
+def stick_points(q: np.ndarray, model=None, data=None) -> dict[str, np.ndarray]:
+    """Sagittal (x, z) points of the stance-rooted biped at joint angles q (6,).
+
+    Keys: ``leg`` (stance ankle, knee, hip, swing knee, swing ankle; (5, 2)),
+    ``trunk`` (hip, trunk top; (2, 2)), ``stance_foot`` and ``swing_foot``
+    (heel, ankle, toe; (3, 2)), ``trunk_com`` (2,). Pinocchio's forward
+    kinematics of :func:`t2biped.model.stance_model`.
+    """
+    from .model import landmarks, stance_model
+    from .params import DEFAULT_PARAMS
+
+    if model is None:
+        model = stance_model()
+    if data is None:
+        data = model.createData()
+    q = np.asarray(q, dtype=float)[:6]
+    marks = landmarks(model, data, q)  # runs the frames' forward kinematics
+    xz = lambda p: np.array([p[0], p[2]])  # noqa: E731 - world (x, y, z) -> sagittal (x, z)
+    joint = {name: xz(data.oMi[model.getJointId(name)].translation)
+             for name in ("stance_ankle", "stance_knee", "stance_hip", "swing_knee", "swing_ankle")}
+    top = data.oMi[model.getJointId("stance_hip")].act(np.array([0.0, 0.0, DEFAULT_PARAMS.trunk_length]))
+    return {
+        "leg": np.array([joint["stance_ankle"], joint["stance_knee"], joint["stance_hip"],
+                         joint["swing_knee"], joint["swing_ankle"]]),
+        "trunk": np.array([joint["stance_hip"], xz(top)]),
+        "stance_foot": np.array([xz(marks["heel"]), joint["stance_ankle"], xz(marks["toe"])]),
+        "swing_foot": np.array([xz(marks["swing_heel"]), joint["swing_ankle"], xz(marks["swing_toe"])]),
+        "trunk_com": xz(marks["trunk_com"]),
+    }
+
+
+def draw_stick(ax: Any, points: dict[str, np.ndarray], *, dx: float = 0.0, color: str = _TRUE,
+               alpha: float = 1.0, lw: float = 2.0, ls: str = "-", zorder: int = 3) -> None:
+    """Draw one stick figure from :func:`stick_points` on ``ax``, shifted by ``dx`` (m)."""
+    shift = np.array([dx, 0.0])
+    for key, width in (("leg", lw), ("trunk", lw * 1.8), ("stance_foot", lw), ("swing_foot", lw)):
+        p = points[key] + shift
+        ax.plot(p[:, 0], p[:, 1], ls, color=color, lw=width, alpha=alpha, zorder=zorder,
+                solid_capstyle="round")
+    c = points["trunk_com"] + shift
+    ax.plot([c[0]], [c[1]], "o", color=color, ms=lw * 1.6, alpha=alpha, zorder=zorder)
+
+
+def _figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save_png(fig: Any, path: Path, dpi: int = 110) -> Path:
+    from .experiments.output import atomic_write_bytes
+
+    buf = io.BytesIO()
+    # No "Software" entry: the bytes do not change with matplotlib's version.
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", metadata={"Software": None})
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def _reading_label(reading: str | None) -> str:
+    return "noise-free" if reading is None else f"w, v ~ N(0, 1e-3 I), '{reading}' reading"
+
+
+def strip_figure(record: Any, path: str | Path, *, title: str, every: int = 4,
+                 spacing: float = 0.16) -> Path:
+    """One step as a strip: the robot every ``every`` samples shifted by ``spacing`` m,
+    above the ZMP's path in time against the sole.
+
+    Top: the true robot (blue) and the estimate (orange, dashed), the sole
+    under each snapshot, the true ZMP on the ground (green on the sole, a
+    red cross off it). Bottom: true ZMP x (m) against time, the sole's
+    extent shaded, the believed ZMP dotted, each sample where the true ZMP
+    left the sole (margin < 0, a tipping foot) marked in red.
+    """
+    from .model import stance_model
+    from .sim import summarize
+
+    heel, toe = float(record.meta["heel_x"]), float(record.meta["toe_x"])
+    t = np.asarray(record["t"])
+    x_true, x_est = np.asarray(record["x_true"]), np.asarray(record["x_est"])
+    zmp_true, zmp_bel = np.asarray(record["zmp_true"])[:, 0], np.asarray(record["zmp_believed"])[:, 0]
+    margin = np.asarray(record["margin"])
+    off = margin < 0
+    s = summarize(record)
+    model = stance_model()
+    data = model.createData()
+    frames = list(range(0, len(t), every))
+    if frames[-1] != len(t) - 1:
+        frames.append(len(t) - 1)
+
+    fig = _figure(12, 5.2)
+    ax, ax_z = fig.subplots(2, 1, gridspec_kw={"height_ratios": [1.5, 1]})
+    for i, k in enumerate(frames):
+        dx = i * spacing
+        ax.plot([heel + dx, toe + dx], [0, 0], "-", color="0.25", lw=5, solid_capstyle="butt", zorder=2)
+        draw_stick(ax, stick_points(x_est[k], model, data), dx=dx, color=_EST, alpha=0.8, lw=1.4,
+                   ls="--", zorder=3)
+        draw_stick(ax, stick_points(x_true[k], model, data), dx=dx, color=_TRUE, lw=1.8, zorder=4)
+        if off[k]:
+            ax.plot([zmp_true[k] + dx], [-0.012], "x", color=_OFF, ms=8, mew=2, zorder=5)
+        else:
+            ax.plot([zmp_true[k] + dx], [-0.012], "^", color=_ZMP, ms=6, zorder=5)
+        ax.text(dx + 0.02, -0.045, f"k={k}", ha="center", va="top", fontsize=7,
+                color=_OFF if off[k] else "0.2")
+    ax.axhline(0.0, color="0.6", lw=0.8, zorder=1)
+    ax.set_aspect("equal")
+    ax.set_ylim(-0.07, 0.48)
+    ax.set_xlim(-0.16, (len(frames) - 1) * spacing + 0.16)
+    ax.set_axis_off()
+    ax.plot([], [], "-", color=_TRUE, lw=1.8, label="true robot")
+    ax.plot([], [], "--", color=_EST, lw=1.4, label="SRUKF estimate")
+    ax.plot([], [], "^", color=_ZMP, ms=6, ls="none", label="true ZMP on the sole")
+    ax.plot([], [], "x", color=_OFF, ms=8, mew=2, ls="none", label="true ZMP off the sole")
+    ax.legend(loc="upper left", fontsize=7, ncol=4, frameon=False)
+
+    ax_z.axhspan(heel, toe, color="0.85", lw=0, label="stance sole")
+    ax_z.plot(t, zmp_true, "-", color=_ZMP, lw=1.6, label="true ZMP x")
+    ax_z.plot(t, zmp_bel, ":", color=_BELIEVED, lw=1.2, label="believed ZMP x (from the estimate)")
+    if off.any():
+        ax_z.plot(t[off], zmp_true[off], "o", color=_OFF, ms=4, ls="none",
+                  label=f"ZMP left the sole ({int(off.sum())} samples)")
+    lo = min(heel, float(np.min(zmp_true))) - 0.01
+    hi = max(toe, float(np.max(zmp_true))) + 0.01
+    ax_z.set_ylim(lo, hi)
+    ax_z.set_xlim(t[0], t[-1])
+    ax_z.set_xlabel("t (s)")
+    ax_z.set_ylabel("x (m)")
+    ax_z.grid(alpha=0.3)
+    ax_z.legend(loc="upper left", fontsize=7, ncol=4, frameon=False)
+    tip = (f"tipped first at sample {s['first_tip_sample']}" if s["tipped"] else "foot flat throughout")
+    fig.suptitle(f"{title}: MZSM {s['mzsm']:+.4f} m, {tip}", fontsize=10)
+    fig.tight_layout()
+    return _save_png(fig, Path(path))
+
+
+def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[float, float] = (4.0, 3.2),
+             dpi: int = 80, speed: float = 0.5, title: str = "") -> Path:
+    """Animated GIF of one step: true and estimated stick figures, the sole, the ZMP.
+
+    One frame every ``frame_step`` samples, shown at ``speed`` times real
+    time; ``size`` in inches at ``dpi``. The frames are drawn with
+    matplotlib's Agg canvas, quantized to a 64-colour palette and written
+    by Pillow, looping forever.
+    """
+    from PIL import Image
+
+    from .experiments.output import atomic_write_bytes
+    from .model import stance_model
+
+    heel, toe = float(record.meta["heel_x"]), float(record.meta["toe_x"])
+    t = np.asarray(record["t"])
+    x_true, x_est = np.asarray(record["x_true"]), np.asarray(record["x_est"])
+    zmp_true, zmp_bel = np.asarray(record["zmp_true"])[:, 0], np.asarray(record["zmp_believed"])[:, 0]
+    off = np.asarray(record["margin"]) < 0
+    model = stance_model()
+    data = model.createData()
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.025
+    images = []
+    for k in range(0, len(t), max(1, int(frame_step))):
+        fig = _figure(*size)
+        ax = fig.add_axes((0.02, 0.02, 0.96, 0.86))
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.plot([heel, toe], [0, 0], "-", color="0.25", lw=5, solid_capstyle="butt")
+        draw_stick(ax, stick_points(x_est[k], model, data), color=_EST, alpha=0.75, lw=1.6, ls="--")
+        draw_stick(ax, stick_points(x_true[k], model, data), color=_TRUE, lw=2.2, zorder=4)
+        ax.plot([zmp_bel[k]], [-0.015], "v", color=_BELIEVED, ms=6, alpha=0.8)
+        ax.plot([zmp_true[k]], [-0.015], "x" if off[k] else "^", color=_OFF if off[k] else _ZMP,
+                ms=8 if off[k] else 7, mew=2)
+        ax.set_xlim(-0.2, 0.25)
+        ax.set_ylim(-0.05, 0.48)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        state = "ZMP OFF THE SOLE" if off[k] else "ZMP on the sole"
+        fig.text(0.03, 0.95, f"t = {t[k]:.3f} s  (k = {k})", fontsize=8, va="top")
+        fig.text(0.97, 0.95, state, fontsize=8, va="top", ha="right", color=_OFF if off[k] else _ZMP)
+        if title:
+            fig.text(0.03, 0.9, title, fontsize=6.5, va="top", color="0.3")
+        fig.text(0.97, 0.86, "true robot (blue), estimate (orange)\nZMP: true ^, believed v",
+                 fontsize=6, ha="right", va="top", color="0.3")
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3].copy()))
+    # One palette for every frame, from all of them (a red cross that shows
+    # only late in the step keeps its colour).
+    w, h = images[0].size
+    mosaic = Image.new("RGB", (w, h * len(images)))
+    for i, im in enumerate(images):
+        mosaic.paste(im, (0, i * h))
+    palette = mosaic.quantize(colors=64, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
+    buf = io.BytesIO()
+    duration = max(20, int(round(1000.0 * dt * max(1, int(frame_step)) / speed)))
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=duration,
+                   loop=0, optimize=False, disposal=1)
+    return atomic_write_bytes(Path(path), buf.getvalue())
+
+
+# ---------------------------------------------------------------------------
+# the Meshcat screenshot
+# ---------------------------------------------------------------------------
+
+def replay_screenshot(record: Any, path: str | Path, *, size: tuple[int, int] = (800, 600),
+                      budget_ms: int = 1500) -> Path | None:
+    """PNG of the Meshcat replay page of ``record`` (offline, headless Chromium).
+
+    Returns None when no Chromium is found (nothing is written then); a
+    browser that fails raises :class:`t2biped.viz.ReplayError`.
+    """
+    import tempfile
+
+    from .viz.browser import find_chromium, screenshot
+
+    if find_chromium() is None:
+        return None
+    from .viz import export_html
+
+    with tempfile.TemporaryDirectory(prefix="t2biped-figures-") as tmp:
+        page = export_html(record, Path(tmp) / "replay.html", play=False)
+        shot = screenshot(page, Path(tmp) / "replay.png", size=size, budget_ms=budget_ms, offline=True)
+        from .experiments.output import atomic_write_bytes
+
+        return atomic_write_bytes(Path(path), shot.read_bytes())
+
+
+# ---------------------------------------------------------------------------
+# the command
+# ---------------------------------------------------------------------------
+
+@dataclass
+class FiguresReport:
+    """What :func:`make_figures` did: files written, images skipped (name -> why),
+    runs made and how many failed."""
+
+    written: list[Path] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)
+    runs: int = 0
+    runs_failed: int = 0
+    wall_s: float = 0.0
+
+
+class _Bar:
+    """tqdm on stderr counting runs, with failed runs and the image being drawn."""
+
+    def __init__(self, total: int, enabled: bool | None) -> None:
+        from tqdm.auto import tqdm
+
+        self.failed = 0
+        self.bar = tqdm(total=total, desc="figures", unit="run", file=sys.stderr, dynamic_ncols=True,
+                        disable=None if enabled is None else not enabled, smoothing=0.1)
+        self.image = ""
+
+    def runs(self, n: int, failed: int = 0) -> None:
+        self.failed += failed
+        self.bar.update(n)
+        self._postfix()
+
+    def drawing(self, name: str) -> None:
+        self.image = name
+        self._postfix()
+
+    def _postfix(self) -> None:
+        self.bar.set_postfix_str(f"failed={self.failed} image={self.image}", refresh=True)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: int = 1,
+                 estimators: Sequence[str] | None = None, only: Sequence[str] | None = None,
+                 progress: bool | None = None, log: Callable[[str], None] | None = print) -> FiguresReport:
+    """Write every image of :data:`IMAGES` (or those in ``only``) into ``out``.
+
+    ``seeds``: runs per estimator of Figures 3 and 4; ``estimators``: those
+    of Figure 4 (default all of :data:`t2biped.experiments.filters.FILTERS`);
+    ``frame_step``: one GIF frame every that many samples. ``progress``: a
+    tqdm bar on stderr (runs done, failed, ETA); None shows it on a terminal
+    only. ``log`` gets one line per image written or skipped.
+    """
+    import time
+
+    from .experiments.filters import FILTERS, figure3_record, filters_rows, filters_specs
+    from .experiments.output import ensure_dir
+    from .experiments.plots import figure3, figure4, placeholder_figure
+    from .experiments.runner import Backend, GridResult, run_grid
+    from .sim import simulate
+
+    if seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    if frame_step < 1:
+        raise ValueError(f"--frame-step must be >= 1, got {frame_step}")
+    wanted = list(IMAGES) if only is None else list(only)
+    for name in wanted:
+        if name not in IMAGES:
+            raise ValueError(f"--only: unknown image {name!r}; choose from {', '.join(IMAGES)}")
+    estimators = list(FILTERS if estimators is None else estimators)
+    for est in estimators:
+        if est not in FILTERS:
+            raise ValueError(f"--estimators: unknown estimator {est!r}; choose from {', '.join(FILTERS)}")
+    say = log or (lambda _msg: None)
+    out_dir = ensure_dir(out)
+    report = FiguresReport()
+    t0 = time.perf_counter()
+
+    need_main = any(n in wanted for n in ("replay.png", "step.gif"))
+    strips = [r for r in STRIP_READINGS if f"strip_{r or 'none'}.png" in wanted]
+    need_filters = any(n in wanted for n in ("figure3.png", "figure4.png"))
+    specs = []
+    if need_filters:
+        specs = filters_specs(estimators, range(SEED, SEED + seeds), controller="t2flc", preset="paper",
+                              noise=1e-3, driver="srukf", sim_extra={"process_noise_on": "model"})
+    bar = _Bar(int(need_main) + len(strips) + len(specs), progress)
+
+    def wrote(path: Path) -> None:
+        report.written.append(path)
+        say(f"wrote {path} ({path.stat().st_size / 1024:.0f} KB)")
+
+    try:
+        if need_main:
+            bar.drawing("main job")
+            record = simulate(main_job_config(), SEED)
+            report.runs += 1
+            bar.runs(1)
+            if "step.gif" in wanted:
+                bar.drawing("step.gif")
+                wrote(step_gif(record, out_dir / "step.gif", frame_step=frame_step,
+                               title="T2FLC + SRUKF (calibrated), w, v ~ N(0, 1e-3 I), 'model' reading"))
+            if "replay.png" in wanted:
+                bar.drawing("replay.png")
+                shot = replay_screenshot(record, out_dir / "replay.png")
+                if shot is None:
+                    why = ("no Chromium found (Debian: apt-get install chromium, or set "
+                           "T2BIPED_CHROMIUM); the replay screenshot needs a headless browser")
+                    report.skipped["replay.png"] = why
+                    say(f"skipped {out_dir / 'replay.png'}: {why}")
+                else:
+                    wrote(shot)
+        for reading in strips:
+            name = f"strip_{reading or 'none'}.png"
+            bar.drawing(name)
+            record = simulate(strip_config(reading), SEED)
+            report.runs += 1
+            bar.runs(1)
+            wrote(strip_figure(record, out_dir / name,
+                               title=f"T2FLC + SRUKF (calibrated), {_reading_label(reading)}, seed {SEED}"))
+        if need_filters:
+            bar.drawing("figures 3-4")
+            backend = Backend(jobs=1)
+            results = []
+            for spec in specs:  # one at a time, so that the bar moves with every run
+                with warnings.catch_warnings():
+                    # The bootstrap PF diverges (README, Figure 4): its overflows
+                    # are the expected result, counted as failed runs, not news.
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    grid = run_grid([spec], backend, progress=False)
+                r = grid.results[0]
+                r.index = len(results)
+                results.append(r)
+                report.runs += 1
+                report.runs_failed += 0 if r.ok else 1
+                bar.runs(1, 0 if r.ok else 1)
+            grid = GridResult(results=results, wall_s=time.perf_counter() - t0, backend=backend.describe(),
+                              n_workers=1)
+            if "figure3.png" in wanted:
+                bar.drawing("figure3.png")
+                fig_est = "srukf" if "srukf" in estimators else estimators[0]
+                rec3 = figure3_record(grid, fig_est)
+                path3 = out_dir / "figure3.png"
+                if rec3 is None:
+                    wrote(placeholder_figure(path3, "Figure 3", f"every {fig_est.upper()} run failed"))
+                else:
+                    wrote(figure3(rec3, path3, estimator=fig_est,
+                                  title_extra=", T2FLC (paper), w, v ~ N(0, 0.001), 'model' reading, "
+                                              "loop driven by SRUKF"))
+            if "figure4.png" in wanted:
+                bar.drawing("figure4.png")
+                rows = filters_rows(grid, estimators, controller="t2flc", preset="paper", noise=1e-3,
+                                    n_particles=200, driver="srukf")
+                wrote(figure4(rows, out_dir / "figure4.png"))
+        bar.drawing("done")
+    finally:
+        bar.close()
+    report.wall_s = time.perf_counter() - t0
+    for name, what, waits in TODO:
+        say(f"not yet: {name} ({what}; waits for {waits})")
+    return report
+
+
+def _cmd_figures(args: Any) -> int:
+    only = None
+    if args.only:
+        only = [n.strip() for n in args.only.split(",") if n.strip()]
+    estimators = None
+    if args.estimators:
+        estimators = [e.strip().lower() for e in args.estimators.split(",") if e.strip()]
+    seeds, frame_step = args.seeds, args.frame_step
+    if args.fast:
+        seeds = min(seeds, 2)
+        frame_step = max(frame_step, 8)
+        estimators = estimators or ["ekf", "ukf", "srukf"]
+    report = make_figures(args.out, seeds=seeds, frame_step=frame_step, estimators=estimators, only=only,
+                          progress=False if args.no_progress else None)
+    print(f"figures: {len(report.written)} images written, {len(report.skipped)} skipped"
+          + (f" ({', '.join(report.skipped)})" if report.skipped else "")
+          + f"; {report.runs} runs ({report.runs_failed} failed) in {report.wall_s:.1f} s")
+    return 0
+
+
+def add_figures_parser(subparsers: Any) -> None:
+    """Register ``t2biped figures`` on the main parser's subparsers."""
+    from .argtypes import int_at_least, path_arg
+
+    p = subparsers.add_parser(
+        "figures", help="regenerate every image of the README and the docs site (docs/img)",
+        description="Makes its own runs with fixed seeds and writes " + ", ".join(IMAGES)
+                    + ". replay.png needs Chromium (skipped with a message without it).")
+    p.add_argument("--out", type=path_arg, default=Path("docs/img"), metavar="DIR",
+                   help="folder the images are written to (created; default docs/img)")
+    p.add_argument("--seeds", type=int_at_least(1), default=10, metavar="N",
+                   help="runs per estimator of Figures 3 and 4 (default 10)")
+    p.add_argument("--frame-step", type=int_at_least(1), default=1, metavar="K",
+                   help="one GIF frame every K samples (default 1: all 41)")
+    p.add_argument("--estimators", default=None, metavar="LIST",
+                   help="estimators of Figure 4 (default: ekf,ukf,srukf,pf,pf-optimal)")
+    p.add_argument("--only", default=None, metavar="LIST",
+                   help="comma-separated image names to make (default: all)")
+    p.add_argument("--fast", action="store_true",
+                   help="a quick check: 2 seeds, EKF/UKF/SRUKF only, a GIF frame every 8 samples")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_figures)
