@@ -164,7 +164,7 @@ def _figure(width: float, height: float):
     return fig
 
 
-def _save_png(fig: Any, path: Path, dpi: int = 110) -> Path:
+def _save_png(fig: Any, path: Path, dpi: int = 100) -> Path:
     from .experiments.output import atomic_write_bytes
 
     buf = io.BytesIO()
