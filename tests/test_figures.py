@@ -1,0 +1,119 @@
+"""``t2biped figures``: every image the site shows is written, valid and not blank.
+
+The command runs once (``--fast``: 2 seeds, 3 estimators, a GIF frame every
+8 samples) into a temporary folder; pixels are not compared with the
+committed images, only that each file opens, has a size and more than one
+colour. The replay screenshot needs Chromium: without it that image's
+test skips, and the command must say it skipped it.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from t2biped.cli import main
+from t2biped.figures import IMAGES, TODO, make_figures
+from t2biped.viz.browser import find_chromium
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+#: Every image under docs/img that a page of the site references.
+REFERENCED = sorted({name for page in DOCS.rglob("*.md")
+                     for name in re.findall(r"\(img/([^)\s]+)\)", page.read_text())}
+                    | {name for page in DOCS.rglob("*.rst")
+                       for name in re.findall(r"img/([\w.-]+\.(?:png|gif))", page.read_text())})
+GIF_LIMIT = 2 * 1024 * 1024
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    out = tmp_path_factory.mktemp("figures")
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["figures", "--out", str(out), "--fast", "--no-progress"])
+    return out, code, buf.getvalue()
+
+
+def test_the_site_references_images_the_command_makes():
+    assert REFERENCED, "no image references found in docs/"
+    assert set(REFERENCED) <= set(IMAGES), set(REFERENCED) - set(IMAGES)
+    # and no image the command makes goes unused
+    assert set(IMAGES) <= set(REFERENCED), set(IMAGES) - set(REFERENCED)
+
+
+def test_command_succeeds_and_names_what_is_missing(made):
+    out, code, text = made
+    assert code == 0, text
+    assert re.search(r"figures: \d+ images written, \d+ skipped", text), text
+    for name, _, _ in TODO:  # hooks for the figures that do not exist yet
+        assert f"not yet: {name}" in text
+        assert not (out / name).exists()
+    if find_chromium() is None:
+        assert "skipped" in text and "replay.png" in text and "Chromium" in text
+
+
+@pytest.mark.parametrize("name", REFERENCED)
+def test_image_is_written_valid_and_not_blank(made, name):
+    out, _, text = made
+    path = out / name
+    if name == "replay.png" and find_chromium() is None:
+        assert not path.exists()
+        pytest.skip("no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it)")
+    assert path.is_file(), f"{name} not written:\n{text}"
+    assert path.stat().st_size > 5_000, path.stat().st_size
+    with Image.open(path) as im:
+        im.verify()
+    with Image.open(path) as im:
+        assert im.format == ("GIF" if name.endswith(".gif") else "PNG")
+        assert min(im.size) >= 200, im.size
+        frames = getattr(im, "n_frames", 1)
+        rgb = np.asarray(im.convert("RGB"), dtype=float)
+        assert rgb.std() > 10, "a single colour"
+        coarse = rgb[::3, ::3].reshape(-1, 3) @ np.array([65536.0, 256.0, 1.0])
+        assert len(np.unique(coarse)) > 8, "too few colours"
+        if name.endswith(".gif"):
+            assert frames > 2, frames
+            im.seek(frames - 1)
+            last = np.asarray(im.convert("RGB"), dtype=float)
+            assert np.abs(last - rgb).mean() > 0.1, "the robot does not move"
+    if name.endswith(".gif"):
+        assert path.stat().st_size < GIF_LIMIT
+
+
+def test_committed_images_are_small():
+    for name in IMAGES:
+        path = DOCS / "img" / name
+        assert path.is_file(), f"docs/img/{name} is not committed (run t2biped figures)"
+        limit = GIF_LIMIT if name.endswith(".gif") else 400_000
+        assert path.stat().st_size < limit, (name, path.stat().st_size)
+
+
+def test_without_chromium_the_screenshot_is_skipped_with_a_message(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("T2BIPED_CHROMIUM", "no-such-browser-t2biped")
+    code = main(["figures", "--out", str(tmp_path), "--only", "replay.png", "--no-progress"])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert not (tmp_path / "replay.png").exists()
+    assert "skipped" in text and "no Chromium found" in text
+    assert "1 skipped (replay.png)" in text
+
+
+def test_progress_bar_counts_runs_failures_and_eta(tmp_path, capsys):
+    report = make_figures(tmp_path, only=["strip_none.png"], progress=True, log=None)
+    err = capsys.readouterr().err
+    assert report.runs == 1 and report.runs_failed == 0
+    assert "figures" in err and "1/1" in err and "failed=0" in err, err
+    assert re.search(r"\[\d\d:\d\d<\d\d:\d\d", err), err  # elapsed < remaining (the ETA)
+
+
+def test_bad_options_are_usage_errors(tmp_path, capsys):
+    assert main(["figures", "--out", str(tmp_path), "--only", "nope.png"]) == 2
+    assert "unknown image 'nope.png'" in capsys.readouterr().err
