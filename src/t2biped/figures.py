@@ -377,6 +377,10 @@ class _Bar:
     def _postfix(self) -> None:
         self.bar.set_postfix_str(f"failed={self.failed} image={self.image}", refresh=True)
 
+    def write(self, line: str) -> None:
+        """Print ``line`` on stdout above the bar (not into it)."""
+        self.bar.write(line, file=sys.stdout)
+
     def close(self) -> None:
         self.bar.close()
 
@@ -412,7 +416,6 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
     for est in estimators:
         if est not in FILTERS:
             raise ValueError(f"--estimators: unknown estimator {est!r}; choose from {', '.join(FILTERS)}")
-    say = log or (lambda _msg: None)
     out_dir = ensure_dir(out)
     report = FiguresReport()
     t0 = time.perf_counter()
@@ -425,6 +428,8 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
         specs = filters_specs(estimators, range(SEED, SEED + seeds), controller="t2flc", preset="paper",
                               noise=1e-3, driver="srukf", sim_extra={"process_noise_on": "model"})
     bar = _Bar(int(need_main) + len(strips) + len(specs), progress)
+    # print goes above the bar; any other logger is called as it is.
+    say = bar.write if log is print else (log or (lambda _line: None))
 
     def wrote(path: Path) -> None:
         report.written.append(path)
@@ -493,11 +498,11 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
                                     n_particles=200, driver="srukf")
                 wrote(figure4(rows, out_dir / "figure4.png"))
         bar.drawing("done")
+        for name, what, waits in TODO:
+            say(f"not yet: {name} ({what}; waits for {waits})")
     finally:
         bar.close()
     report.wall_s = time.perf_counter() - t0
-    for name, what, waits in TODO:
-        say(f"not yet: {name} ({what}; waits for {waits})")
     return report
 
 
