@@ -315,12 +315,13 @@ def cmd_walk(args: argparse.Namespace) -> int:
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
     _check_folders(args)
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
-    with output_set():
-        result = run_walk(args.seeds, steps=args.steps, first_seed=args.first_seed, noise=args.noise,
-                          presets=presets, readings=args.readings, plants=args.plants,
-                          backend=backend_from_args(args), out_dir=args.out, save_runs=args.save_runs,
-                          progress=_progress(args), sim_extra=extra)
-    return _finish(result, "walk")
+    backend = backend_from_args(args)
+    stored = store_from_args(args)
+    result = _run_experiment(args, lambda: run_walk(
+        args.seeds, steps=args.steps, first_seed=args.first_seed, noise=args.noise, presets=presets,
+        readings=args.readings, plants=args.plants, backend=backend, out_dir=args.out,
+        save_runs=args.save_runs, progress=_progress(args), sim_extra=extra, partial=True, **stored))
+    return _finish(result, "walk", args)
 
 
 def add_parsers(subparsers: Any) -> None:

@@ -31,6 +31,8 @@ from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt_ci, markdown_table, save_figure, write_csv, atomic_write_text
 from .runner import Backend, GridResult, RunSpec, run_grid
 from .stats import mean_ci, rate_ci
+from .store import prepare_store
+from .table3 import partial_header, run_line
 
 __all__ = ["walk_specs", "walk_rows", "run_walk", "WalkResult", "WALK_COLUMNS", "survival_figure"]
 
@@ -128,7 +130,7 @@ def walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult) -> str:
                      per + (" ..." if len(r["mzsm_per_step"]) > 5 and per != "n/a" else ""),
                      f"{r['n_ok']}/{r['n_failed']}" + (" (det.)" if r["deduplicated"] else "")])
     steps = rows[0]["steps"] if rows else 0
-    lines = [f"# Walking: steps walked before a fall, {steps} steps planned", "",
+    lines = [*partial_header(grid), f"# Walking: steps walked before a fall, {steps} steps planned", "",
              markdown_table(headers, body, ["l", "l", "l", "r", "r", "l", "r"]), "",
              "- A walk ends at its first tip on the rigid plant (true ZMP off the sole) and at the "
              "contact plant's fall criterion on MuJoCo (foot tilt > 10 deg or hip below half the leg).",
@@ -136,8 +138,7 @@ def walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult) -> str:
              "walked all: fraction of runs completing every step, Wilson 95% interval.",
              "- MZSM of step s: over the runs that reached it, up to their fall (rigid plant only: on "
              "MuJoCo the flat-foot ZMP of a rotating foot is not a margin; read the falls).",
-             f"- Run on {grid.backend}, {len(grid.results)} runs in {grid.wall_s:.1f} s; survival.png "
-             "draws the survival curves."]
+             "- survival.png draws the survival curves.", run_line(grid)]
     return "\n".join(lines) + "\n"
 
 
@@ -154,8 +155,13 @@ def run_walk(n_seeds: int = 100, *, steps: int = 10, first_seed: int = 0, noise:
              plants: Sequence[str] = ("rigid", "mujoco"), configs: Sequence[ConfigSpec] | None = None,
              backend: Backend | None = None, out_dir: str | Path | None = None,
              save_runs: str | Path | None = None, progress: bool | None = None,
-             sim_extra: dict[str, Any] | None = None) -> WalkResult:
-    """Run the walk grid; with ``out_dir`` write walk.csv, walk.md, survival.png."""
+             sim_extra: dict[str, Any] | None = None, store: Any = True, resume: bool = False,
+             fresh: bool = False, partial: bool = False) -> WalkResult:
+    """Run the walk grid; with ``out_dir`` write walk.csv, walk.md, survival.png.
+
+    ``store``, ``resume``, ``fresh``, ``partial``: as for
+    :func:`~t2biped.experiments.table3.run_table3` (the results store in
+    ``out_dir/results.sqlite``; an interrupted walk grid resumes)."""
     for name, value, low in (("--seeds", n_seeds, 1), ("--steps", steps, 1), ("--first-seed", first_seed, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -170,7 +176,8 @@ def run_walk(n_seeds: int = 100, *, steps: int = 10, first_seed: int = 0, noise:
     seeds = range(first_seed, first_seed + n_seeds)
     specs = walk_specs(configs, seeds, steps=steps, noise=noise, readings=readings, plants=plants,
                        save_dir=save_runs, sim_extra=sim_extra)
-    grid = run_grid(specs, backend, progress=progress, desc="walk")
+    db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
+    grid = run_grid(specs, backend, progress=progress, desc="walk", store=db, resume=resume, partial=partial)
     rows = walk_rows(grid, configs, steps=steps, noise=noise, readings=readings, plants=plants)
     result = WalkResult(rows, grid, walk_markdown(rows, grid))
     if out_dir is not None:
