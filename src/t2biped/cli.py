@@ -201,8 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     from .figures import add_figures_parser  # light: numpy only until it runs
+    from .tuning.cli import add_tune_parser
 
     add_figures_parser(sub)
+    add_tune_parser(sub)
     return parser
 
 

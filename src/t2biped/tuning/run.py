@@ -1,0 +1,104 @@
+"""One tuning run end to end: objective, optimizer, preset file, held-out report.
+
+:func:`tune` is what ``t2biped tune`` calls: it builds the closed-loop
+:class:`~t2biped.tuning.objective.Objective` on the training seeds,
+minimizes it by differential evolution with the checkpoint beside the
+output (``PRESET.toml.ckpt.json``, so an interrupted run resumes), writes
+the preset with its provenance, and evaluates the tuned controller, and
+the template it started from, on **held-out** seeds (never the training
+ones; by default 1000 .. 1000 + n - 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+__all__ = ["TuneResult", "tune", "held_out", "HOLDOUT_FIRST_SEED"]
+
+#: First held-out seed: far from the training seeds 0 .. N-1.
+HOLDOUT_FIRST_SEED = 1000
+
+
+@dataclass
+class TuneResult:
+    path: Path
+    kind: str
+    train_seeds: list[int]
+    holdout_seeds: list[int]
+    score: float
+    nfev: int
+    train: tuple[float, float]
+    """(tip rate, mean MZSM) on the training seeds."""
+    holdout: dict[str, Any]
+    """Held-out statistics of the tuned preset and of the template."""
+
+
+def held_out(preset: Any, kind: str, sim_config: Any, seeds: Sequence[int]) -> dict[str, Any]:
+    """Tip rate (Wilson 95%) and mean MZSM (95% t-interval) of a preset on ``seeds``."""
+    from ..experiments.stats import mean_ci, rate_ci
+    from .objective import controller_for, run_outcomes
+    from ..sim import simulate_many
+    from ..trunk import FrameMap, TrunkCompensator
+    import dataclasses
+
+    config = dataclasses.replace(sim_config, controller=f"{kind}flc")
+    flc = TrunkCompensator(controller_for(preset, kind), FrameMap())
+    results = simulate_many(config, list(seeds), compensator=flc, errors="return")
+    failed, mzsm = run_outcomes(results, config.biped.sole_length / 2)
+    tip, m = rate_ci(int(failed.sum()), len(seeds)), mean_ci(mzsm)
+    return {"tip_rate": tip.rate, "tip_ci": (tip.low, tip.high), "mzsm": m.mean, "mzsm_ci": (m.low, m.high),
+            "n": len(seeds)}
+
+
+def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_seeds: Sequence[int] = range(4),
+         holdout_seeds: Sequence[int] | None = None, budget: int = 240, popsize: int = 2, seed: int = 0,
+         template: str = "calibrated", widths: str = "shared", input_centres: bool = False,
+         model_error: float = 0.0, backend: Any = None, resume: bool = True, progress: bool | None = None
+         ) -> TuneResult:
+    """Tune a T1FLC or T2FLC (``kind``), write ``out`` (a .toml preset), report held out."""
+    import numpy as np
+
+    from ..errors import ParameterError
+    from ..fileio import check_output_path
+    from ..fuzzy import load_preset
+    from ..sim import SimConfig
+    from .objective import Objective
+    from .optimizer import optimize
+    from .parallel import population_map
+    from .params import ParamSpace
+    from .provenance import write_tuned_preset
+
+    out = Path(out)
+    if out.suffix != ".toml":
+        raise ParameterError(f"the tuned preset must be a .toml file, got {str(out)!r}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    check_output_path(out, "tuned preset")
+    sim_config = SimConfig(controller=f"{kind}flc", preset=template) if sim_config is None else sim_config
+    train = [int(s) for s in train_seeds]
+    if holdout_seeds is None:
+        holdout_seeds = range(HOLDOUT_FIRST_SEED, HOLDOUT_FIRST_SEED + 50)
+    hold = [int(s) for s in holdout_seeds]
+    if set(train) & set(hold):
+        raise ParameterError("held-out seeds must not include training seeds: "
+                             f"{sorted(set(train) & set(hold))[:5]}")
+    space = ParamSpace(template, kind=kind, widths=widths, input_centres=input_centres)
+    objective = Objective(sim_config, train, kind=kind, space=space, model_error=model_error)
+    with population_map(backend) as workers:
+        result = optimize(objective, objective.bounds, budget, seed=seed, popsize=popsize,
+                          x0=space.encode(template), workers=workers,
+                          checkpoint=out.with_name(out.name + ".ckpt.json"), resume=resume,
+                          progress=progress if progress is not None else None)
+    path = write_tuned_preset(out, objective, result, name=out.stem,
+                              description=f"{kind.upper()}FLC tuned by t2biped tune on seeds {train[0]}-{train[-1]}")
+    config = objective.sim_config if hasattr(objective, "sim_config") else sim_config
+    import dataclasses
+
+    config = dataclasses.replace(config, model_error=model_error)
+    tuned = space.decode(np.asarray(result.x))
+    holdout = {"tuned": held_out(tuned, kind, config, hold),
+               "template": held_out(load_preset(template), kind, config, hold)}
+    train_stats = objective.evaluate(np.asarray(result.x))
+    return TuneResult(path=path, kind=kind, train_seeds=train, holdout_seeds=hold, score=float(result.fun),
+                      nfev=int(getattr(result, "nfev", budget)), train=train_stats, holdout=holdout)
