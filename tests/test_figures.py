@@ -64,6 +64,9 @@ def test_command_succeeds_and_names_what_is_missing(made):
 def test_image_is_written_valid_and_not_blank(made, name):
     out, _, text = made
     path = out / name
+    if name == "typecompare.png":
+        pytest.skip("--fast leaves out the T1-against-T2 study (minutes of tuning); "
+                    "test_typecompare_figure draws it from a table")
     if name == "replay.png" and find_chromium() is None:
         assert not path.exists()
         pytest.skip("no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it)")
@@ -117,3 +120,14 @@ def test_progress_bar_counts_runs_failures_and_eta(tmp_path, capsys):
 def test_bad_options_are_usage_errors(tmp_path, capsys):
     assert main(["figures", "--out", str(tmp_path), "--only", "nope.png"]) == 2
     assert "unknown image 'nope.png'" in capsys.readouterr().err
+
+
+def test_typecompare_figure_draws_from_a_table(tmp_path):
+    from t2biped.experiments.typecompare import CONTROLLERS, _figure
+
+    rows = [{"reading": r, "model_error": e, "controller": name, "mzsm": 0.01 + e / 10 + 0.001 * i,
+             "mzsm_ci_low": 0.005, "mzsm_ci_high": 0.03, "tip_rate": min(1.0, e + 0.1 * i)}
+            for r in ("model", "state") for e in (0.0, 0.1, 0.2) for i, (name, _, _) in enumerate(CONTROLLERS)]
+    path = _figure(rows, tmp_path / "typecompare.png")
+    with Image.open(path) as im:
+        assert im.format == "PNG" and min(im.size) >= 200

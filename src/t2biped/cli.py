@@ -76,6 +76,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
     from .io import check_run_path, save_run
+    from .gait import GaitParams
     from .sim import SimConfig, parse_noise, simulate, summarize
 
     if args.seed < 0:
@@ -85,7 +86,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     config = SimConfig(controller=args.controller, estimator=args.estimator, preset=args.preset,
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
-                       filter_process_noise=args.filter_q)
+                       filter_process_noise=args.filter_q, model_error=args.model_error,
+                       gait=GaitParams(steps=args.steps))
     record = simulate(config, args.seed)
     path = save_run(record, args.out)
     s = summarize(record)
@@ -103,6 +105,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print("foot tipped               no (the true ZMP stayed on the sole at every sample)")
     if s["physical_fall"]:
         print(f"fell                      at t = {s['fall_time']:.3f} s (the record ends there)")
+    if config.gait.steps > 1:
+        print(f"steps walked              {s['steps_walked']} of {config.gait.steps} "
+              f"(touch-downs at samples {record.meta['touchdown_samples']})")
     print(f"swing sole clearance      {1000 * s['min_swing_clearance']:+.1f} mm minimum "
           "(negative: through the floor; the welded model does not stop it)")
     print(f"estimation MSE            {s['mse']:.3e}  (mean over samples of the squared joint-angle error)")

@@ -57,19 +57,19 @@ IMAGES: dict[str, str] = {
     "strip_torque.png": "one step, w as a random joint torque ('torque' reading)",
     "figure3.png": "Figure 3: true vs SRUKF-estimated joint angles ('model' reading)",
     "figure4.png": "Figure 4: MSE and time per estimator beside the paper's ('model' reading)",
+    "survival.png": "walking: fraction of runs still walking at each step, noise-free, both plants",
+    "typecompare.png": "T1FLC against T2FLC tuned at equal cost: held-out margin and tip rate "
+                       "against plant model error, per noise reading",
 }
+#: Where the T1-against-T2 figure is redrawn from when that study has been run
+#: (``t2biped compare-types --out out/typecompare``, ~15 min); otherwise the
+#: figures command runs a reduced study itself (see :func:`make_figures`).
+TYPECOMPARE_CSV = Path("out/typecompare/typecompare.csv")
 
 #: Images the site will show once their experiment exists: (file name, what
 #: it will show, what it waits for). Add a drawing function and an entry in
 #: :data:`IMAGES` when the experiment lands, and remove it from here.
-TODO: list[tuple[str, str, str]] = [
-    ("survival.png", "survival curve of the walking experiment: fraction of runs still walking "
-                     "after each step of a multi-step walk, per configuration and noise reading",
-     "the multi-step walking experiment (plan_walk + support exchange in the loop)"),
-    ("t1_vs_t2.png", "T1FLC against T2FLC: margin and falls as the type-2 sets' footprint of "
-                     "uncertainty widens",
-     "the T1-vs-T2 experiment (a sweep over the uncertain means' width)"),
-]
+TODO: list[tuple[str, str, str]] = []
 
 #: Noise readings of the strips, in order; None is the noise-free run.
 STRIP_READINGS: tuple[str | None, ...] = (None, "state", "model", "torque")
@@ -497,6 +497,34 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
                 rows = filters_rows(grid, estimators, controller="t2flc", preset="paper", noise=1e-3,
                                     n_particles=200, driver="srukf")
                 wrote(figure4(rows, out_dir / "figure4.png"))
+        if "survival.png" in wanted:
+            bar.drawing("survival.png")
+            from .experiments.walk import run_walk, survival_figure
+
+            walk = run_walk(2, steps=10, noise=0.0, presets=("calibrated",), readings=("model",),
+                            plants=("rigid", "mujoco"), backend=Backend(jobs=1), progress=False, store=None)
+            report.runs += len(walk.grid.results)
+            wrote(survival_figure(walk.rows, out_dir / "survival.png"))
+        if "typecompare.png" in wanted:
+            bar.drawing("typecompare.png")
+            from .experiments.typecompare import _figure as typecompare_figure
+
+            if TYPECOMPARE_CSV.is_file():
+                import csv
+
+                rows = [{k: (float(v) if k not in ("reading", "controller", "type", "preset_file") else v)
+                         for k, v in row.items()} for row in csv.DictReader(TYPECOMPARE_CSV.open())]
+                say(f"typecompare.png: redrawn from {TYPECOMPARE_CSV}")
+            else:
+                from .experiments.typecompare import run_type_comparison
+                import tempfile
+
+                say("typecompare.png: no finished study at out/typecompare; running a reduced one "
+                    "(budget 48, 2 training and 10 held-out seeds)")
+                with tempfile.TemporaryDirectory() as tmp:
+                    rows = run_type_comparison(tmp, budget=48, train_seeds=2, holdout=10,
+                                               log=lambda _line: None).rows
+            wrote(typecompare_figure(rows, out_dir / "typecompare.png"))
         bar.drawing("done")
         for name, what, waits in TODO:
             say(f"not yet: {name} ({what}; waits for {waits})")
@@ -518,6 +546,8 @@ def _cmd_figures(args: Any) -> int:
         seeds = min(seeds, 2)
         frame_step = max(frame_step, 8)
         estimators = estimators or ["ekf", "ukf", "srukf"]
+        if only is None:  # the T1-against-T2 study is minutes of tuning: not in a quick check
+            only = [name for name in IMAGES if name != "typecompare.png"]
     report = make_figures(args.out, seeds=seeds, frame_step=frame_step, estimators=estimators, only=only,
                           progress=False if args.no_progress else None)
     print(f"figures: {len(report.written)} images written, {len(report.skipped)} skipped"

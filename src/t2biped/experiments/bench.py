@@ -69,11 +69,68 @@ def run_scaling_benchmark(workers: Sequence[int] = (1, 2), n_seeds: int = 10, *,
             "grid": f"Table 3 configurations x {len(noises)} noise levels x {n_seeds} seeds"}
 
 
-#: The name ``t2biped bench`` dispatches to (as for the fuzzy and estimator benchmarks).
-run_benchmark = run_scaling_benchmark
+def run_lockstep_benchmark(n_seeds: int = 10, *, readings: Sequence[str] = ("model", "state", "torque"),
+                           progress: bool | None = False) -> dict[str, Any]:
+    """What users wait for, serially in one process (ratios in the same run):
+
+    * the Table 3 grid (every configuration, both noise levels, the given
+      readings, ``n_seeds`` seeds) run the per-run way (one ``simulate`` per
+      run: ``chunk_size=1``, no deduplication) and the lockstep way (seeds of
+      a configuration batched, deterministic cells run once), with equal
+      summaries required;
+    * a 10-step walking grid cell (every configuration, paper noise, the
+      ``model`` reading, rigid and MuJoCo), as runs per second;
+    * one tuning evaluation (the objective of ``t2biped tune``: 4 seeds of
+      T2FLC + SRUKF, paper noise).
+    """
+    from ..sim import SimConfig
+    from ..tuning.objective import Objective
+    from ..tuning.params import ParamSpace
+    from .walk import walk_specs
+
+    specs = table3_specs(table3_configs(), [0.0, PAPER_NOISE], range(n_seeds), readings=readings)
+    serial = Backend(jobs=1)
+    _warm_up(serial)
+    t0 = time.perf_counter()
+    per_run = run_grid(specs, Backend(jobs=1, chunk_size=1), progress=progress, deduplicate=False)
+    t_per_run = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lockstep = run_grid(specs, serial, progress=progress)
+    t_lockstep = time.perf_counter() - t0
+    walk = walk_specs(table3_configs(), range(n_seeds), steps=10, noise=PAPER_NOISE, readings=("model",),
+                      plants=("rigid", "mujoco"))
+    t0 = time.perf_counter()
+    run_grid(walk, serial, progress=progress)
+    t_walk = time.perf_counter() - t0
+    objective = Objective(SimConfig(preset="calibrated"), list(range(4)), kind="t2",
+                          space=ParamSpace("calibrated", kind="t2"))
+    theta = objective.space.encode("calibrated")
+    objective(theta)  # warm-up
+    t0 = time.perf_counter()
+    objective(theta)
+    t_eval = time.perf_counter() - t0
+    return {"n_runs": len(specs), "per_run_s": t_per_run, "lockstep_s": t_lockstep,
+            "speedup": t_per_run / t_lockstep, "identical": per_run.summaries() == lockstep.summaries(),
+            "walk_runs": len(walk), "walk_s": t_walk, "tune_eval_s": t_eval}
+
+
+def run_benchmark() -> dict[str, Any]:
+    """``t2biped bench runner``: worker scaling and the lockstep runner."""
+    return {"scaling": run_scaling_benchmark(), "lockstep": run_lockstep_benchmark()}
 
 
 def format_report(result: dict[str, Any]) -> str:
+    if "scaling" in result:
+        lock = result["lockstep"]
+        full = 100 / 10 * lock["walk_s"] * 2 / 2  # x 10 seeds -> 100, 2 readings, 2 cores
+        return "\n".join([
+            format_report(result["scaling"]), "",
+            f"lockstep runner, serial, Table 3 grid of {lock['n_runs']} runs (3 readings):",
+            f"  per-run path {lock['per_run_s']:.1f} s, lockstep + deduplicated {lock['lockstep_s']:.1f} s: "
+            f"{lock['speedup']:.1f}x (target >= 8x); summaries identical: {'yes' if lock['identical'] else 'NO'}",
+            f"  10-step walk grid cell, {lock['walk_runs']} runs (1 reading, 2 plants): {lock['walk_s']:.1f} s "
+            f"serial; the 100-seed, 2-reading grid on 2 cores would take ~{full:.0f} s (target < 600 s)",
+            f"  one tuning evaluation (4 seeds, T2FLC + SRUKF, paper noise): {lock['tune_eval_s']:.2f} s"])
     lines = [f"runner scaling: {result['grid']} = {result['n_runs']} runs; "
              f"{result['cpu_count']} CPUs ({result['machine']})",
              f"{'workers':>7}  {'wall (s)':>9}  {'runs/s':>8}  {'speed-up':>8}  {'failed':>6}  backend"]

@@ -108,8 +108,26 @@ def _readings(text: str) -> list[str]:
     return items
 
 
-def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False) -> None:
-    """--process-noise-on (or --readings) and --plant, shared by run and the experiments."""
+def model_error_arg(text: str) -> float:
+    """argparse type of --model-error: a relative half-width in [0, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number {text!r}") from None
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1), got {value}")
+    return value
+
+
+def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False, steps: bool = True) -> None:
+    """--process-noise-on (or --readings), --plant, --filter-q, --model-error and
+    --steps, shared by run and the experiments."""
+    p.add_argument("--model-error", type=model_error_arg, default=0.0, metavar="E",
+                   help="plant model error: masses, inertias, CoMs scaled by factors uniform in "
+                        "[1-E, 1+E] drawn from each seed; controllers keep the nominal model (default 0)")
+    if steps:
+        p.add_argument("--steps", type=_positive_int, default=1, metavar="N",
+                       help="steps of the periodic gait to walk (default 1, the paper's single step)")
     if readings:
         p.add_argument("--readings", type=_readings, default=list(NOISE_READINGS), metavar="LIST",
                        help="where the process noise w enters, one table each: comma-separated "
@@ -127,9 +145,15 @@ def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False)
 
 
 def _sim_extra(args: argparse.Namespace) -> dict[str, Any]:
-    extra = {"process_noise_on": args.process_noise_on, "plant": args.plant}
+    extra: dict[str, Any] = {"plant": args.plant}
+    if getattr(args, "process_noise_on", None) is not None:
+        extra["process_noise_on"] = args.process_noise_on
     if args.filter_q is not None:
         extra["filter_process_noise"] = args.filter_q
+    if args.model_error:
+        extra["model_error"] = args.model_error
+    if getattr(args, "steps", 1) != 1:
+        extra["gait"] = {"steps": args.steps}
     return extra
 
 
@@ -256,7 +280,7 @@ def cmd_table3(args: argparse.Namespace) -> int:
     result = _run_experiment(args, lambda: run_table3(
         args.seeds, first_seed=args.first_seed, presets=presets, noises=noises, backend=backend,
         out_dir=args.out, save_runs=args.save_runs, progress=_progress(args), readings=args.readings,
-        plant=args.plant, filter_q=args.filter_q, partial=True, **stored))
+        plant=args.plant, filter_q=args.filter_q, sim_extra=_sim_extra(args), partial=True, **stored))
     return _finish(result, "table3", args)
 
 
@@ -315,6 +339,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
     _check_folders(args)
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
+    if args.model_error:
+        extra["model_error"] = args.model_error
     backend = backend_from_args(args)
     stored = store_from_args(args)
     result = _run_experiment(args, lambda: run_walk(
@@ -401,4 +427,6 @@ def add_parsers(subparsers: Any) -> None:
                    help="plants, comma-separated (default: rigid,mujoco)")
     p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR",
                    help="variance the estimators assume for w (default: the paper's, that of --noise)")
+    p.add_argument("--model-error", type=model_error_arg, default=0.0, metavar="E",
+                   help="plant model error, relative half-width (default 0)")
     p.set_defaults(func=cmd_walk)

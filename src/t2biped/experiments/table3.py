@@ -51,10 +51,14 @@ RUN_COLUMNS = ["configuration", "controller", "estimator", "preset", "reading", 
 
 def table3_specs(configs: Sequence[ConfigSpec], noises: Sequence[float], seeds: Sequence[int],
                  save_dir: str | Path | None = None, readings: Sequence[str] = ("model",),
-                 plant: str = "rigid", filter_q: float | None = None) -> list[RunSpec]:
-    """The grid: reading x configuration x noise level x seed (w and v at the same variance)."""
+                 plant: str = "rigid", filter_q: float | None = None,
+                 sim_extra: dict[str, Any] | None = None) -> list[RunSpec]:
+    """The grid: reading x configuration x noise level x seed (w and v at the same variance);
+    ``sim_extra``: further SimConfig fields (model error, steps)."""
     options = {"save_dir": str(Path(save_dir).resolve())} if save_dir is not None else {}
-    extra = {} if filter_q is None else {"filter_process_noise": float(filter_q)}
+    extra = {k: v for k, v in (sim_extra or {}).items() if k not in ("process_noise_on", "plant")}
+    if filter_q is not None:
+        extra["filter_process_noise"] = float(filter_q)
     return [RunSpec(config=c.sim_kwargs(noise, noise, process_noise_on=reading, plant=plant, **extra),
                     seed=int(seed),
                     group=c.label, options=options)
@@ -239,7 +243,8 @@ def run_table3(n_seeds: int = 100, *, first_seed: int = 0, presets: Sequence[str
                progress: bool | None = None, configs: Sequence[ConfigSpec] | None = None,
                readings: Sequence[str] = NOISE_READINGS, plant: str = "rigid",
                filter_q: float | None = None, store: Any = True, resume: bool = False,
-               fresh: bool = False, partial: bool = False) -> Table3Result:
+               fresh: bool = False, partial: bool = False,
+               sim_extra: dict[str, Any] | None = None) -> Table3Result:
     """Run the Table 3 grid per reading, aggregate it and (with ``out_dir``) write the files.
 
     ``store``, ``resume``, ``fresh``: the results store
@@ -262,7 +267,7 @@ def run_table3(n_seeds: int = 100, *, first_seed: int = 0, presets: Sequence[str
     if save_runs is not None:
         ensure_dir(save_runs)
     db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
-    specs = table3_specs(configs, noises, seeds, save_runs, readings, plant, filter_q)
+    specs = table3_specs(configs, noises, seeds, save_runs, readings, plant, filter_q, sim_extra)
     grid = run_grid(specs, backend, progress=progress, desc="table3", store=db, resume=resume,
                     partial=partial)
     rows = table3_rows(grid, configs, noises, readings)

@@ -141,7 +141,8 @@ def _figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
             m = np.array([r["mzsm"] for r in mine])
             lo = np.array([r["mzsm_ci_low"] for r in mine])
             hi = np.array([r["mzsm_ci_high"] for r in mine])
-            axes[0, j].errorbar(e, m, yerr=[np.nan_to_num(m - lo), np.nan_to_num(hi - m)], fmt=style,
+            yerr = np.maximum(0.0, np.nan_to_num([m - lo, hi - m]))  # no interval (n = 1): no bar
+            axes[0, j].errorbar(e, m, yerr=yerr, fmt=style,
                                 color=color, ms=4, capsize=2, label=name)
             t = np.array([r["tip_rate"] for r in mine])
             axes[1, j].plot(e, t, style, color=color, ms=4, label=name)

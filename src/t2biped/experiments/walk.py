@@ -101,10 +101,10 @@ def survival_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
             s = np.arange(len(r["survival"]))
             ax.step(s, r["survival"], where="post", label=r["configuration"], lw=1.4)
         ax.set_title(f"{plant} plant, w on {reading}", fontsize=9)
-        ax.set_xlabel("step")
+        ax.set_xlabel("steps completed")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("fraction still walking")
+    axes[0].set_ylabel("fraction of runs with >= that many steps")
     for ax in axes[len(panels):]:
         ax.set_axis_off()
     axes[0].legend(fontsize=6, loc="upper right")
