@@ -161,3 +161,24 @@ def test_a_walk_on_mujoco_records_the_exchange():
     assert rec.meta["touchdown_samples"] and rec.meta["touchdown_samples"][0] == 40
     assert rec["stance_ankle_x"][40] == pytest.approx(0.1, abs=0.01)
     assert summarize(rec)["impact_energy_loss"] == []  # the contacts did the impact
+
+
+def test_replay_of_a_walk_moves_forward_with_the_stance_foot(walk, tmp_path):
+    from t2biped.model import landmarks, stance_model
+    from t2biped.viz import export_html
+    from t2biped.viz.record import prepare_run
+    from t2biped.viz.scene import _Geometry
+
+    run = prepare_run(walk)
+    gm = _Geometry(run)
+    model = stance_model()
+    data = model.createData()
+    for k in (10, 39, 40, 41, 100):
+        hip = landmarks(model, data, walk["x_true"][k, :6])["hip"]
+        np.testing.assert_allclose(gm.true["trunk"][k][0, 3], hip[0] + walk["stance_ankle_x"][k], atol=1e-9)
+    # the walk goes forward: the hip's world x never jumps back at an exchange by more than the
+    # few mm the non-flat landing foot costs
+    x = gm.true["trunk"][:, 0, 3]
+    assert x[-1] > 0.2 and np.min(np.diff(x)) > -0.01
+    page = export_html(walk, tmp_path / "walk.html")
+    assert page.stat().st_size > 10_000

@@ -50,7 +50,7 @@ class PlantStep:
     """(B, 3) *start*: resultant ground reaction on the robot, world [N]."""
     foot_pose: np.ndarray
     """(B, 3) *start*: stance-foot sole frame in the world, (x [m], z [m], pitch [rad]);
-    zero on the rigid plant."""
+    (stance ankle x, 0, 0) on the rigid plant."""
     heel_contact: np.ndarray
     """(B,) bool *start*: the heel edge of the stance sole touches the ground."""
     toe_contact: np.ndarray
@@ -60,8 +60,9 @@ class PlantStep:
     fall_offset: np.ndarray
     """(B,) seconds from the start of the hold to the detected fall; NaN where not fallen."""
     zmp: np.ndarray | None = None
-    """(B, 2) *start*: the flat-foot ZMP of the plant's own model, where the
-    plant computes it (the rigid plant: its CoP), NaN where F_z <= 0; None
+    """(B, 2) *start*: the flat-foot ZMP of the plant's own model relative to
+    the stance ankle, where the plant computes it (the rigid plant: its CoP),
+    NaN where F_z <= 0; None
     lets the loop compute it from the joint state with the nominal model."""
 
 

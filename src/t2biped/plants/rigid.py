@@ -18,7 +18,8 @@ stance foot may stay on the ground, default "auto": the first consistent of
 released, toe, heel, flat), then the legs are relabelled by the mirror map.
 
 The centre of pressure reported is the welded model's ZMP where it exists
-(:math:`F_z > 0`); the foot pose is the origin, both edges in contact.
+(:math:`F_z > 0`); the foot pose is flat at the current stance ankle,
+(stance_x, 0, 0) in the world, both edges in contact.
 """
 
 from __future__ import annotations
@@ -136,7 +137,9 @@ class RigidPlant(Plant):
                 x_next[moving] = process(x[moving], tau[moving])
         self._x = x_next
         contact = active & ~fallen
-        return PlantStep(x=x_next.copy(), acceleration=acc, cop=cop, ground_force=force,
-                         foot_pose=np.where(active[:, None], 0.0, np.nan) * np.ones((B, 3)),
+        world_cop = cop + np.column_stack([self.stance_x, np.zeros(B)])
+        return PlantStep(x=x_next.copy(), acceleration=acc, cop=world_cop, ground_force=force,
+                         foot_pose=np.where(active[:, None], np.column_stack([self.stance_x, np.zeros((B, 2))]),
+                                            np.nan),
                          heel_contact=contact.copy(), toe_contact=contact.copy(), fallen=fallen,
                          fall_offset=np.where(fallen, 0.0, np.nan), zmp=cop.copy())

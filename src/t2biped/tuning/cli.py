@@ -12,16 +12,6 @@ from ..choices import ESTIMATORS, NOISE_READINGS
 __all__ = ["add_tune_parser"]
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid number {text!r}") from None
-    if not 0 <= value < 1:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 1), got {value}")
-    return value
-
-
 def _cmd_tune(args: argparse.Namespace) -> int:
     from ..experiments.cli import backend_from_args
     from ..sim import SimConfig, parse_noise
@@ -85,7 +75,7 @@ def _runner_flags(p: argparse.ArgumentParser) -> None:
 
 def add_tune_parser(subparsers: Any) -> None:
     """Register ``t2biped tune``."""
-    from ..experiments.cli import _variance
+    from ..experiments.cli import _variance, model_error_arg
 
     p = subparsers.add_parser(
         "tune", help="tune a fuzzy trunk controller (differential evolution) and write a preset",
@@ -114,7 +104,7 @@ def add_tune_parser(subparsers: Any) -> None:
     p.add_argument("--noise", default="paper", help="'none', 'paper' or a variance (default paper)")
     p.add_argument("--process-noise-on", choices=NOISE_READINGS, default="model")
     p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR")
-    p.add_argument("--model-error", type=_fraction, default=0.0, metavar="E",
+    p.add_argument("--model-error", type=model_error_arg, default=0.0, metavar="E",
                    help="plant model error, relative half-width (default 0)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint and start over")
     p.add_argument("--no-progress", action="store_true")

@@ -40,7 +40,8 @@ REPLAY_ARRAYS: dict[str, tuple[int, ...]] = {
 #: [rad]) is the stance sole frame in the world (a contact plant's
 #: :attr:`t2biped.plants.PlantStep.foot_pose`): the true robot is drawn
 #: moved by it, so a tipping or sliding foot shows.
-OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"trunk_target": (), "margin": (), "foot_pose": (3,)}
+OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"trunk_target": (), "margin": (), "foot_pose": (3,),
+                                               "stance_ankle_x": ()}
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,9 @@ class ReplayRun:
     params: BipedParams
     foot_pose: np.ndarray | None = None
     """(N, 3) stance sole frame (x, z, pitch) of the true robot, or None (flat at the origin)."""
+    stance_x: np.ndarray | None = None
+    """(N,) world x of the current stance ankle (a multi-step walk); None: 0. States,
+    ZMPs and the trunk target are relative to it; the replay moves them by it."""
 
     @property
     def n_samples(self) -> int:
@@ -222,7 +226,8 @@ def prepare_run(record: RecordLike, label: str | None = None) -> ReplayRun:
         q_true=_floating(arrays["x_true"], params), q_est=_floating(arrays["x_est"], params),
         zmp_true=arrays["zmp_true"], zmp_believed=arrays["zmp_believed"],
         trunk_target=extras["trunk_target"], margin=extras["margin"],
-        heel_x=heel, toe_x=toe, params=params, foot_pose=extras["foot_pose"])
+        heel_x=heel, toe_x=toe, params=params, foot_pose=extras["foot_pose"],
+        stance_x=extras["stance_ankle_x"])
 
 
 def _is_single(records: Any) -> bool:

@@ -235,11 +235,17 @@ class _Geometry:
     def __init__(self, run: ReplayRun):
         p = run.params
         self.run = run
+        n = len(run.t)
+        self.stance_x = np.zeros(n) if run.stance_x is None else np.asarray(run.stance_x, dtype=float)
+        shift = _positions(np.column_stack([self.stance_x, np.zeros(n), np.zeros(n)]))
         self.true = link_placements(run.q_true, p)
         if run.foot_pose is not None:  # the true robot only: the estimate believes a flat foot
-            moved = foot_transforms(run.foot_pose)
+            moved = foot_transforms(run.foot_pose)  # the sole pose in the world (x includes the stance x)
             self.true = {link: moved @ m for link, m in self.true.items()}
-        self.est = link_placements(run.q_est, p)
+        else:
+            self.true = {link: shift @ m for link, m in self.true.items()}
+        # the estimate: flat on the current stance foot
+        self.est = {link: shift @ m for link, m in link_placements(run.q_est, p).items()}
         trunk_com_local = np.array([0.0, 0.0, p.trunk_com_fraction * p.trunk_length, 1.0])
         self.trunk_com = (self.true["trunk"] @ trunk_com_local)[:, :3]
         self.y_front = p.trunk_width / 2 + 0.015  # beside the trunk, on the camera's side
@@ -249,7 +255,9 @@ class _Geometry:
         p = self.run.params
         top = np.concatenate([(m @ np.array([0, 0, p.trunk_length, 1.0]))[:, :3]
                               for m in (self.true["trunk"], self.est["trunk"])])
-        allp = np.concatenate(pts + [top, [[self.run.heel_x, 0, 0], [self.run.toe_x, 0, 0]]])
+        feet = [[self.run.heel_x + x, 0, 0] for x in (self.stance_x.min(), self.stance_x.max())]
+        feet += [[self.run.toe_x + x, 0, 0] for x in (self.stance_x.min(), self.stance_x.max())]
+        allp = np.concatenate(pts + [top, feet])
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         lo[2] = 0.0
         w = max(p.trunk_width, 2 * p.hip_half_width + p.foot_width) / 2
@@ -318,8 +326,12 @@ def _draw_run(vis: meshcat.Visualizer, gm: _Geometry, y_offset: float, anim: Ani
     w, half = p.hip_half_width, p.foot_width / 2
     corners = np.array([[run.heel_x, w - half], [run.toe_x, w - half],
                         [run.toe_x, w + half], [run.heel_x, w + half]])
+    n = len(run.t)
+    at_stance = np.column_stack([gm.stance_x, np.zeros(n), np.zeros(n)])
     for name, z in (("sole", 0.0008), ("sole_top", p.ankle_height + 0.0008)):
         vis[f"{base}/{name}"].set_object(_loop(np.column_stack([corners, np.full(4, z)]), SOLE_COLOR))
+        if np.any(gm.stance_x):  # a walk: the outline follows the current stance foot
+            _animate_points(vis, f"{base}/{name}", at_stance, anim, frames, fps)
 
     # ZMP pins: the ZMP is a ground point; the balls stand above the stance
     # foot (which would hide them), true below believed so both stay visible.
@@ -333,8 +345,8 @@ def _draw_run(vis: meshcat.Visualizer, gm: _Geometry, y_offset: float, anim: Ani
                                      ("zmp_believed", ZMP_BELIEVED_COLOR, h_believed, run.zmp_believed)):
         _pin_marker(vis, f"{base}/{name}", color, height, ZMP_RADIUS)
         n = len(zmp)
-        _animate_points(vis, f"{base}/{name}", np.column_stack([zmp[:, 0], np.full(n, w), np.zeros(n)]),
-                        anim, frames, fps)
+        _animate_points(vis, f"{base}/{name}",
+                        np.column_stack([zmp[:, 0] + gm.stance_x, np.full(n, w), np.zeros(n)]), anim, frames, fps)
 
     # Trunk centroid of the true robot, and the FLC's target for it (same
     # height, same y in front of the trunk: the gap reads as the x error).
@@ -344,7 +356,7 @@ def _draw_run(vis: meshcat.Visualizer, gm: _Geometry, y_offset: float, anim: Ani
     _animate_points(vis, f"{base}/trunk_com", com, anim, frames, fps)
     if run.trunk_target is not None:
         ref = com.copy()
-        ref[:, 0] = run.trunk_target
+        ref[:, 0] = run.trunk_target + gm.stance_x
         vis[f"{base}/trunk_reference/ball"].set_object(g.Sphere(TRUNK_MARKER_RADIUS),
                                                        _material(TRUNK_REFERENCE_COLOR))
         vis[f"{base}/trunk_reference/bar"].set_object(g.Box([STEM, STEM, 0.06]),
