@@ -154,8 +154,11 @@ READING_TEXT = {
 
 
 def _rate(row: dict[str, Any]) -> str:
+    """Tipped runs on the rigid plant; on a contact plant, the runs that fell."""
     if not row["n_ok"]:
         return "-"
+    if row.get("plant", "rigid") != "rigid":
+        return f"{row['n_fell']}/{row['n_ok']} [{row['fall_ci_low']:.2f}, {row['fall_ci_high']:.2f}]"
     return f"{row['n_tipped']}/{row['n_ok']} [{row['tip_ci_low']:.2f}, {row['tip_ci_high']:.2f}]"
 
 
@@ -166,7 +169,8 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
     headers = ["configuration", "preset"]
     for noise in noises:
         t = _noise_title(noise)
-        headers += [f"MZSM (m), {t} [95% CI]", "paper", "tipped [95% CI]", "swing sole min (mm)", "ok/failed"]
+        fall = "tipped [95% CI]" if (rows[0]["plant"] if rows else "rigid") == "rigid" else "fell [95% CI]"
+        headers += [f"MZSM (m), {t} [95% CI]", "paper", fall, "swing sole min (mm)", "ok/failed"]
     align = ["l", "l"] + ["r"] * (len(headers) - 2)
     plant = rows[0]["plant"] if rows else "rigid"
     fq = next((r.spec.config.get("filter_process_noise") for r in grid.results), None)
