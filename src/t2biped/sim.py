@@ -54,6 +54,7 @@ ZMP is never computed from anything but the true state.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Sequence
@@ -343,7 +344,25 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
 
 
 def make_flc(config: SimConfig):
-    """The trunk compensator of the configuration (None for pid/ctc)."""
+    """The trunk compensator of the configuration (None for pid/ctc); built once
+    per process for each (controller, preset, gait) and shared (it holds no state)."""
+    if not config.uses_flc:
+        return None
+    stamp = None
+    if str(config.preset).endswith(".toml"):
+        import os
+
+        stamp = os.stat(config.preset).st_mtime_ns  # a rewritten preset file is read again
+    return _cached_flc(config.controller, config.preset, config.gait, stamp)
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_flc(controller: str, preset: str, gait: GaitParams, stamp: int | None):
+    config = SimConfig(controller=controller, preset=preset, gait=gait)
+    return _build_flc(config)
+
+
+def _build_flc(config: SimConfig):
     from .fuzzy import T1FLC, T2FLC, load_preset
     from .trunk import FrameMap, TrunkCompensator, paper_frame_map
 
@@ -430,6 +449,16 @@ def _estimator_call(step, argument, k: int, what: str) -> None:
         raise _Diverged(f"sample {k}: the estimator diverged in {what}: {exc}") from exc
 
 
+@functools.lru_cache(maxsize=16)
+def _setup(params: BipedParams, gait: GaitParams):
+    """The stance model and the walk plan, built once per process per (robot, gait).
+
+    Shared read-only: the loop and its plants make their own ``Data``; the
+    plan's arrays are only read.
+    """
+    return stance_model(params), plan_walk(gait, params)
+
+
 def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), *, compensator=None,
                   errors: str = "raise") -> list:
     """Run the Figure 2 loop for every seed, in lockstep; one record per seed, in order.
@@ -456,14 +485,13 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
                              f"got controller={config.controller!r}")
     B = len(seeds)
     p = config.biped
-    model = stance_model(p)
+    model, plan = _setup(p, config.gait)
     data = model.createData()
-    plan = plan_walk(config.gait, p)
     n_samples = plan.t.shape[0]
     exchanges = set(int(k) for k in plan.exchanges)  # samples that start a new step
     dt = config.gait.dt
     filter_kwargs = {} if config.filter_substeps is None else {"substeps": config.filter_substeps}
-    process = BipedProcess(stance_model(p), dt=dt, **filter_kwargs)
+    process = BipedProcess(model, dt=dt, **filter_kwargs)
     plant = make_plant(config, model, B, seeds)
     reading = config.process_noise_on
 

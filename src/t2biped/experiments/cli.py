@@ -96,6 +96,12 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                         "its workers need t2biped installed")
 
 
+def _preset_arg(text: str) -> str:
+    from ..cli import preset_arg
+
+    return preset_arg(text)
+
+
 def _readings(text: str) -> list[str]:
     """argparse type of --readings: a comma-separated subset of the noise readings."""
     items = [t.strip() for t in text.split(",") if t.strip()]
@@ -267,8 +273,9 @@ def cmd_table3(args: argparse.Namespace) -> int:
     if not presets:
         raise ValueError("--presets: give at least one of paper, calibrated")
     for p in presets:
-        if p not in ("paper", "calibrated"):
-            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated")
+        if p not in ("paper", "calibrated") and not (p.endswith(".toml") and Path(p).is_file()):
+            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated "
+                             "or give an existing PRESET.toml")
     if len(set(presets)) != len(presets):
         raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
     _check_folders(args)
@@ -364,7 +371,8 @@ def add_parsers(subparsers: Any) -> None:
                    help="comma-separated noise levels: 'none', 'paper' (1e-3) or variances "
                         "(default: none,paper)")
     p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
-                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated)")
+                   help="fuzzy presets of the T1FLC/T2FLC rows: paper, calibrated or PRESET.toml files "
+                        "(default: paper,calibrated)")
     add_physics_arguments(p, readings=True)
     p.set_defaults(func=cmd_table3)
 
@@ -377,8 +385,8 @@ def add_parsers(subparsers: Any) -> None:
                    help="estimators to compare (default: ekf,ukf,srukf,pf,pf-optimal)")
     p.add_argument("--controller", default="t2flc", choices=CONTROLLERS,
                    help="controller the estimator feeds (default t2flc)")
-    p.add_argument("--preset", default="paper", choices=PRESETS,
-                   help="fuzzy preset (default paper)")
+    p.add_argument("--preset", default="paper", type=_preset_arg,
+                   help="fuzzy preset: paper (default), calibrated or a tuned PRESET.toml")
     p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
     p.add_argument("--particles", type=_particles, default=200, metavar="N",

@@ -61,7 +61,11 @@ class ConfigSpec:
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {self.estimator!r}; choose from {', '.join(ESTIMATORS)}")
         if self.preset not in PRESETS:
-            raise ValueError(f"unknown fuzzy preset {self.preset!r}; choose from {', '.join(PRESETS)}")
+            from pathlib import Path
+
+            if not (self.preset.endswith(".toml") and Path(self.preset).is_file()):
+                raise ValueError(f"unknown fuzzy preset {self.preset!r}; choose from {', '.join(PRESETS)} "
+                                 "or give an existing PRESET.toml (e.g. from t2biped tune)")
 
     @property
     def uses_flc(self) -> bool:
