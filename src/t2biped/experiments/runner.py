@@ -842,7 +842,8 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
         pending = [(i, all_specs[i]) for i in to_run if i not in results]
 
         def collect(stream, bar) -> None:
-            n_failed = 0
+            n_failed = n_fell = 0
+            bar.set_postfix(failed=0, fell=0, refresh=False)  # visible from the start
             for chunk_results in stream:
                 with guard.critical():  # a signal waits for this commit
                     if db is not None:
@@ -850,9 +851,9 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
                     for r in chunk_results:
                         results[r.index] = r
                         n_failed += 0 if r.ok else 1
+                        n_fell += 1 if (r.ok and r.summary and r.summary.get("fell")) else 0
+                bar.set_postfix(failed=n_failed, fell=n_fell, refresh=False)
                 bar.update(len(chunk_results))
-                if n_failed:
-                    bar.set_postfix(failed=n_failed, refresh=False)
 
         with guard:
             try:
