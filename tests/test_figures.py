@@ -25,6 +25,7 @@ DOCS = ROOT / "docs"
 #: Every image under docs/img that a page of the site references.
 REFERENCED = sorted({name for page in DOCS.rglob("*.md")
                      for name in re.findall(r"\(img/([^)\s]+)\)", page.read_text())}
+                    | set(re.findall(r"\(docs/img/([^)\s]+)\)", (ROOT / "README.md").read_text()))
                     | {name for page in DOCS.rglob("*.rst")
                        for name in re.findall(r"img/([\w.-]+\.(?:png|gif))", page.read_text())})
 GIF_LIMIT = 2 * 1024 * 1024
