@@ -388,6 +388,71 @@ class BatchEstimator:
         self.n_updates[sel] += 1
         self.n_recoveries[sel] += rec
 
+    # --- support exchange ----------------------------------------------------
+    def relabel(self, g: Any, jacobian: Any, mask: Any = None) -> None:
+        r"""Carry the estimates of the runs in ``mask`` across known maps (per run).
+
+        The batched :meth:`~.base.Estimator.relabel`: for every run b with
+        ``mask[b]`` (default: the active runs), mean :math:`\hat x_b \leftarrow
+        g_b(\hat x_b)` and covariance :math:`P_b \leftarrow J_b P_b J_b^T`
+        (the SRUKF keeps a lower root: the triangle of the QR of
+        :math:`(J_b S_b)^T`, non-negative diagonal); prior, posterior and
+        current read-outs of those runs all become the mapped estimate. Other
+        runs are untouched.
+
+        ``g``: one callable ``g(x (n,)) -> (n,)`` for every run, or a sequence
+        of B callables (entries of runs outside ``mask`` may be None).
+        ``jacobian``: (B, n, n) array or a sequence of B (n, n) arrays (None
+        outside ``mask``). A mapped run with NaN/inf raises
+        :class:`BatchStepError` naming it, and nothing is committed.
+        """
+        B, n = self._B, self._n
+        sel = self._active.copy() if mask is None else np.asarray(mask)
+        if sel.shape != (B,) or sel.dtype != bool:
+            raise ShapeError(f"{self.name}.relabel: mask must be a bool array of shape ({B},), "
+                             f"got {sel.dtype} {sel.shape}")
+        idx = np.flatnonzero(sel)
+        if idx.size == 0:
+            return
+        if callable(g):
+            gs = [g] * B
+        else:
+            gs = list(g)
+            if len(gs) != B:
+                raise ShapeError(f"{self.name}.relabel: g must be a callable or {B} callables, got {len(gs)}")
+        if isinstance(jacobian, np.ndarray) and jacobian.ndim == 3:
+            Js = jacobian
+        else:
+            Js = list(jacobian)
+            if len(Js) != B:
+                raise ShapeError(f"{self.name}.relabel: jacobian must hold {B} matrices, got {len(Js)}")
+        J = np.empty((idx.size, n, n))
+        x = np.empty((idx.size, n))
+        for i, b in enumerate(idx):
+            Jb = np.asarray(Js[b], dtype=float)
+            if Jb.shape != (n, n):
+                raise ShapeError(f"{self.name}.relabel: jacobian of run {b} must be ({n}, {n}), got {Jb.shape}")
+            if not callable(gs[b]):
+                raise ParameterError(f"{self.name}.relabel: g of run {b} is not callable")
+            xb = np.asarray(gs[b](np.array(self._x[b])), dtype=float)
+            if xb.shape != (n,):
+                raise ShapeError(f"{self.name}.relabel: g(x) of run {b} must have shape ({n},), got {xb.shape}")
+            J[i], x[i] = Jb, xb
+        cov = self._relabel_cov(J, self._cov[idx])
+        bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
+        if bad.any():
+            runs = idx[bad]
+            raise BatchStepError(f"{self.name}.relabel: result contains NaN or inf for runs {runs.tolist()}; "
+                                 "nothing committed", runs)
+        full = idx.size == B
+        self._x = self._x_prior = self._x_post = self._merge(self._x, None if full else idx, x)
+        self._cov = self._cov_prior = self._cov_post = self._merge(self._cov, None if full else idx, cov)
+
+    def _relabel_cov(self, J: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        """Stored covariances (S, n, n) mapped by the stacked J (P -> J P J^T)."""
+        P = J @ cov @ _T(J)
+        return 0.5 * (P + _T(P))
+
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(B={self._B}, n={self._n}, m={self._m}, "
                 f"active={int(self._active.sum())}, recoveries={int(self.n_recoveries.sum())})")
@@ -457,6 +522,10 @@ class BatchSRUKF(_BatchSigmaPoints):
 
     def _to_P(self, S: np.ndarray) -> np.ndarray:
         return S @ _T(S)
+
+    def _relabel_cov(self, J: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        # as SRUKF._relabel_cov: (J S)(J S)^T = R^T R, R the triangle of the QR of (J S)^T
+        return np.ascontiguousarray(self._normalized(_T(qr_r_batch(np.ascontiguousarray(_T(J @ cov))))))
 
     @staticmethod
     def _normalized(S: np.ndarray) -> np.ndarray:
