@@ -72,7 +72,7 @@ from .params import BipedParams, reject_unknown_fields
 from .zmp import ground_wrench, margin, zmp
 
 __all__ = ["SimConfig", "simulate", "simulate_many", "summarize", "run_metrics", "parse_noise",
-           "torque_noise", "make_estimator", "make_flc", "believed_zmp", "NOISE_LEVELS"]
+           "torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "believed_zmp", "NOISE_LEVELS"]
 
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
@@ -308,17 +308,14 @@ def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
     return sigma, 0.5 * (Q + Q.T)
 
 
-def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.random.SeedSequence,
-                   Q_process: np.ndarray | None = None):
-    """The configured estimator on the biped process model, or None.
+#: Estimators the lockstep loop runs as one batched filter for the whole batch
+#: (:mod:`t2biped.estimation.batch`, batch-size invariant); the particle filters
+#: stay one object per run (their draws come from per-run generators).
+BATCHED_ESTIMATORS = ("srukf", "ukf", "ekf")
 
-    ``Q_process``: the process-noise covariance the filter assumes (default
-    diag of the configuration's w); the noise floor is added where needed.
-    """
-    from . import estimation
 
-    if config.estimator == "none":
-        return None
+def _filter_covariances(config: SimConfig, Q_process: np.ndarray | None):
+    """(Q, R, P0) the estimators assume."""
     q_diag, r_diag = _noise_covariances(config)
     if config.filter_process_noise is not None:
         Q = np.eye(12) * max(config.filter_process_noise, config.noise_floor)
@@ -328,10 +325,29 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
         Q = Q_process + config.noise_floor * np.eye(12)
     R = np.diag(np.maximum(r_diag, config.noise_floor))
     P0 = np.eye(12) * config.initial_std**2
+    return Q, R, P0
 
-    def h(X: np.ndarray) -> np.ndarray:
-        return X
 
+def _identity(X: np.ndarray) -> np.ndarray:
+    return X
+
+
+def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.random.SeedSequence,
+                   Q_process: np.ndarray | None = None):
+    """The configured single-run estimator on the biped process model, or None.
+
+    ``Q_process``: the process-noise covariance the filter assumes (default
+    diag of the configuration's w); the noise floor is added where needed.
+    (:func:`simulate_many` builds the SRUKF, UKF and EKF with
+    :func:`make_batch_estimator` instead; this one serves the particle
+    filters and other single-run users.)
+    """
+    from . import estimation
+
+    if config.estimator == "none":
+        return None
+    Q, R, P0 = _filter_covariances(config, Q_process)
+    h = _identity
     if config.estimator == "srukf":
         return estimation.SRUKF(process, h, Q, R, x0, P0)
     if config.estimator == "ukf":
@@ -341,6 +357,30 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
     proposal = {"proposal": "optimal", "H": np.eye(12)} if config.estimator == "pf-optimal" else {}
     return estimation.ParticleFilter(process, h, Q, R, x0, P0, n_particles=config.n_particles,
                                      seed=int(rng_seed.generate_state(1)[0]), **proposal)
+
+
+def _eye_jacobians(X: np.ndarray) -> np.ndarray:
+    return np.repeat(np.eye(X.shape[1])[None], X.shape[0], axis=0)
+
+
+def make_batch_estimator(config: SimConfig, process, x0: np.ndarray, n_runs: int,
+                         Q_process: np.ndarray | None = None):
+    """One batched estimator (:mod:`t2biped.estimation.batch`) for ``n_runs`` runs
+    from the same ``x0``, or None if the configured estimator is not batched
+    (``BATCHED_ESTIMATORS``). Same Q, R, P0 as :func:`make_estimator`; run b's
+    numbers are bit for bit those of the same filter at ``n_runs = 1``."""
+    from .estimation.batch import BatchEKF, BatchSRUKF, BatchUKF, jacobian_per_run
+
+    if config.estimator not in BATCHED_ESTIMATORS:
+        return None
+    Q, R, P0 = _filter_covariances(config, Q_process)
+    x0 = np.asarray(x0, dtype=float)
+    if config.estimator == "srukf":
+        return BatchSRUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+    if config.estimator == "ukf":
+        return BatchUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+    return BatchEKF(process, _identity, Q, R, x0, P0, F_jac=jacobian_per_run(process.state_jacobian),
+                    H_jac=_eye_jacobians, n_runs=n_runs)
 
 
 def make_flc(config: SimConfig):
@@ -449,6 +489,43 @@ def _estimator_call(step, argument, k: int, what: str) -> None:
         raise _Diverged(f"sample {k}: the estimator diverged in {what}: {exc}") from exc
 
 
+def _batch_call(call, mask: np.ndarray, fail) -> np.ndarray:
+    """``call(sel)`` on the batched estimator for the runs of ``mask``; returns the
+    runs it committed. A :class:`~t2biped.estimation.batch.BatchStepError`
+    commits nothing and names its runs: those fail (``fail(b, exc)``) and the
+    step is repeated for the others, which get the numbers they would get
+    alone (the batched filters are batch-size invariant). Any other numerical
+    error is resolved one run at a time."""
+    from .estimation.batch import BatchStepError
+
+    sel = mask.copy()
+    while sel.any():
+        try:
+            call(sel.copy())
+            return sel
+        except BatchStepError as exc:
+            runs = [int(b) for b in exc.runs if sel[b]]
+            if not runs:
+                break
+            for b in runs:
+                fail(b, exc)
+                sel[b] = False
+        except (ValueError, np.linalg.LinAlgError):
+            break
+    if not sel.any():
+        return sel
+    ok = np.zeros_like(sel)
+    for b in np.flatnonzero(sel):   # the fallback: each run alone
+        one = np.zeros_like(sel)
+        one[b] = True
+        try:
+            call(one)
+            ok[b] = True
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            fail(b, exc)
+    return ok
+
+
 @functools.lru_cache(maxsize=16)
 def _setup(params: BipedParams, gait: GaitParams):
     """The stance model and the walk plan, built once per process per (robot, gait).
@@ -527,12 +604,18 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         # the disturbance torque with the rate half.
         W[b] = noise_rng.standard_normal((n_samples, 12))
         V[b] = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
-        run.estimator = make_estimator(config, process, x0.copy(), filter_seq, Q_process)
+        if config.estimator not in BATCHED_ESTIMATORS:
+            run.estimator = make_estimator(config, process, x0.copy(), filter_seq, Q_process)
         if config.controller == "pid":
             run.pid = PID.from_model(model, plan.q[0], dt, config.pid)
     w_state = W * np.sqrt(q_diag) if reading == "state" else np.zeros_like(W)
     tau_dist = W[:, :, 6:] * tau_sigma if reading == "torque" else np.zeros((B, n_samples, 6))
     uses_estimator = config.estimator != "none"
+    # SRUKF, UKF, EKF: one batched filter for the batch (batch-size invariant:
+    # run b's numbers do not depend on B nor on b's place), masked to the
+    # active runs; the particle filters: one filter per run.
+    batch_est = make_batch_estimator(config, process, x0.copy(), B, Q_process) \
+        if config.estimator in BATCHED_ESTIMATORS else None
 
     def rows(width: int | tuple[int, ...] = (), dtype=float, fill=0.0) -> np.ndarray:
         shape = (B, n_samples) + ((width,) if isinstance(width, int) else tuple(width))
@@ -577,6 +660,8 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
             stance_x[b] = ex.stance_x[b]
             if run.pid is not None:
                 run.pid.reset()  # the integral's joints change roles with the legs
+            if batch_est is not None:
+                continue
             est = run.estimator
             if est is None:
                 x_prior[b] = impact(x_prior[b])
@@ -588,10 +673,41 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
                 fail(b, f"sample {k + 1}: the estimator diverged at the support exchange: {exc}")
                 continue
             x_prior[b] = np.asarray(est.x_prior, dtype=float)
+        if batch_est is not None:
+            relabel_batch(k)
+
+    def relabel_batch(k: int) -> None:
+        """The batched filter across the exchange: per active run, mean through the
+        impact map, covariance by its Jacobian at the run's estimate."""
+        mask = active.copy()
+        xs = np.asarray(batch_est.x, dtype=float)
+        Js: list = [None] * B
+        for b in np.flatnonzero(mask):
+            try:
+                Js[b] = exchange_jacobian(xs[b].copy(), p, config.impact_support)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                fail(b, f"sample {k + 1}: the estimator diverged at the support exchange: {exc}")
+                mask[b] = False
+
+        def relabel(sel: np.ndarray) -> None:
+            batch_est.relabel(impact, Js, sel)
+
+        done = _batch_call(relabel, mask, lambda b, exc: fail(
+            b, f"sample {k + 1}: the estimator diverged at the support exchange: {exc}"))
+        x_prior[done] = np.asarray(batch_est.x_prior, dtype=float)[done]
 
     def step_estimators(method: str, argument: np.ndarray, out: np.ndarray, readout: str, k: int) -> None:
         """Each active run's estimator ``method(argument[b])``, its ``readout`` into ``out[b]``;
         a run whose estimator diverges fails alone."""
+        if batch_est is not None:
+            def call(sel: np.ndarray) -> None:
+                batch_est.active = sel
+                getattr(batch_est, method)(argument)
+
+            done = _batch_call(call, active.copy(), lambda b, exc: fail(
+                b, f"sample {k}: the estimator diverged in {method}: {exc}"))
+            out[done] = np.asarray(getattr(batch_est, readout), dtype=float)[done]
+            return
         for b in np.flatnonzero(active):
             est = runs[b].estimator
             if est is None:
@@ -730,7 +846,8 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
                       tau_disturbance=tau_dist[b, :n].copy(), foot_pitch=arrays["foot_pose"][:, 2].copy(),
                       step_index=plan.step_index[:n].copy())
         meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": dt,
-                "estimator_recoveries": int(getattr(run.estimator, "n_recoveries", 0) or 0),
+                "estimator_recoveries": (int(batch_est.n_recoveries[b]) if batch_est is not None
+                                         else int(getattr(run.estimator, "n_recoveries", 0) or 0)),
                 "plant": config.plant, "process_noise_on": reading,
                 "physical_fall": bool(run.physical_fall), "physical_fall_time": float(run.fall_time),
                 "stopped_at_tip": bool(run.tip_stop), "steps": int(config.gait.steps),

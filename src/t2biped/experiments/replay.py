@@ -43,7 +43,9 @@ def replay_estimator(record: Any, config: Any,
     process = BipedProcess(stance_model(target.biped), dt=target.gait.dt, **filter_kwargs)
     _, filter_seq = np.random.SeedSequence(int(record.seed)).spawn(2)
     x0 = np.array(record["x_true"][0], dtype=float)
-    est = sim.make_estimator(target, process, x0.copy(), filter_seq)
+    batch = sim.make_batch_estimator(target, process, x0.copy(), 1)
+    # the SRUKF, UKF and EKF run as in simulate: the batched filter, here with one run
+    est = _OneRun(batch) if batch is not None else sim.make_estimator(target, process, x0.copy(), filter_seq)
     if est is None:
         raise ValueError("replay needs an estimator, got 'none'")
     y, tau = record["y_meas"], record["tau"]
@@ -66,6 +68,31 @@ def replay_estimator(record: Any, config: Any,
     timing = {"estimator_s": t_update + t_predict, "predict_s": t_predict, "update_s": t_update,
               "n_predict": float(n - 1), "n_update": float(n)}
     return x_est, x_prior, timing, int(getattr(est, "n_recoveries", 0) or 0)
+
+
+class _OneRun:
+    """A batched estimator of one run seen as a single-run one."""
+
+    def __init__(self, batch: Any) -> None:
+        self.batch = batch
+
+    def update(self, y: np.ndarray) -> None:
+        self.batch.update(np.asarray(y, dtype=float)[None])
+
+    def predict(self, u: np.ndarray) -> None:
+        self.batch.predict(np.asarray(u, dtype=float)[None])
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.batch.x[0]
+
+    @property
+    def x_prior(self) -> np.ndarray:
+        return self.batch.x_prior[0]
+
+    @property
+    def n_recoveries(self) -> int:
+        return int(self.batch.n_recoveries[0])
 
 
 def run_replay(spec: Any) -> tuple[dict[str, Any], dict[str, float], Any]:
