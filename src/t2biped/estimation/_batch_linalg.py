@@ -17,14 +17,15 @@ whose order depends on the stack (``einsum``'s inner loops may run along
 the stack or along the summed index depending on the shapes).
 
 Triangular solves: ``scipy.linalg.solve_triangular`` is not batched.
-:func:`solve_lower_batch` and :func:`solve_upper_batch` substitute row by
-row, vectorized over the stack and the right-hand sides, each row's sum
-accumulated term by term (~0.1 ms per 12 x 12 stack at B = 1, ~0.14 ms at
-B = 16): one code path at every batch size. (Before: ``np.linalg.solve``
-below 8 matrices and an ``einsum`` substitution above, which rounded
-differently with the batch size; ``np.linalg.solve`` alone is invariant
-too and faster at small B, but its pivoted LU moves the EKF's
-finite-difference Jacobians off the single-run filter's by ~1e-11.)
+:func:`solve_lower_batch` and :func:`solve_upper_batch` loop over the
+stack with one BLAS ``dtrsv``/``dtrsm`` per matrix, the single-run filters'
+own kernel (~3 us per 12 x 12 system): one code path at every batch size,
+linear in B. (Before: ``np.linalg.solve`` below 8 matrices and an
+``einsum`` substitution above, which rounded differently with the batch
+size. ``np.linalg.solve`` alone is invariant too, but its pivoted LU moves
+the EKF's finite-difference Jacobians off the single-run filter's by
+~1e-11; a term-by-term substitution is invariant and close to the single
+run, but ~0.1 ms per stack even at B = 1.)
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import T2BipedError
+from ._linalg import solve_lower, solve_upper
 
 try:  # the gufunc behind np.linalg.cholesky: NaN for a failed matrix instead of raising
     from numpy.linalg import _umath_linalg as _uml
@@ -81,33 +83,33 @@ def chol_lower_batch(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return L, ok
 
 
-def _substitute(T: np.ndarray, B: np.ndarray, order: range, lower: bool) -> np.ndarray:
-    """Substitution vectorized over the stack and the right-hand sides, the sums of
-    each row accumulated term by term in a fixed order (elementwise products and
-    additions only: every matrix of the stack rounds alike at any stack size)."""
-    S, n = T.shape[0], T.shape[1]
-    X = np.empty(np.broadcast_shapes(B.shape, (S, n, B.shape[-1])))
-    inv_d = 1.0 / np.diagonal(T, axis1=1, axis2=2)           # (S, n)
-    for i in order:
-        r = B[:, i, :].copy()
-        for j in (range(i) if lower else range(i + 1, n)):
-            r -= T[:, i, j, None] * X[:, j, :]
-        X[:, i, :] = r * inv_d[:, i, None]
+def _solve_each(T: np.ndarray, B: np.ndarray, solve) -> np.ndarray:
+    """``solve(T[b], B[b])`` matrix by matrix: one BLAS ``dtrsv``/``dtrsm`` per matrix,
+    the single-run filters' kernel (:mod:`._linalg`), so a matrix's solution does not
+    depend on the stack it sits in."""
+    S, n, k = T.shape[0], T.shape[1], B.shape[-1]
+    X = np.empty((S, n, k))
+    if k == 1:
+        for b in range(S):
+            X[b, :, 0] = solve(T[b], np.array(B[b, :, 0]))
+    else:
+        for b in range(S):
+            X[b] = solve(T[b], B[b])
     return X
 
 
 def solve_lower_batch(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Solve ``L[b] X[b] = B[b]`` for lower-triangular ``L`` (S, n, n), ``B`` (S, n, k).
 
-    Forward substitution, term by term (batch-size invariant)."""
-    return _substitute(L, B, range(L.shape[1]), True)
+    One triangular BLAS solve per matrix (batch-size invariant)."""
+    return _solve_each(L, B, solve_lower)
 
 
 def solve_upper_batch(U: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Solve ``U[b] X[b] = B[b]`` for upper-triangular ``U`` (S, n, n), ``B`` (S, n, k).
 
-    Back substitution, term by term (batch-size invariant)."""
-    return _substitute(U, B, range(U.shape[1] - 1, -1, -1), False)
+    One triangular BLAS solve per matrix (batch-size invariant)."""
+    return _solve_each(U, B, solve_upper)
 
 
 def qr_r_batch(A: np.ndarray) -> np.ndarray:
