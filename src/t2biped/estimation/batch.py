@@ -11,6 +11,19 @@ gives the same numbers as a single-run filter fed run b's data (tested to
 1e-12 in ``tests/test_estimation_batch.py``; the kernels differ, so not
 bit for bit).
 
+Batch-size invariance: run b's numbers are bit for bit the same at any
+batch size B and any position b, and with any other runs masked
+(``tests/test_estimation_batch_invariance.py``), which the lockstep loop
+of :func:`t2biped.sim.simulate_many` relies on. Everything is per matrix:
+stacked ``np.matmul`` on 3-D arrays (one BLAS call per matrix), stacked
+LAPACK gufuncs (QR, Cholesky, eigh), one triangular BLAS solve per matrix
+(:mod:`._batch_linalg`), elementwise arithmetic; the process model must be
+per-state invariant too (``BipedProcess`` is). Never a 2-D product over
+the stacked rows of several runs.
+
+:meth:`~BatchEstimator.relabel` ``(g, J, mask)`` is the batched
+:meth:`~.base.Estimator.relabel` of a support exchange.
+
 Life cycle::
 
     flt = BatchSRUKF(f, h, Q, R, x0, P0)   # x0 (B, n) (or (n,) with n_runs=B); P0 (n, n) or (B, n, n)
