@@ -6,11 +6,26 @@ the normal path). A factorization that fails fails *per matrix*: the
 Cholesky kernel used here reports which matrices of the stack are not
 positive definite instead of raising for the whole stack.
 
+Batch-size invariance. The lockstep Monte Carlo loop needs run b's numbers
+bit for bit the same whatever the batch size and b's place in it, so every
+function here works matrix by matrix in the kernels: stacked ``np.matmul``
+on (B, ., .) arrays (NumPy loops over the stack, one BLAS call per matrix),
+the stacked LAPACK gufuncs (``np.linalg.qr``, ``cholesky``, ``solve``,
+``eigh``: one LAPACK call per matrix on a copy of it) and elementwise
+arithmetic. Never a 2-D product over the stacked rows, nor a reduction
+whose order depends on the stack (``einsum``'s inner loops may run along
+the stack or along the summed index depending on the shapes).
+
 Triangular solves: ``scipy.linalg.solve_triangular`` is not batched.
-:func:`solve_lower_batch` uses ``np.linalg.solve`` (a batched LU; measured
-~3 us per 12 x 12 system with 12 right-hand sides) for small stacks and a
-forward substitution vectorized over the stack (n NumPy steps, ~0.3 us
-per system at B = 100) for large ones; both are backward stable.
+:func:`solve_lower_batch` and :func:`solve_upper_batch` loop over the
+stack with one BLAS ``dtrsv``/``dtrsm`` per matrix, the single-run filters'
+own kernel (~3 us per 12 x 12 system): one code path at every batch size,
+linear in B. (Before: ``np.linalg.solve`` below 8 matrices and an
+``einsum`` substitution above, which rounded differently with the batch
+size. ``np.linalg.solve`` alone is invariant too, but its pivoted LU moves
+the EKF's finite-difference Jacobians off the single-run filter's by
+~1e-11; a term-by-term substitution is invariant and close to the single
+run, but ~0.1 ms per stack even at B = 1.)
 """
 
 from __future__ import annotations
@@ -18,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import T2BipedError
+from ._linalg import solve_lower, solve_upper
 
 try:  # the gufunc behind np.linalg.cholesky: NaN for a failed matrix instead of raising
     from numpy.linalg import _umath_linalg as _uml
@@ -30,7 +46,8 @@ __all__ = ["chol_lower_batch", "solve_lower_batch", "solve_upper_batch", "qr_r_b
            "nearest_pd_cholesky_batch", "cholupdate_batch", "BatchCholeskyUpdateError"]
 
 _EPS = float(np.finfo(float).eps)
-#: Stacks at least this large use the vectorized substitution instead of np.linalg.solve.
+#: Kept for the tests' batch sizes (the stack size at which a vectorized substitution
+#: used to take over); every stack now goes through np.linalg.solve (batch invariant).
 SUBSTITUTION_MIN_BATCH = 8
 
 
@@ -66,31 +83,33 @@ def chol_lower_batch(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return L, ok
 
 
-def solve_lower_batch(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve ``L[b] X[b] = B[b]`` for lower-triangular ``L`` (S, n, n), ``B`` (S, n, k)."""
-    S, n = L.shape[0], L.shape[1]
-    if S < SUBSTITUTION_MIN_BATCH:
-        return np.linalg.solve(L, B)
-    X = np.empty(np.broadcast_shapes(B.shape, (S, n, B.shape[-1])))
-    inv_d = 1.0 / np.diagonal(L, axis1=1, axis2=2)           # (S, n)
-    for i in range(n):                                      # loop over the dimension, not the runs
-        r = B[:, i, :] - np.einsum("sj,sjk->sk", L[:, i, :i], X[:, :i, :]) if i else B[:, 0, :]
-        X[:, i, :] = r * inv_d[:, i, None]
+def _solve_each(T: np.ndarray, B: np.ndarray, solve) -> np.ndarray:
+    """``solve(T[b], B[b])`` matrix by matrix: one BLAS ``dtrsv``/``dtrsm`` per matrix,
+    the single-run filters' kernel (:mod:`._linalg`), so a matrix's solution does not
+    depend on the stack it sits in."""
+    S, n, k = T.shape[0], T.shape[1], B.shape[-1]
+    X = np.empty((S, n, k))
+    if k == 1:
+        for b in range(S):
+            X[b, :, 0] = solve(T[b], np.array(B[b, :, 0]))
+    else:
+        for b in range(S):
+            X[b] = solve(T[b], B[b])
     return X
+
+
+def solve_lower_batch(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Solve ``L[b] X[b] = B[b]`` for lower-triangular ``L`` (S, n, n), ``B`` (S, n, k).
+
+    One triangular BLAS solve per matrix (batch-size invariant)."""
+    return _solve_each(L, B, solve_lower)
 
 
 def solve_upper_batch(U: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve ``U[b] X[b] = B[b]`` for upper-triangular ``U`` (S, n, n), ``B`` (S, n, k)."""
-    S, n = U.shape[0], U.shape[1]
-    if S < SUBSTITUTION_MIN_BATCH:
-        return np.linalg.solve(U, B)
-    X = np.empty(np.broadcast_shapes(B.shape, (S, n, B.shape[-1])))
-    inv_d = 1.0 / np.diagonal(U, axis1=1, axis2=2)
-    for i in range(n - 1, -1, -1):
-        r = B[:, i, :] - np.einsum("sj,sjk->sk", U[:, i, i + 1:], X[:, i + 1:, :]) if i < n - 1 \
-            else B[:, i, :]
-        X[:, i, :] = r * inv_d[:, i, None]
-    return X
+    """Solve ``U[b] X[b] = B[b]`` for upper-triangular ``U`` (S, n, n), ``B`` (S, n, k).
+
+    One triangular BLAS solve per matrix (batch-size invariant)."""
+    return _solve_each(U, B, solve_upper)
 
 
 def qr_r_batch(A: np.ndarray) -> np.ndarray:
