@@ -108,7 +108,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if config.gait.steps > 1:
         print(f"steps walked              {s['steps_walked']} of {config.gait.steps} "
               f"(touch-downs at samples {record.meta['touchdown_samples']})")
-    print(f"swing sole clearance      {1000 * s['min_swing_clearance']:+.1f} mm minimum "
+    print(f"swing sole clearance      {1000 * s['min_swing_clearance']:+.2f} mm minimum "
           "(negative: through the floor; the welded model does not stop it)")
     print(f"estimation MSE            {s['mse']:.3e}  (mean over samples of the squared joint-angle error)")
     print(f"saved {path}")
