@@ -69,10 +69,10 @@ from .gait import GaitParams, plan_walk, set_trunk_pitch, trunk_reference
 from .io import RunRecord
 from .model import landmarks, mass_matrix, stance_model, total_com
 from .params import BipedParams, reject_unknown_fields
-from .zmp import ground_wrench, margin, zmp
+from .zmp import ground_point, ground_wrench, margin
 
 __all__ = ["SimConfig", "simulate", "simulate_many", "summarize", "run_metrics", "parse_noise",
-           "torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "believed_zmp", "NOISE_LEVELS"]
+           "torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "believed_zmp", "flat_foot_zmp", "NOISE_LEVELS"]
 
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
@@ -406,8 +406,6 @@ def _build_flc(config: SimConfig):
     from .fuzzy import T1FLC, T2FLC, load_preset
     from .trunk import FrameMap, TrunkCompensator, paper_frame_map
 
-    if not config.uses_flc:
-        return None
     cls = T2FLC if config.controller == "t2flc" else T1FLC
     flc = cls.from_preset(config.preset)
     if config.preset == "paper":
@@ -438,19 +436,27 @@ def make_plant(config: SimConfig, model: pin.Model, n_runs: int, seeds: Sequence
                       params=config.biped, support=config.impact_support, run_params=run_params)
 
 
+def flat_foot_zmp(model: pin.Model, data: pin.Data, state: np.ndarray,
+                  acceleration: np.ndarray) -> tuple[np.ndarray, bool]:
+    """ZMP (m) of the welded model at ``state`` = [q, qd] with joint accelerations.
+
+    Where the vertical ground reaction is <= 0 no ZMP exists: the CoM's
+    ground projection is returned with ``False`` (never a NaN).
+    """
+    q, v = state[:6], state[6:]
+    point = ground_point(*ground_wrench(model, data, q, v, acceleration))
+    if point is not None:
+        return point, True
+    return total_com(model, data, q)[1][:2], False
+
+
 def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
                  acceleration: np.ndarray) -> tuple[np.ndarray, bool]:
-    """ZMP the controller believes in, from its state estimate (m).
-
-    A noisy belief can imply a vertical ground reaction <= 0, where no ZMP
-    exists; the record then holds the believed CoM's ground projection and
-    ``zmp_believed_valid`` is False for that sample (never a NaN).
-    """
-    q, v = belief[:6], belief[6:]
-    force, moment = ground_wrench(model, data, q, v, acceleration)
-    if force[2] > 0:
-        return np.array([-moment[1] / force[2], moment[0] / force[2]]), True
-    return total_com(model, data, q)[1][:2], False
+    """ZMP the controller believes in, from its state estimate (m): the
+    :func:`flat_foot_zmp` of the belief; where a noisy belief implies no
+    ground contact the record holds the believed CoM's ground projection and
+    ``zmp_believed_valid`` is False for that sample."""
+    return flat_foot_zmp(model, data, belief, acceleration)
 
 
 class _Diverged(Exception):
@@ -791,16 +797,10 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
             x = X[b]
             marks = landmarks(model, data, x[:6])
             rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
-            if step.zmp is not None:  # the plant's own model (the true one under model error)
-                zmp_b = step.zmp[b]
-            else:
-                force, moment = ground_wrench(model, data, x[:6], x[6:], step.acceleration[b])
-                zmp_b = (np.array([-moment[1] / force[2], moment[0] / force[2]]) if force[2] > 0
-                         else np.full(2, np.nan))
-            if np.all(np.isfinite(zmp_b)):
-                rec["zmp_true"][b, k] = zmp_b
-            else:  # the foot is pulled off the ground: no ZMP; the CoM projection is recorded
-                rec["zmp_true"][b, k] = total_com(model, data, x[:6])[1][:2]
+            if step.zmp is not None and np.all(np.isfinite(step.zmp[b])):
+                rec["zmp_true"][b, k] = step.zmp[b]  # the plant's own model (the true one under model error)
+            else:  # computed here; where the foot is pulled off the ground, the CoM projection
+                rec["zmp_true"][b, k] = flat_foot_zmp(model, data, x, step.acceleration[b])[0]
             a_believed = pin.aba(model, data, belief[b, :6], belief[b, 6:], tau[b])
             rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = believed_zmp(
                 model, data, belief[b], a_believed)

@@ -31,13 +31,21 @@ from .errors import ShapeError
 from .model import as_vector, call_checked
 
 
-def _ground_point(force: np.ndarray, moment: np.ndarray) -> np.ndarray:
-    """(x, y) on z = 0 where the ground wrench (force, moment about O) has no tangential moment."""
+def ground_point(force: np.ndarray, moment: np.ndarray) -> np.ndarray | None:
+    """(x, y) on z = 0 where the ground wrench (force, moment about O) has no
+    tangential moment; None where the vertical force is <= 0 (no ZMP exists)."""
     fz = force[2]
     if not fz > 0.0:
-        raise ValueError(f"vertical ground reaction is {fz:.6g} N <= 0: the robot is not "
-                         "pressing on the ground and the ZMP is undefined")
+        return None
     return np.array([-moment[1] / fz, moment[0] / fz])
+
+
+def _ground_point(force: np.ndarray, moment: np.ndarray) -> np.ndarray:
+    point = ground_point(force, moment)
+    if point is None:
+        raise ValueError(f"vertical ground reaction is {force[2]:.6g} N <= 0: the robot is not "
+                         "pressing on the ground and the ZMP is undefined")
+    return point
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -20,7 +20,6 @@ T2, one column per reading).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -39,19 +38,6 @@ CONTROLLERS = (("tuned T2", "t2", "tuned"), ("tuned T1", "t1", "tuned"),
                ("calibrated T2", "t2", "calibrated"), ("calibrated T1", "t1", "calibrated"))
 
 
-def _named(kind: str, preset: str, config: Any, seeds: Sequence[int]) -> dict[str, Any]:
-    """Held-out statistics of a built-in preset through the loop's own controller (its frame map)."""
-    from ..experiments.stats import mean_ci, rate_ci
-    from ..sim import simulate_many
-    from ..tuning.objective import run_outcomes
-
-    cfg = dataclasses.replace(config, controller=f"{kind}flc", preset=preset)
-    failed, mzsm = run_outcomes(simulate_many(cfg, list(seeds), errors="return"), cfg.biped.sole_length / 2)
-    tip, m = rate_ci(int(failed.sum()), len(seeds)), mean_ci(mzsm)
-    return {"tip_rate": tip.rate, "tip_ci": (tip.low, tip.high), "mzsm": m.mean, "mzsm_ci": (m.low, m.high),
-            "n": len(seeds)}
-
-
 @dataclass
 class TypeComparison:
     rows: list[dict[str, Any]]
@@ -67,8 +53,7 @@ def run_type_comparison(out_dir: str | Path, *, readings: Sequence[str] = ("mode
     """Tune and compare (module docstring); returns the rows and writes the files into ``out_dir``."""
     from ..sim import SimConfig
     from ..fuzzy import load_preset
-    from ..tuning.params import ParamSpace
-    from ..tuning.run import HOLDOUT_FIRST_SEED, held_out, tune
+    from ..tuning.run import HOLDOUT_FIRST_SEED, held_out, held_out_named, tune
 
     out = ensure_dir(out_dir)
     presets_dir = ensure_dir(out / "presets")
@@ -91,7 +76,7 @@ def run_type_comparison(out_dir: str | Path, *, readings: Sequence[str] = ("mode
                     stats = held_out(load_preset(tuned_files[kind]), kind, base, hold)
                     preset_file = str(tuned_files[kind].relative_to(out))
                 else:
-                    stats = _named(kind, source, base, hold)
+                    stats = held_out_named(source, kind, base, hold)
                     preset_file = source
                 rows.append({"reading": reading, "model_error": float(error), "controller": name, "type": kind,
                              "n": stats["n"], "tip_rate": stats["tip_rate"], "tip_ci_low": stats["tip_ci"][0],

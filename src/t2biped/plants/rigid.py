@@ -30,7 +30,7 @@ import pinocchio as pin
 from ..dynamics import BipedProcess
 from ..errors import ParameterError, ShapeError
 from ..params import BipedParams
-from ..zmp import ground_wrench
+from ..zmp import ground_point, ground_wrench
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["RigidPlant"]
@@ -112,7 +112,6 @@ class RigidPlant(Plant):
     def step(self, tau: np.ndarray, active: np.ndarray | None = None) -> PlantStep:
         B = self.n_runs
         active = np.ones(B, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-        idx = np.flatnonzero(active)
         x = self._x
         acc = np.full((B, 6), np.nan)
         force = np.full((B, 3), np.nan)
@@ -126,12 +125,12 @@ class RigidPlant(Plant):
             acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
                                             tau[run])
             for i in run:
-                f, m = ground_wrench(model, data, x[i, :6], x[i, 6:], acc[i])
-                force[i] = f
-                if f[2] > 0:
-                    cop[i] = (-m[1] / f[2], m[0] / f[2])
-                else:
+                force[i], moment = ground_wrench(model, data, x[i, :6], x[i, 6:], acc[i])
+                point = ground_point(force[i], moment)
+                if point is None:
                     fallen[i] = True
+                else:
+                    cop[i] = point
             moving = run[~fallen[run]]
             if moving.size:
                 x_next[moving] = process(x[moving], tau[moving])

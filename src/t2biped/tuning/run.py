@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-__all__ = ["TuneResult", "tune", "held_out", "HOLDOUT_FIRST_SEED"]
+__all__ = ["TuneResult", "tune", "held_out", "held_out_named", "HOLDOUT_FIRST_SEED"]
 
 #: First held-out seed: far from the training seeds 0 .. N-1.
 HOLDOUT_FIRST_SEED = 1000
@@ -35,21 +35,40 @@ class TuneResult:
     """Held-out statistics of the tuned preset and of the template."""
 
 
-def held_out(preset: Any, kind: str, sim_config: Any, seeds: Sequence[int]) -> dict[str, Any]:
-    """Tip rate (Wilson 95%) and mean MZSM (95% t-interval) of a preset on ``seeds``."""
+def _stats(results: Sequence[Any], half_sole: float) -> dict[str, Any]:
+    """Tip rate (Wilson 95%) and mean MZSM (95% t-interval) of ``simulate_many`` results."""
     from ..experiments.stats import mean_ci, rate_ci
-    from .objective import controller_for, run_outcomes
+    from .objective import run_outcomes
+
+    failed, mzsm = run_outcomes(results, half_sole)
+    tip, m = rate_ci(int(failed.sum()), len(results)), mean_ci(mzsm)
+    return {"tip_rate": tip.rate, "tip_ci": (tip.low, tip.high), "mzsm": m.mean, "mzsm_ci": (m.low, m.high),
+            "n": len(results)}
+
+
+def held_out(preset: Any, kind: str, sim_config: Any, seeds: Sequence[int]) -> dict[str, Any]:
+    """Held-out statistics of an in-memory preset written in our frames (a tuned one)."""
+    import dataclasses
+
     from ..sim import simulate_many
     from ..trunk import FrameMap, TrunkCompensator
-    import dataclasses
+    from .objective import controller_for
 
     config = dataclasses.replace(sim_config, controller=f"{kind}flc")
     flc = TrunkCompensator(controller_for(preset, kind), FrameMap())
-    results = simulate_many(config, list(seeds), compensator=flc, errors="return")
-    failed, mzsm = run_outcomes(results, config.biped.sole_length / 2)
-    tip, m = rate_ci(int(failed.sum()), len(seeds)), mean_ci(mzsm)
-    return {"tip_rate": tip.rate, "tip_ci": (tip.low, tip.high), "mzsm": m.mean, "mzsm_ci": (m.low, m.high),
-            "n": len(seeds)}
+    return _stats(simulate_many(config, list(seeds), compensator=flc, errors="return"),
+                  config.biped.sole_length / 2)
+
+
+def held_out_named(preset: str, kind: str, sim_config: Any, seeds: Sequence[int]) -> dict[str, Any]:
+    """Held-out statistics of a built-in preset through the loop's own controller,
+    with the preset's own frame map (the ``paper`` preset's documented shift)."""
+    import dataclasses
+
+    from ..sim import simulate_many
+
+    config = dataclasses.replace(sim_config, controller=f"{kind}flc", preset=preset)
+    return _stats(simulate_many(config, list(seeds), errors="return"), config.biped.sole_length / 2)
 
 
 def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_seeds: Sequence[int] = range(4),
@@ -58,17 +77,18 @@ def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_see
          model_error: float = 0.0, backend: Any = None, resume: bool = True, progress: bool | None = None
          ) -> TuneResult:
     """Tune a T1FLC or T2FLC (``kind``), write ``out`` (a .toml preset), report held out."""
+    import dataclasses
+
     import numpy as np
 
     from ..errors import ParameterError
     from ..fileio import check_output_path
-    from ..fuzzy import load_preset
     from ..sim import SimConfig
     from .objective import Objective
     from .optimizer import optimize
     from .parallel import population_map
     from .params import ParamSpace
-    from .provenance import write_tuned_preset
+    from .provenance import provenance_record, write_tuned_preset
 
     out = Path(out)
     if out.suffix != ".toml":
@@ -90,15 +110,12 @@ def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_see
                           x0=space.encode(template), workers=workers,
                           checkpoint=out.with_name(out.name + ".ckpt.json"), resume=resume,
                           progress=progress if progress is not None else None)
-    path = write_tuned_preset(out, objective, result, name=out.stem,
-                              description=f"{kind.upper()}FLC tuned by t2biped tune on seeds {train[0]}-{train[-1]}")
-    config = objective.sim_config if hasattr(objective, "sim_config") else sim_config
-    import dataclasses
-
-    config = dataclasses.replace(config, model_error=model_error)
-    tuned = space.decode(np.asarray(result.x))
-    holdout = {"tuned": held_out(tuned, kind, config, hold),
-               "template": held_out(load_preset(template), kind, config, hold)}
     train_stats = objective.evaluate(np.asarray(result.x))
+    path = write_tuned_preset(out, objective, result, name=out.stem,
+                              description=f"{kind.upper()}FLC tuned by t2biped tune on seeds {train[0]}-{train[-1]}",
+                              provenance=provenance_record(objective, result, train=train_stats))
+    config = dataclasses.replace(sim_config, model_error=model_error)
+    holdout = {"tuned": held_out(space.decode(np.asarray(result.x)), kind, config, hold),
+               "template": held_out_named(template, kind, config, hold)}
     return TuneResult(path=path, kind=kind, train_seeds=train, holdout_seeds=hold, score=float(result.fun),
                       nfev=int(getattr(result, "nfev", budget)), train=train_stats, holdout=holdout)
