@@ -18,3 +18,12 @@ NOISE_READINGS = ("state", "model", "torque")
 #: The true dynamics: ``rigid`` (the paper's welded stance foot) or
 #: ``mujoco`` (a contact simulation in which the foot can tip).
 PLANTS = ("rigid", "mujoco")
+#: What each reading means, for tables and the command line.
+NOISE_READING_TEXT = {
+    "model": "the plant is deterministic; w enters only the estimators' Q (the paper's text on "
+             "Figure 3: \"the true trajectories here in the simulations are determined in advance\")",
+    "state": "w(k) is added to the true state every sample (the paper's x(k+1) = f(x(k), tau(k)) + w(k) "
+             "read literally)",
+    "torque": "w is a random joint torque held over each sample (a physical disturbance; Q is the "
+              "state covariance it induces over T)",
+}

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .argtypes import float_in_range, int_at_least, int_in_range, path_arg
-from .choices import CONTROLLERS, ESTIMATORS, PRESETS
+from .choices import CONTROLLERS, ESTIMATORS, NOISE_READING_TEXT, PRESETS
 from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
@@ -93,7 +93,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     s = summarize(record)
     print(f"controller={config.controller} estimator={config.estimator} preset={config.preset} "
           f"noise={variance:g} seed={args.seed} plant={config.plant}")
-    print(f"process noise on          {config.process_noise_on}: {READING_SUMMARY[config.process_noise_on]}")
+    print(f"process noise on          {config.process_noise_on}: {NOISE_READING_TEXT[config.process_noise_on]}")
     print(f"MZSM                      {s['mzsm']:+.4f} m  (true ZMP, eq. 34)")
     print(f"minimum margin            {s['min_margin']:+.4f} m")
     print(f"samples with ZMP outside  {s['samples_outside']} of {record.n_samples}")
@@ -115,13 +115,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # A tip is reported (and counted as a fall by the experiments); the exit
     # status says whether the run itself could go on to the end of the step.
     return 1 if s["physical_fall"] else 0
-
-
-READING_SUMMARY = {
-    "model": "the truth is deterministic, w only in the estimator's Q (the paper's text on Figure 3)",
-    "state": "w added to the true state every sample (the paper's equation read literally)",
-    "torque": "w as a random joint torque held over each sample",
-}
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ..argtypes import int_at_least, path_arg
-from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS
+from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS
 
 from .output import output_set
 
@@ -82,36 +82,30 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                     help="SQLite file of the store (default: OUT/results.sqlite)")
     sx.add_argument("--no-store", action="store_true",
                     help="keep no store (an interrupt then loses the finished runs' numbers)")
-    b = p.add_argument_group("where the runs execute (default: a process pool on every core)")
-    b.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
-                   help="local worker processes (default: all cores; 1 = serial, in this process)")
+    b = add_backend_arguments(p, "runs")
     b.add_argument("--retries", type=_nonneg_int, default=2, metavar="N",
                    help="resubmit the unfinished chunks up to N times per grid when local worker "
                         "processes die (killed, out of memory); default 2")
+
+
+def add_backend_arguments(p: argparse.ArgumentParser, what: str) -> Any:
+    """--jobs, --dask-local, --scheduler (read by :func:`backend_from_args`); returns the group."""
+    b = p.add_argument_group(f"where the {what} execute (default: a process pool on every core)")
+    b.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="local worker processes (default: all cores; 1 = serial, in this process)")
     x = b.add_mutually_exclusive_group()
     x.add_argument("--dask-local", type=_positive_int, default=None, metavar="N",
                    help="start a Dask LocalCluster with N worker processes (127.0.0.1 only)")
     x.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="run on the Dask cluster whose scheduler is at ADDR (tcp://HOST:PORT); "
                         "its workers need t2biped installed")
+    return b
 
 
 def _preset_arg(text: str) -> str:
     from ..cli import preset_arg
 
     return preset_arg(text)
-
-
-def _readings(text: str) -> list[str]:
-    """argparse type of --readings: a comma-separated subset of the noise readings."""
-    items = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [t for t in items if t not in NOISE_READINGS]
-    if not items or bad:
-        raise argparse.ArgumentTypeError(f"give a comma-separated list of {', '.join(NOISE_READINGS)}"
-                                         + (f"; unknown: {', '.join(bad)}" if bad else ""))
-    if len(set(items)) != len(items):
-        raise argparse.ArgumentTypeError(f"a reading is listed twice ({text})")
-    return items
 
 
 def model_error_arg(text: str) -> float:
@@ -135,7 +129,8 @@ def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False,
         p.add_argument("--steps", type=_positive_int, default=1, metavar="N",
                        help="steps of the periodic gait to walk (default 1, the paper's single step)")
     if readings:
-        p.add_argument("--readings", type=_readings, default=list(NOISE_READINGS), metavar="LIST",
+        p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=list(NOISE_READINGS),
+                       metavar="LIST",
                        help="where the process noise w enters, one table each: comma-separated "
                             f"{', '.join(NOISE_READINGS)} (default: all)")
     else:

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .aggregate import STAT_COLUMNS, group_results, group_stats
-from ..choices import NOISE_READINGS
+from ..choices import NOISE_READING_TEXT, NOISE_READINGS
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt, fmt_ci, markdown_table, write_csv, atomic_write_text
 from .runner import Backend, GridResult, RunSpec, run_grid
@@ -143,16 +143,6 @@ def _noise_title(noise: float) -> str:
     return f"w, v ~ N(0, {noise:g})"
 
 
-READING_TEXT = {
-    "model": "the plant is deterministic; w enters only the estimators' Q (the paper's text on "
-             "Figure 3: \"the true trajectories here in the simulations are determined in advance\")",
-    "state": "w(k) is added to the true state every sample (the paper's x(k+1) = f(x(k), tau(k)) + w(k) "
-             "read literally)",
-    "torque": "w is a random joint torque held over each sample (a physical disturbance; Q is the "
-              "state covariance it induces over T)",
-}
-
-
 def _rate(row: dict[str, Any]) -> str:
     """Tipped runs on the rigid plant; on a contact plant, the runs that fell."""
     if not row["n_ok"]:
@@ -193,7 +183,7 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
                           + (f", {row['n_physical_fall']} fell" if row["n_physical_fall"] else "")
                           + (" (det.)" if row["deduplicated"] else "")]
             body.append(cells)
-        lines += [f"## Reading `{reading}`: {READING_TEXT.get(reading, reading)}", "",
+        lines += [f"## Reading `{reading}`: {NOISE_READING_TEXT.get(reading, reading)}", "",
                   markdown_table(headers, body, align), ""]
     lines += [
         f"- {n_seeds} seeds per cell (seeds {rows[0]['seeds'] if rows else ''}), the same seeds, "

@@ -65,17 +65,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _runner_flags(p: argparse.ArgumentParser) -> None:
-    b = p.add_argument_group("where the evaluations run")
-    b.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N")
-    x = b.add_mutually_exclusive_group()
-    x.add_argument("--dask-local", type=int_at_least(1), default=None, metavar="N")
-    x.add_argument("--scheduler", default=None, metavar="ADDR")
-
-
 def add_tune_parser(subparsers: Any) -> None:
     """Register ``t2biped tune``."""
-    from ..experiments.cli import _variance, model_error_arg
+    from ..experiments.cli import _variance, add_backend_arguments, model_error_arg
 
     p = subparsers.add_parser(
         "tune", help="tune a fuzzy trunk controller (differential evolution) and write a preset",
@@ -108,7 +100,7 @@ def add_tune_parser(subparsers: Any) -> None:
                    help="plant model error, relative half-width (default 0)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint and start over")
     p.add_argument("--no-progress", action="store_true")
-    _runner_flags(p)
+    add_backend_arguments(p, "evaluations")
     p.set_defaults(func=_cmd_tune)
 
     p = subparsers.add_parser(
@@ -127,5 +119,5 @@ def add_tune_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int_at_least(0), default=0, help="the optimizer's seed")
     p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
     p.add_argument("--no-progress", action="store_true")
-    _runner_flags(p)
+    add_backend_arguments(p, "evaluations")
     p.set_defaults(func=_cmd_compare)
