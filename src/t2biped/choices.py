@@ -9,6 +9,14 @@ CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
 FLC_CONTROLLERS = ("t1flc", "t2flc")
 ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
 PRESETS = ("paper", "calibrated")
+
+
+def is_preset_file(text: object) -> bool:
+    """True for the path of an existing ``.toml`` preset file (a tuned one):
+    the other kind of preset SimConfig, ConfigSpec and the CLI accept."""
+    from pathlib import Path
+
+    return isinstance(text, str) and text.endswith(".toml") and Path(text).is_file()
 #: Where the process noise w(k) enters (see :class:`t2biped.sim.SimConfig`):
 #: ``state`` (added to the true state, the paper's equation read literally),
 #: ``model`` (only in the estimators' Q, the paper's text on Figure 3: the

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .argtypes import float_in_range, int_at_least, int_in_range, path_arg
-from .choices import CONTROLLERS, ESTIMATORS, NOISE_READING_TEXT, PRESETS
+from .choices import CONTROLLERS, ESTIMATORS, NOISE_READING_TEXT, PRESETS, is_preset_file
 from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
@@ -147,10 +147,10 @@ def preset_arg(text: str) -> str:
     """argparse type: a built-in preset name or an existing .toml preset file."""
     if text in PRESETS:
         return text
-    if text.endswith(".toml"):
-        if not Path(text).is_file():
-            raise argparse.ArgumentTypeError(f"no preset file {text!r}")
+    if is_preset_file(text):
         return str(Path(text).resolve())
+    if text.endswith(".toml"):
+        raise argparse.ArgumentTypeError(f"no preset file {text!r}")
     raise argparse.ArgumentTypeError(f"choose from {', '.join(PRESETS)} or give a PRESET.toml, got {text!r}")
 
 

@@ -62,7 +62,7 @@ from typing import Any, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, NOISE_READINGS, PLANTS, PRESETS
+from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 from .control import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from .errors import ParameterError, SimulationError
 from .gait import GaitParams, plan_walk, set_trunk_pitch, trunk_reference
@@ -178,14 +178,9 @@ class SimConfig:
     def __post_init__(self) -> None:
         from .exchange import SUPPORTS
 
-        if isinstance(self.preset, str) and self.preset.endswith(".toml"):
-            from pathlib import Path
-
-            if not Path(self.preset).is_file():
-                raise ParameterError(f"SimConfig.preset: no preset file {self.preset!r}")
-            preset_choices: tuple = (self.preset,)
-        else:
-            preset_choices = PRESETS
+        if isinstance(self.preset, str) and self.preset.endswith(".toml") and not is_preset_file(self.preset):
+            raise ParameterError(f"SimConfig.preset: no preset file {self.preset!r}")
+        preset_choices = (self.preset,) if is_preset_file(self.preset) else PRESETS
         for name, allowed in (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("preset", preset_choices),
                               ("process_noise_on", NOISE_READINGS), ("plant", PLANTS),
                               ("impact_support", SUPPORTS)):
@@ -389,7 +384,7 @@ def make_flc(config: SimConfig):
     if not config.uses_flc:
         return None
     stamp = None
-    if str(config.preset).endswith(".toml"):
+    if is_preset_file(config.preset):
         import os
 
         stamp = os.stat(config.preset).st_mtime_ns  # a rewritten preset file is read again

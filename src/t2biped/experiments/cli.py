@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ..argtypes import int_at_least, path_arg
-from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS
+from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 
 from .output import output_set
 
@@ -268,7 +268,7 @@ def cmd_table3(args: argparse.Namespace) -> int:
     if not presets:
         raise ValueError("--presets: give at least one of paper, calibrated")
     for p in presets:
-        if p not in ("paper", "calibrated") and not (p.endswith(".toml") and Path(p).is_file()):
+        if p not in PRESETS and not is_preset_file(p):
             raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated "
                              "or give an existing PRESET.toml")
     if len(set(presets)) != len(presets):

@@ -61,9 +61,9 @@ class ConfigSpec:
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {self.estimator!r}; choose from {', '.join(ESTIMATORS)}")
         if self.preset not in PRESETS:
-            from pathlib import Path
+            from ..choices import is_preset_file
 
-            if not (self.preset.endswith(".toml") and Path(self.preset).is_file()):
+            if not is_preset_file(self.preset):
                 raise ValueError(f"unknown fuzzy preset {self.preset!r}; choose from {', '.join(PRESETS)} "
                                  "or give an existing PRESET.toml (e.g. from t2biped tune)")
 
