@@ -1,0 +1,194 @@
+"""The parts of the Figure 2 loop, built from a :class:`~t2biped.config.SimConfig`:
+the estimators (one per run, or one batched filter for a batch), the fuzzy
+trunk compensator, the plant, and the covariances of the noise readings.
+
+:mod:`t2biped.sim` imports these; ``t2biped.experiments.timing`` wraps
+``t2biped.sim.make_estimator`` / ``make_batch_estimator`` where the loop
+looks them up.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .choices import is_preset_file
+from .config import SimConfig
+from .gait import GaitParams
+from .model import mass_matrix
+
+__all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "make_plant",
+           "BATCHED_ESTIMATORS"]
+
+
+def _noise_covariances(config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
+    q_diag = np.concatenate([np.full(6, config.process_noise), np.full(6, config.rate_noise)])
+    r_diag = np.full(12, config.measurement_noise)
+    return q_diag, r_diag
+
+
+def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
+                 tau0: np.ndarray, process=None) -> tuple[np.ndarray, np.ndarray]:
+    r"""The ``torque`` reading: per-joint disturbance std (N m) and the Q it induces.
+
+    The disturbance :math:`\delta\tau(k) \sim N(0, \Sigma_\tau)`,
+    :math:`\Sigma_\tau = \mathrm{diag}(\sigma_j^2)`, is held over the sample
+    like the control torque. Default scale: :math:`\sigma_j =
+    \sqrt{q_r}\, M_{jj}(q_0) / T` with :math:`q_r` the paper's rate variance
+    (1e-3): over one sample its direct effect on joint j's rate, the other
+    joints locked, :math:`\sigma_j T / M_{jj}`, is the paper's 0.032 rad/s;
+    the angles move only as the dynamics integrate that (about T/2 of it).
+    ``SimConfig.process_noise_torque`` sets one variance for every joint
+    instead.
+
+    Induced covariance (the estimators' Q): to first order the held
+    disturbance moves the state by :math:`G\,\delta\tau`, :math:`G =
+    \partial f / \partial \tau` the discrete input Jacobian of the process
+    model (exact through the integrator, from Pinocchio's ABA
+    derivatives), so :math:`Q = G \Sigma_\tau G^T`, evaluated once at the
+    run's initial state and torque (the gait moves G by a few per cent).
+    """
+    if config.process_noise_torque is not None:
+        sigma = np.full(6, math.sqrt(config.process_noise_torque))
+    else:
+        inertia = np.diag(mass_matrix(model, model.createData(), x0[:6]))
+        sigma = math.sqrt(config.rate_noise) * inertia / config.gait.dt
+    if process is None:
+        from .dynamics import BipedProcess
+
+        process = BipedProcess(model, dt=config.gait.dt)
+    _, G = process.jacobian(x0, tau0)
+    Q = (G * sigma**2) @ G.T
+    return sigma, 0.5 * (Q + Q.T)
+
+
+#: Estimators the lockstep loop runs as one batched filter for the whole batch
+#: (:mod:`t2biped.estimation.batch`, batch-size invariant); the particle filters
+#: stay one object per run (their draws come from per-run generators).
+BATCHED_ESTIMATORS = ("srukf", "ukf", "ekf")
+
+
+def _filter_covariances(config: SimConfig, Q_process: np.ndarray | None):
+    """(Q, R, P0) the estimators assume."""
+    q_diag, r_diag = _noise_covariances(config)
+    if config.filter_process_noise is not None:
+        Q = np.eye(12) * max(config.filter_process_noise, config.noise_floor)
+    elif Q_process is None:
+        Q = np.diag(np.maximum(q_diag, config.noise_floor))
+    else:
+        Q = Q_process + config.noise_floor * np.eye(12)
+    R = np.diag(np.maximum(r_diag, config.noise_floor))
+    P0 = np.eye(12) * config.initial_std**2
+    return Q, R, P0
+
+
+def _identity(X: np.ndarray) -> np.ndarray:
+    return X
+
+
+def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.random.SeedSequence,
+                   Q_process: np.ndarray | None = None):
+    """The configured single-run estimator on the biped process model, or None.
+
+    ``Q_process``: the process-noise covariance the filter assumes (default
+    diag of the configuration's w); the noise floor is added where needed.
+    (:func:`simulate_many` builds the SRUKF, UKF and EKF with
+    :func:`make_batch_estimator` instead; this one serves the particle
+    filters and other single-run users.)
+    """
+    from . import estimation
+
+    if config.estimator == "none":
+        return None
+    Q, R, P0 = _filter_covariances(config, Q_process)
+    h = _identity
+    if config.estimator == "srukf":
+        return estimation.SRUKF(process, h, Q, R, x0, P0)
+    if config.estimator == "ukf":
+        return estimation.UKF(process, h, Q, R, x0, P0)
+    if config.estimator == "ekf":
+        return estimation.EKF(process, h, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
+    proposal = {"proposal": "optimal", "H": np.eye(12)} if config.estimator == "pf-optimal" else {}
+    return estimation.ParticleFilter(process, h, Q, R, x0, P0, n_particles=config.n_particles,
+                                     seed=int(rng_seed.generate_state(1)[0]), **proposal)
+
+
+def _eye_jacobians(X: np.ndarray) -> np.ndarray:
+    return np.repeat(np.eye(X.shape[1])[None], X.shape[0], axis=0)
+
+
+def make_batch_estimator(config: SimConfig, process, x0: np.ndarray, n_runs: int,
+                         Q_process: np.ndarray | None = None):
+    """One batched estimator (:mod:`t2biped.estimation.batch`) for ``n_runs`` runs
+    from the same ``x0``, or None if the configured estimator is not batched
+    (``BATCHED_ESTIMATORS``). Same Q, R, P0 as :func:`make_estimator`; run b's
+    numbers are bit for bit those of the same filter at ``n_runs = 1``."""
+    from .estimation.batch import BatchEKF, BatchSRUKF, BatchUKF, jacobian_per_run
+
+    if config.estimator not in BATCHED_ESTIMATORS:
+        return None
+    Q, R, P0 = _filter_covariances(config, Q_process)
+    x0 = np.asarray(x0, dtype=float)
+    if config.estimator == "srukf":
+        return BatchSRUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+    if config.estimator == "ukf":
+        return BatchUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+    return BatchEKF(process, _identity, Q, R, x0, P0, F_jac=jacobian_per_run(process.state_jacobian),
+                    H_jac=_eye_jacobians, n_runs=n_runs)
+
+
+def make_flc(config: SimConfig):
+    """The trunk compensator of the configuration (None for pid/ctc); built once
+    per process for each (controller, preset, gait) and shared (it holds no state)."""
+    if not config.uses_flc:
+        return None
+    stamp = None
+    if is_preset_file(config.preset):
+        import os
+
+        stamp = os.stat(config.preset).st_mtime_ns  # a rewritten preset file is read again
+    return _cached_flc(config.controller, config.preset, config.gait, stamp)
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_flc(controller: str, preset: str, gait: GaitParams, stamp: int | None):
+    config = SimConfig(controller=controller, preset=preset, gait=gait)
+    return _build_flc(config)
+
+
+def _build_flc(config: SimConfig):
+    from .fuzzy import T1FLC, T2FLC, load_preset
+    from .trunk import FrameMap, TrunkCompensator, paper_frame_map
+
+    cls = T2FLC if config.controller == "t2flc" else T1FLC
+    flc = cls.from_preset(config.preset)
+    if config.preset == "paper":
+        g = config.gait
+        frame_map = paper_frame_map((g.hip_start, g.hip_end), (g.swing_start, g.swing_end), load_preset("paper"))
+    else:
+        frame_map = FrameMap()
+    return TrunkCompensator(flc, frame_map)
+
+
+def make_plant(config: SimConfig, model: pin.Model, n_runs: int, seeds: Sequence[int] | None = None):
+    """The configured true dynamics for a batch of ``n_runs`` runs (``seeds``
+    draw each run's plant under model error)."""
+    if config.plant == "mujoco":
+        from .plants.mujoco import MujocoPlant
+
+        return MujocoPlant(config.biped, dt=config.gait.dt, n_runs=n_runs)
+    from .plants import RigidPlant
+
+    run_params = None
+    if config.model_error or config.payload:
+        from .uncertainty import plant_params_for_seed
+
+        seeds = range(n_runs) if seeds is None else seeds
+        run_params = [plant_params_for_seed(config.biped, config.model_error, config.payload, int(s))
+                      for s in seeds]
+    return RigidPlant(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps,
+                      params=config.biped, support=config.impact_support, run_params=run_params)
