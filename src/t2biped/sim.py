@@ -65,7 +65,8 @@ from .build import (BATCHED_ESTIMATORS, _noise_covariances, make_batch_estimator
 from .config import NOISE_LEVELS, SimConfig, parse_noise
 from .control import PID, ComputedTorqueGains, computed_torque, feedforward_torques
 from .errors import ParameterError, SimulationError
-from .gait import GaitParams, plan_walk, set_trunk_pitch, trunk_reference
+from .gait import GaitParams, set_trunk_pitch, trunk_reference
+from .walk_plan import plan_walk
 from .io import RunRecord
 from .metrics import run_metrics, summarize
 from .model import landmarks, stance_model, total_com
