@@ -1,0 +1,452 @@
+"""Runs of a Monte Carlo grid: what a run is (:class:`RunSpec`), what it left
+(:class:`RunResult`, :class:`GridResult`), and how a worker executes a chunk
+of them (one at a time, or seeds of one configuration in lockstep). See
+:mod:`.runner` for the grid as a whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import signal
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+__all__ = ["RunSpec", "RunResult", "GridResult", "GridInterrupted", "run_spec", "run_chunk",
+           "summary_from_record", "run_file_name", "MAX_CHUNK", "SUMMARY_KEYS", "DEFAULT_RETRIES"]
+
+#: Largest number of runs sent to a worker in one task (about 1 s of work).
+MAX_CHUNK = 16
+#: Resubmissions of unfinished chunks after joblib/loky workers died, per grid.
+DEFAULT_RETRIES = 2
+#: Environment variable (testing aid): seconds every chunk sleeps before it
+#: returns, in whichever process runs it, so that a test can interrupt a grid
+#: midway. Never changes a number.
+DELAY_ENV = "T2BIPED_TEST_CHUNK_DELAY_S"
+#: Keys of a successful simulate-run's summary (all deterministic in the seed).
+SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
+                "tipped", "first_tip_sample", "min_swing_clearance", "fell", "fall_time",
+                "physical_fall", "max_foot_pitch", "completed", "steps_walked", "mzsm_per_step",
+                "impact_energy_loss",
+                "mse", "mse_per_joint", "estimator_recoveries")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a grid.
+
+    ``config``: keyword arguments of :class:`~t2biped.sim.SimConfig`.
+    ``seed``: the run's seed (non-negative int). ``group``: label of the
+    configuration the run belongs to, used to aggregate and to report.
+    ``kind``: ``"simulate"`` (one closed-loop run) or ``"replay"`` (a
+    closed-loop run driven by ``config['estimator']``, with the estimator
+    ``options['replay_estimator']`` replayed on its measurements and torques,
+    see :mod:`.replay`). ``options``: ``save_dir`` (write the run record
+    there, file name :func:`run_file_name`), ``replay_estimator``;
+    ``test_kill_once`` (testing aid, for process pools only: a file path;
+    the process running the spec kills itself with SIGKILL if that file
+    does not exist yet, after creating it). Only ``replay_estimator``
+    enters the results store's key (:data:`.store.RESULT_OPTIONS`).
+    """
+
+    config: Mapping[str, Any]
+    seed: int
+    group: str = ""
+    kind: str = "simulate"
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"RunSpec seed must be a non-negative int, got {self.seed!r}")
+        if self.kind not in _KINDS:
+            raise ValueError(f"RunSpec kind must be one of {sorted(_KINDS)}, got {self.kind!r}")
+
+    def describe(self) -> str:
+        """'t2flc+srukf@paper, noise w=0.001 v=0.001, seed 7' for messages."""
+        c = self.config
+        noise = f"w={c.get('process_noise', 'default')} v={c.get('measurement_noise', 'default')}"
+        if "process_noise_on" in c:
+            noise += f" on {c['process_noise_on']}"
+        if c.get("plant", "rigid") != "rigid":
+            noise += f", {c['plant']} plant"
+        extra = f", replaying {self.options['replay_estimator']}" if self.kind == "replay" else ""
+        return f"{self.group or 'run'} ({noise}{extra}), seed {self.seed}"
+
+
+@dataclass
+class RunResult:
+    """What a run left: its summary (deterministic) or its failure, and timings.
+
+    ``summary`` depends only on the spec (same seed, same numbers, on any
+    backend); ``timing`` holds wall-clock measurements (seconds), which do
+    not. ``error_type``/``error`` are set when the run raised; ``fell`` is
+    True when that exception was a :class:`~t2biped.errors.SimulationError`
+    (the simulated robot fell or diverged), False for any other exception.
+    """
+
+    index: int
+    spec: RunSpec
+    summary: dict[str, Any] | None = None
+    timing: dict[str, float] = field(default_factory=dict)
+    error_type: str | None = None
+    error: str | None = None
+    fell: bool = False
+    saved: str | None = None
+    save_error: str | None = None
+    """Why ``--save-runs`` could not write this run's record (the summary is kept)."""
+    deduplicated: bool = False
+    """The run's configuration is deterministic (no noise reaches it): it was
+    not simulated again, its summary is that of the first seed's run."""
+    from_store: bool = False
+    """Taken from the results store (``resume``), not run by this grid."""
+    transient: bool = False
+    """Lost to the machinery (a worker that died, a failed Dask task), not a
+    result of the run: never stored, run again on ``resume``."""
+
+    @property
+    def ok(self) -> bool:
+        return self.error_type is None
+
+    @property
+    def group(self) -> str:
+        return self.spec.group
+
+    @property
+    def seed(self) -> int:
+        return self.spec.seed
+
+    def describe_failure(self) -> str:
+        return f"{self.spec.describe()}: {self.error_type}: {self.error}"
+
+
+class GridInterrupted(KeyboardInterrupt):
+    """A grid stopped by SIGINT or SIGTERM; ``grid`` holds the runs that
+    finished (all of them in the store, if there was one)."""
+
+    def __init__(self, grid: "GridResult") -> None:
+        super().__init__(f"grid interrupted by {grid.interrupted}: "
+                         f"{len(grid.results)} of {grid.n_specs} runs finished")
+        self.grid = grid
+
+
+@dataclass
+class GridResult:
+    """The results of a grid, in spec order, and how the grid was run.
+
+    ``results`` holds every spec's result -- or, when the grid was
+    interrupted (``interrupted`` is then ``"SIGINT"`` or ``"SIGTERM"``),
+    only those of the runs that finished, still in spec order (``n_specs``
+    is the grid's size). ``n_from_store``: results taken from the store
+    (resume); ``retries``: resubmissions after workers died, with a line
+    each in ``retry_notes``; ``store``: path of the results store, if any.
+    """
+
+    results: list[RunResult]
+    wall_s: float
+    backend: str
+    n_workers: int
+    n_specs: int = -1
+    interrupted: str | None = None
+    n_from_store: int = 0
+    retries: int = 0
+    retry_notes: list[str] = field(default_factory=list)
+    store: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.n_specs < 0:
+            self.n_specs = len(self.results)
+
+    @property
+    def partial(self) -> bool:
+        """Some specs have no result (the grid was interrupted)."""
+        return len(self.results) < self.n_specs
+
+    def partial_line(self) -> str:
+        """'PARTIAL: k of n runs ...' for the top of a table, '' when complete."""
+        if not self.partial:
+            return ""
+        why = f" (interrupted by {self.interrupted})" if self.interrupted else ""
+        return (f"PARTIAL: {len(self.results)} of {self.n_specs} runs{why}; the cells count only the "
+                "finished runs. Run the same command with --resume to complete it.")
+
+    @property
+    def failures(self) -> list[RunResult]:
+        return [r for r in self.results if not r.ok]
+
+    @property
+    def n_ok(self) -> int:
+        return sum(r.ok for r in self.results)
+
+    def summaries(self) -> list[dict[str, Any] | None]:
+        return [r.summary for r in self.results]
+
+    def failure_report(self, limit: int = 10) -> str:
+        """Failures counted per group, then the first ``limit`` of them."""
+        failures = self.failures
+        if not failures:
+            return f"all {len(self.results)} runs completed"
+        counts: dict[str, list[int]] = {}
+        for r in self.results:
+            c = counts.setdefault(r.group, [0, 0])
+            c[0] += 1
+            c[1] += 0 if r.ok else 1
+        lines = [f"{len(failures)} of {len(self.results)} runs failed "
+                 "(statistics are over the successful runs):"]
+        for group, (n, n_failed) in counts.items():
+            if n_failed:
+                lines.append(f"  {group}: {n_failed} of {n} failed")
+        for r in failures[:limit]:
+            lines.append(f"  - {r.describe_failure()}")
+        if len(failures) > limit:
+            lines.append(f"  ... and {len(failures) - limit} more")
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------
+# one run, in a worker
+# --------------------------------------------------------------------------
+
+def summary_from_record(record: Any) -> dict[str, Any]:
+    """The per-run numbers the experiments aggregate, from a run record.
+
+    Recomputed from the record's arrays (``t2biped.sim.summarize``), so a
+    saved record gives back exactly the summary the runner kept.
+    """
+    from ..sim import summarize
+
+    s = summarize(record)
+    n = int(record.n_samples)
+    return {
+        "mzsm": float(s["mzsm"]),
+        "min_margin": float(s["min_margin"]),
+        "samples_outside": int(s["samples_outside"]),
+        "n_samples": n,
+        "frac_outside": int(s["samples_outside"]) / n,
+        "tipped": bool(s["tipped"]),
+        "first_tip_sample": int(s["first_tip_sample"]),
+        "min_swing_clearance": float(s["min_swing_clearance"]),
+        "fell": bool(s["fell"]),
+        "fall_time": float(s["fall_time"]),
+        "physical_fall": bool(s["physical_fall"]),
+        "max_foot_pitch": float(s["max_foot_pitch"]),
+        "completed": bool(s["completed"]),
+        "steps_walked": int(s["steps_walked"]),
+        "mzsm_per_step": [float(v) for v in s["mzsm_per_step"]],
+        "impact_energy_loss": [float(v) for v in s["impact_energy_loss"]],
+        "mse": float(s["mse"]),
+        "mse_per_joint": [float(v) for v in s["mse_per_joint"]],
+        "estimator_recoveries": int(record.meta.get("estimator_recoveries", 0) or 0),
+    }
+
+
+_SAFE = re.compile(r"[^A-Za-z0-9_.+-]")
+
+
+def run_file_name(spec: RunSpec) -> str:
+    """File name of a saved run record: group, noise levels, seed (and the
+    replayed estimator), e.g. ``t2flc+srukf_paper__w0.001_v0.001__seed0007.npz``."""
+    c = spec.config
+    # a short hash of the whole configuration: runs of other invocations
+    # (another controller, preset, particle count) never overwrite these
+    digest = hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    parts = [_SAFE.sub("_", spec.group or "run"),
+             f"w{c.get('process_noise', 'd')}_v{c.get('measurement_noise', 'd')}", f"cfg{digest}"]
+    if spec.kind == "replay":
+        parts.append(f"replay-{spec.options.get('replay_estimator')}")
+    parts.append(f"seed{spec.seed:04d}")
+    return _SAFE.sub("_", "__".join(parts)) + ".npz"
+
+
+def _run_simulate(spec: RunSpec) -> tuple[dict[str, Any], dict[str, float], Any]:
+    from ..sim import SimConfig, simulate
+    from .timing import estimator_timer
+
+    config = SimConfig.from_dict(dict(spec.config))
+    with estimator_timer() as probe:
+        t0 = time.perf_counter()
+        record = simulate(config, spec.seed)
+        total = time.perf_counter() - t0
+    timing = {"total_s": total}
+    timing.update(probe.timing())
+    return summary_from_record(record), timing, record
+
+
+def _run_replay(spec: RunSpec) -> tuple[dict[str, Any], dict[str, float], Any]:
+    from .replay import run_replay
+
+    return run_replay(spec)
+
+
+_KINDS: dict[str, Callable[[RunSpec], tuple[dict[str, Any], dict[str, float], Any]]] = {
+    "simulate": _run_simulate,
+    "replay": _run_replay,
+}
+
+
+def run_spec(spec: RunSpec, index: int = 0) -> RunResult:
+    """Execute one spec; never raises for a failure of the run itself."""
+    from ..errors import SimulationError
+
+    result = RunResult(index=index, spec=spec)
+    t0 = time.perf_counter()
+    try:
+        summary, timing, record = _KINDS[spec.kind](spec)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # noqa: BLE001 - a per-run failure is data, not a crash
+        result.error_type = type(exc).__name__
+        result.error = str(exc) or repr(exc)
+        result.fell = isinstance(exc, SimulationError)
+        if not result.fell:
+            # An unexpected exception may be a bug: keep where it came from.
+            tb = traceback.extract_tb(exc.__traceback__)
+            if tb:
+                where = tb[-1]
+                result.error += f" [at {Path(where.filename).name}:{where.lineno} in {where.name}]"
+        result.timing = {"total_s": time.perf_counter() - t0}
+        return result
+    result.summary, result.timing = summary, timing
+    _save(result, record)
+    return result
+
+
+def _save(result: RunResult, record: Any) -> None:
+    save_dir = result.spec.options.get("save_dir")
+    if save_dir:
+        from ..io import save_run
+
+        # A failed save must not lose the run's summary (or the grid's).
+        try:
+            Path(save_dir).mkdir(parents=True, exist_ok=True)
+            result.saved = str(save_run(record, Path(save_dir) / run_file_name(result.spec)))
+        except (OSError, ValueError) as exc:
+            result.save_error = f"{type(exc).__name__}: {exc}"
+
+
+def _lockstep_key(spec: RunSpec) -> str | None:
+    """Specs with the same key run together in one ``simulate_many`` batch."""
+    if spec.kind != "simulate":
+        return None
+    return json.dumps([spec.config, spec.options], sort_keys=True, default=str)
+
+
+def _run_lockstep(items: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
+    """Seeds of one configuration stepped together (:func:`t2biped.sim.simulate_many`).
+
+    Same numbers as one ``run_spec`` per seed (the loop is the same code
+    at another batch size); a failure of the whole batch (not of a run)
+    falls back to running the specs one by one, so every run gets its own
+    result or error.
+    """
+    from ..errors import SimulationError
+    from ..sim import SimConfig, simulate_many
+    from .timing import estimator_timer
+
+    seeds = [spec.seed for _, spec in items]
+    try:
+        config = SimConfig.from_dict(dict(items[0][1].config))
+        with estimator_timer() as probe:
+            t0 = time.perf_counter()
+            outcomes = simulate_many(config, seeds, errors="return")
+            total = time.perf_counter() - t0
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception:  # noqa: BLE001 - let run_spec give each run its own error
+        return [run_spec(spec, index) for index, spec in items]
+    estimators = probe.estimators
+    results = []
+    for b, ((index, spec), outcome) in enumerate(zip(items, outcomes)):
+        result = RunResult(index=index, spec=spec, timing={"total_s": total / len(items)})
+        if len(estimators) == len(items):
+            e = estimators[b]
+            result.timing.update(estimator_s=e.predict_s + e.update_s, predict_s=e.predict_s,
+                                 update_s=e.update_s, n_predict=float(e.n_predict),
+                                 n_update=float(e.n_update))
+        if isinstance(outcome, Exception):
+            result.error_type, result.error = type(outcome).__name__, str(outcome)
+            result.fell = isinstance(outcome, SimulationError)
+        else:
+            result.summary = summary_from_record(outcome)
+            _save(result, outcome)
+        results.append(result)
+    return results
+
+
+def _test_hooks(chunk: Sequence[tuple[int, RunSpec]]) -> None:
+    """Fault injection for the tests (``test_kill_once``; see :class:`RunSpec`)."""
+    for _, spec in chunk:
+        marker = spec.options.get("test_kill_once")
+        if marker and not os.path.exists(marker):
+            Path(marker).write_text(f"killed pid {os.getpid()}\n")
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def run_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
+    """Execute several specs (the unit of work sent to a worker); consecutive
+    simulate-specs of one configuration run in lockstep."""
+    _test_hooks(chunk)
+    out: list[RunResult] = []
+    i = 0
+    while i < len(chunk):
+        key = _lockstep_key(chunk[i][1])
+        j = i + 1
+        while key is not None and j < len(chunk) and _lockstep_key(chunk[j][1]) == key:
+            j += 1
+        if j - i > 1:
+            out += _run_lockstep(chunk[i:j])
+        else:
+            out.append(run_spec(chunk[i][1], chunk[i][0]))
+        i = j
+    delay = os.environ.get(DELAY_ENV)
+    if delay:
+        time.sleep(float(delay))
+    return out
+
+
+def _worker_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
+    """:func:`run_chunk` in a joblib worker process, which leaves SIGINT to
+    the main process (a terminal's Ctrl-C reaches every process of the
+    group; the main process stops the workers)."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # pragma: no cover - not the main thread of the worker
+        pass
+    return run_chunk(chunk)
+
+
+def _deterministic(spec: RunSpec) -> bool:
+    """No random input reaches the run: every seed gives the same summary."""
+    if spec.kind != "simulate" or spec.options.get("save_dir"):
+        return False
+    try:
+        from ..sim import SimConfig
+
+        return SimConfig.from_dict(dict(spec.config)).deterministic
+    except Exception:  # noqa: BLE001 - a bad config fails in its run, with its message
+        return False
+
+
+def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
+    """Indices to run, and for each skipped index the index whose result it copies."""
+    first: dict[str, int] = {}
+    copies: dict[int, int] = {}
+    to_run = []
+    for i, spec in enumerate(specs):
+        if _deterministic(spec):
+            key = json.dumps([spec.config, spec.kind], sort_keys=True, default=str)
+            if key in first:
+                copies[i] = first[key]
+                continue
+            first[key] = i
+        to_run.append(i)
+    return to_run, copies
+
+
+# --------------------------------------------------------------------------
+# backends
+# --------------------------------------------------------------------------
