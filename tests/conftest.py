@@ -12,6 +12,31 @@ import pytest
 from t2biped.model import floating_model, stance_model
 
 
+def pytest_report_header(config) -> list[str]:
+    """What the suite runs on: a failure report then names the numerical stack."""
+    import importlib.metadata as md
+    import platform
+
+    versions = []
+    for dist in ("numpy", "scipy", "pin", "mujoco", "filterpy", "pyit2fls"):
+        try:
+            versions.append(f"{dist} {md.version(dist)}")
+        except md.PackageNotFoundError:
+            versions.append(f"{dist} (not installed)")
+    lines = [f"t2biped stack: Python {platform.python_version()}, " + ", ".join(versions)]
+    try:
+        import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so it is listed too)
+        from threadpoolctl import threadpool_info
+
+        blas = [f"{i.get('internal_api')} {i.get('version')} kernel {i.get('architecture')} "
+                f"({i.get('num_threads')} threads, {Path(i.get('filepath', '')).name})"
+                for i in threadpool_info() if i.get("user_api") == "blas"]
+        lines.append("BLAS: " + ("; ".join(blas) if blas else "none loaded"))
+    except ImportError:  # threadpoolctl comes with the test extra
+        lines.append("BLAS: unknown (threadpoolctl not installed)")
+    return lines
+
+
 def example_robot_data_dir() -> Path:
     """``robots/`` of example-robot-data >= 6 (URDFs only, no Python module)."""
     for entry in sys.path:

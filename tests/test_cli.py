@@ -57,3 +57,17 @@ def test_diverged_estimator_is_a_failed_simulation_not_a_usage_error(tmp_path):
     assert result.returncode == 1
     assert "simulation failed" in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_a_missing_optional_package_names_its_extra(tmp_path):
+    """Meshcat is the `viz` extra: without it, replay says what to install (exit 2)."""
+    code = ("import sys; sys.modules['meshcat'] = None\n"   # import meshcat -> ModuleNotFoundError
+            "from t2biped.cli import main\n"
+            f"sys.exit(main(['replay', '--html', {str(tmp_path / 'x.html')!r}, {str(tmp_path / 'r.npz')!r}]))")
+    from t2biped.io import save_run
+    from t2biped.sim import SimConfig, simulate
+
+    save_run(simulate(SimConfig(estimator="none", process_noise=0.0, measurement_noise=0.0), 0), tmp_path / "r.npz")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert "pip install 't2biped[viz]'" in result.stderr and "Traceback" not in result.stderr

@@ -18,7 +18,19 @@ from t2biped.estimation._batch_linalg import (SUBSTITUTION_MIN_BATCH, cholupdate
 from t2biped.estimation.batch import BatchEKF, BatchSRUKF, BatchStepError, BatchUKF, jacobian_per_run
 from t2biped.estimation.cholupdate import cholupdate, cholupdate_or_refactor
 
-TOL = 1e-12
+EPS = float(np.finfo(float).eps)
+#: Batched and single filters do the same algebra through different kernels (batched
+#: solves and einsum against LAPACK and BLAS gemm, which OpenBLAS picks by processor
+#: and size), so they round differently: a few ulps per operation. Over <= 10 steps of
+#: a 4- or 12-state filter (about n^2 = 16 to 144 roundings per entry, innovation
+#: covariances with condition numbers below ~30) that bounds the disagreement of O(1)
+#: states by about 10 * 144 * 30 ulps ~ 2**12 * eps ~ 9e-13: a wrong gather or a
+#: broadcast over the wrong axis gives O(1e-2) or more.
+TOL = 2.0**12 * EPS
+#: Central differences turn a difference d in x into d / h in the Jacobian (h ~ fd_step
+#: |x|): a coarse fd_step (exact on a linear model anyway) keeps that amplification at
+#: 1 / 1e-3, which keeps the finite-difference EKF's disagreement under TOL too.
+FD_STEP_LINEAR = 1e-3
 
 # --- linear model with input and partial measurement ---------------------------------
 DT = 0.05
@@ -106,8 +118,8 @@ LIN_FILTERS = {
     # Finite differences turn a 1-ulp difference of x (batched vs single BLAS rounding) into
     # ulp / h in the Jacobian: ~2e-12 at the default h ~ 6e-6. A coarser step (exact on a
     # linear model anyway) keeps the comparison at 1e-12 about the filter's own algebra.
-    "ekf-fd": (lambda x0, P0: BatchEKF(f_lin, h_lin, Q_LIN, R_LIN, x0, P0, fd_step=1e-3),
-               lambda x0, P0: EKF(f_lin, h_lin, Q_LIN, R_LIN, x0, P0, fd_step=1e-3)),
+    "ekf-fd": (lambda x0, P0: BatchEKF(f_lin, h_lin, Q_LIN, R_LIN, x0, P0, fd_step=FD_STEP_LINEAR),
+               lambda x0, P0: EKF(f_lin, h_lin, Q_LIN, R_LIN, x0, P0, fd_step=FD_STEP_LINEAR)),
     "ekf-analytic": (
         lambda x0, P0: BatchEKF(f_lin, h_lin, Q_LIN, R_LIN, x0, P0,
                                 F_jac=jacobian_per_run(lambda x, u: A_LIN),
@@ -235,8 +247,12 @@ def test_masked_runs_unchanged_and_active_runs_match_singles(cls) -> None:
     mask = np.ones(B, dtype=bool)
     mask[[1, 4, 5]] = False
     single_cls = {BatchSRUKF: SRUKF, BatchUKF: UKF, BatchEKF: EKF}[cls]
-    batch = cls(f_lin, h_lin, Q_LIN, R_LIN, x0, P0)
-    singles = [single_cls(f_lin, h_lin, Q_LIN, R_LIN, x0[b], P0[b]) for b in range(B)]
+    # The default step h ~ 6e-6 would turn the batched solves' 1-ulp differences of x into
+    # ulp / h ~ 4e-11 in the EKF's Jacobian (3.9e-12 in x seen on OpenBLAS 0.3.31): not
+    # what this test is about (masking), so the EKF takes the coarse step here.
+    kw = {"fd_step": FD_STEP_LINEAR} if cls is BatchEKF else {}
+    batch = cls(f_lin, h_lin, Q_LIN, R_LIN, x0, P0, **kw)
+    singles = [single_cls(f_lin, h_lin, Q_LIN, R_LIN, x0[b], P0[b], **kw) for b in range(B)]
     for k in range(2):    # all active first
         batch.predict(U[k])
         batch.update(Y[k])

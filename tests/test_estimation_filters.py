@@ -105,8 +105,12 @@ def test_srukf_equals_ukf_negative_w0() -> None:
     dx, dP = max_rel_diff(a, b)
     floor_x, floor_P = max_rel_diff(c, b)
     assert floor_x > 0  # the perturbation does reach the result
-    assert dx < max(10 * floor_x, 1e-12) and dx < 1e-9, (dx, floor_x)
-    assert dP < max(10 * floor_P, 1e-12) and dP < 1e-9, (dP, floor_P)
+    # An absolute cap from the weights, not from one machine's digits: one weighted sum
+    # rounds by up to eps * sum|W| (sum|W| ~ 2 / alpha^2 = 2e6, so ~4e-10 relative), and
+    # 80 steps may accumulate that linearly. (1.1e-9 is seen on OpenBLAS 0.3.31.)
+    cap = np.finfo(float).eps * (np.abs(sr.weights.Wm).sum() + np.abs(sr.weights.Wc).sum()) * len(ys)
+    assert dx < max(10 * floor_x, 1e-12) and dx < cap, (dx, floor_x, cap)
+    assert dP < max(10 * floor_P, 1e-12) and dP < cap, (dP, floor_P, cap)
     assert sr.n_recoveries == 0 and uk.n_recoveries == 0
 
 

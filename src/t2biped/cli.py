@@ -21,6 +21,10 @@ from .choices import CONTROLLERS, ESTIMATORS, NOISE_READING_TEXT, PRESETS, is_pr
 from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
+#: Optional packages by top-level module, with the extra that installs each
+#: (pyproject.toml): a command that needs one names the install line.
+OPTIONAL_MODULES = {"meshcat": "viz", "dask": "dask", "distributed": "dask",
+                    "filterpy": "bench", "pyit2fls": "bench"}
 #: Bounds of ``info --samples`` (one printed line each) and ``--period`` (s):
 #: a shorter period overflows omega**2, a longer one is no sway.
 MAX_SAMPLES = 100_000
@@ -243,6 +247,15 @@ def _dispatch(args: argparse.Namespace) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
+    except ModuleNotFoundError as exc:
+        root = (exc.name or "").split(".")[0]
+        if root not in OPTIONAL_MODULES:
+            print(f"t2biped {args.command}: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        extra = OPTIONAL_MODULES[root]
+        print(f"t2biped {args.command}: needs the optional package {root}: pip install 't2biped[{extra}]' "
+              f"(in a checkout: pip install -e '.[{extra}]')", file=sys.stderr)
+        return EXIT_USAGE
     except SimulationError as exc:  # not the user's mistake: the simulated robot fell
         print(f"t2biped {args.command}: simulation failed: {exc}", file=sys.stderr)
         return 1
