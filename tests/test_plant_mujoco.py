@@ -110,7 +110,7 @@ def test_contact_cop_equals_pinocchio_zmp_within_a_hold(stance, plan, ff):
         d.ctrl[:] = ff[k]
         for j in range(plant.nstep):
             mujoco.mj_forward(m, d)
-            force = plant._contacts(d, 0)
+            force, _ = plant._contacts(d, 0)
             x = plant.x[0]
             p = zmp(model, data, x[:6], x[6:], d.qacc[3:9])
             if j >= settle:

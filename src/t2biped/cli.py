@@ -81,6 +81,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
     from .io import check_run_path, save_run
     from .gait import GaitParams
+    from .report import run_report
     from .sim import SimConfig, parse_noise, simulate, summarize
 
     if args.seed < 0:
@@ -95,26 +96,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     record = simulate(config, args.seed)
     path = save_run(record, args.out)
     s = summarize(record)
-    print(f"controller={config.controller} estimator={config.estimator} preset={config.preset} "
-          f"noise={variance:g} seed={args.seed} plant={config.plant}")
-    print(f"process noise on          {config.process_noise_on}: {NOISE_READING_TEXT[config.process_noise_on]}")
-    print(f"MZSM                      {s['mzsm']:+.4f} m  (true ZMP, eq. 34)")
-    print(f"minimum margin            {s['min_margin']:+.4f} m")
-    print(f"samples with ZMP outside  {s['samples_outside']} of {record.n_samples}")
-    if s["tipped"]:
-        t_tip = float(record["t"][s["first_tip_sample"]])
-        print(f"foot tipped               yes, first at sample {s['first_tip_sample']} (t = {t_tip:.3f} s): "
-              "the true ZMP left the sole, a fall")
-    else:
-        print("foot tipped               no (the true ZMP stayed on the sole at every sample)")
-    if s["physical_fall"]:
-        print(f"fell                      at t = {s['fall_time']:.3f} s (the record ends there)")
-    if config.gait.steps > 1:
-        print(f"steps walked              {s['steps_walked']} of {config.gait.steps} "
-              f"(touch-downs at samples {record.meta['touchdown_samples']})")
-    print(f"swing sole clearance      {1000 * s['min_swing_clearance']:+.2f} mm minimum "
-          "(negative: through the floor; the welded model does not stop it)")
-    print(f"estimation MSE            {s['mse']:.3e}  (mean over samples of the squared joint-angle error)")
+    for line in run_report(record, config, s, args.seed, str(args.out)):
+        print(line)
     print(f"saved {path}")
     # A tip is reported (and counted as a fall by the experiments); the exit
     # status says whether the run itself could go on to the end of the step.

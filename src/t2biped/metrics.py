@@ -9,17 +9,27 @@ import numpy as np
 from .io import RunRecord
 from .zmp import margin
 
-__all__ = ["run_metrics", "summarize"]
+__all__ = ["CONTACT_EDGE_TOLERANCE", "run_metrics", "summarize"]
+
+#: On a contact plant the CoP lies in the hull of the contact points up to the
+#: solver's and the pose's rounding (1e-9 m seen): within this distance (m) of
+#: a sole edge it is on the edge, not beyond it.
+CONTACT_EDGE_TOLERANCE = 1e-6
 
 
 def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = None) -> dict[str, Any]:
     """Margins from the true ZMP, tipping, falls and the estimation error of one run.
 
+    The margin of each sample is taken against the record's ``support``
+    interval where it has one (a contact plant: the stance sole, with the
+    swing sole where that foot bears load), else against [heel, toe].
     MZSM (eq. 34) is the mean margin over the samples run (the paper's,
-    so it stays comparable; a tipping run is not left out). ``tipped``: the
-    true ZMP left the sole at some sample, i.e. the flat-foot assumption
-    failed there (a tipping foot); ``first_tip_sample`` is the first such
-    sample (-1 if none). ``fell``: on the rigid plant, tipped or a
+    so it stays comparable; a tipping run is not left out). ``tipped``: on
+    the rigid plant, the true ZMP left the sole at some sample, i.e. the
+    flat-foot assumption failed there (a tipping foot); on a contact plant,
+    whose CoP cannot leave the sole, the stance foot lost its heel or toe
+    contact (it turned about an edge); ``first_tip_sample`` is the first
+    such sample (-1 if none). ``fell``: on the rigid plant, tipped or a
     physical fall (vertical reaction <= 0); on a contact plant, the
     plant's own fall criterion. ``fall_time`` (s, -1 if none).
     ``steps_walked``: whole steps completed before the fall (all of them
@@ -32,15 +42,27 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     angle and ``mse`` their mean over the six joints.
     """
     meta = {} if meta is None else meta
+    if "support" in arrays:  # per sample (a contact plant measures it); else the sole of sample 0
+        heel, toe = np.asarray(arrays["support"])[:, 0], np.asarray(arrays["support"])[:, 1]
     m = margin(arrays["zmp_true"][:, 0], heel, toe)
     err2 = (arrays["x_true"][:, :6] - arrays["x_est"][:, :6]) ** 2
     per_joint = err2.mean(axis=0)
-    outside = np.flatnonzero(m < 0)
-    tipped = bool(outside.size)
-    first_tip = int(outside[0]) if tipped else -1
+    rigid = meta.get("plant", "rigid") == "rigid"
+    if rigid:
+        outside = np.flatnonzero(m < 0)
+        tip_samples = outside
+    else:
+        # Measured contacts: the CoP cannot leave the loaded soles, it reaches an edge and
+        # the foot turns about it. A CoP within CONTACT_EDGE_TOLERANCE of an edge is on it.
+        outside = np.flatnonzero(m < -CONTACT_EDGE_TOLERANCE)
+        flat = np.asarray(arrays["heel_contact"], bool) & np.asarray(arrays["toe_contact"], bool) \
+            if "heel_contact" in arrays else np.ones(len(m), bool)
+        tip_samples = np.flatnonzero(~flat)
+    tipped = bool(tip_samples.size)
+    first_tip = int(tip_samples[0]) if tipped else -1
     physical = bool(meta.get("physical_fall", False))
     t = np.asarray(arrays["t"])
-    if meta.get("plant", "rigid") == "rigid":
+    if rigid:
         fell = tipped or physical
         fall_time = float(t[first_tip]) if tipped else float(meta.get("physical_fall_time", -1.0))
     else:
@@ -49,7 +71,7 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     step_index = np.asarray(arrays["step_index"]) if "step_index" in arrays else np.zeros(len(t), dtype=int)
     steps = int(meta.get("steps", 1))
     if fell:
-        fall_sample = first_tip if (tipped and meta.get("plant", "rigid") == "rigid") else len(t) - 1
+        fall_sample = first_tip if (tipped and rigid) else len(t) - 1
         steps_walked = int(step_index[fall_sample]) if len(t) else 0
     else:
         steps_walked = steps if meta.get("planned_samples", len(t)) == len(t) else int(step_index[-1])

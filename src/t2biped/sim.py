@@ -271,6 +271,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
         ("x_true", 12), ("y_meas", 12), ("x_est", 12), ("x_prior", 12), ("x_ref", 12), ("qdd_ref", 6),
         ("tau", 6), ("a_true", 6), ("zmp_true", 2), ("zmp_believed", 2), ("x_lookahead", 12),
         ("cop", 2), ("ground_force", 3), ("foot_pose", 3), ("swing_clearance", ()), ("stance_ankle_x", ()))}
+    rec["support"] = np.broadcast_to(np.array([heel, toe]), (B, n_samples, 2)).copy()
     rec["heel_contact"] = rows(dtype=bool, fill=False)
     rec["toe_contact"] = rows(dtype=bool, fill=False)
     rec["zmp_believed_valid"] = rows(dtype=bool, fill=True)
@@ -437,6 +438,8 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
             x = X[b]
             marks = landmarks(model, data, x[:6])
             rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
+            if step.support is not None and np.all(np.isfinite(step.support[b])):
+                rec["support"][b, k] = step.support[b]  # measured by the plant (a contact plant)
             if step.zmp is not None and np.all(np.isfinite(step.zmp[b])):
                 rec["zmp_true"][b, k] = step.zmp[b]  # the plant's own model (the true one under model error)
             else:  # computed here; where the foot is pulled off the ground, the CoM projection
@@ -478,7 +481,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
             continue
         n = run.n_samples
         arrays = {name: value[b, :n].copy() for name, value in rec.items()}
-        x_margin = margin(arrays["zmp_true"][:, 0], heel, toe)
+        x_margin = margin(arrays["zmp_true"][:, 0], arrays["support"][:, 0], arrays["support"][:, 1])
         arrays.update(t=plan.t[:n].copy(), margin=x_margin,
                       margin_believed=margin(arrays["zmp_believed"][:, 0], heel, toe),
                       trunk_target=trunk_target[b, :n].copy(), lean_ref=lean[b, :n].copy(),

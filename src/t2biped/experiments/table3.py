@@ -191,10 +191,19 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
         "- MZSM = (1/N) sum_k min(x_toe - x_zmp(k), x_zmp(k) - x_heel) over the samples "
         "of one step (eq. 34), from the **true** ZMP; mean over all completed runs, tipped or "
         "not, as in the paper, and 95% t-interval.",
-        "- tipped: runs whose true ZMP left the sole at one sample or more. There the flat-foot "
-        "assumption fails: a real foot rotates about its edge (a fall). Wilson 95% interval.",
-        "- swing sole min: lowest height of the swing sole above the ground over the step, mean "
-        "over runs (negative: the welded model lets the swing foot pass through the floor).",
+        *(["- tipped: runs whose true ZMP left the sole at one sample or more. There the flat-foot "
+           "assumption fails: a real foot rotates about its edge (a fall). Wilson 95% interval.",
+           "- swing sole min: lowest height of the swing sole above the ground over the step, mean "
+           "over runs (negative: the welded model lets the swing foot pass through the floor)."]
+          if plant == "rigid" else
+          ["- fell: runs that met the plant's fall criterion (the stance foot pitched beyond 10 deg, the hip "
+           "sank below half the leg length, or the simulation diverged). Wilson 95% interval.",
+           "- On this plant the true ZMP is the measured CoP of both feet and the margin is taken against the "
+           "loaded soles (both soles in the step's first samples, where the rear foot still bears load). A "
+           "fallen run's MZSM covers only the samples before its fall, often those first samples of double "
+           "support, so it is not comparable with a run that walked the step: read the fall rates.",
+           "- swing sole min: lowest height of the swing sole above the ground over the step, mean "
+           "over runs (negative: the sole pressed into the soft floor)."]),
         "- ok/failed: runs completed / runs that failed (a diverged estimator or plant, listed "
         "below); 'N fell': runs whose stance foot was pulled off the ground (vertical reaction <= 0; "
         "the run stops there); (det.): a deterministic cell (no noise reaches it), run once and reported for "

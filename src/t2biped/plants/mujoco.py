@@ -12,10 +12,10 @@ What :meth:`MujocoPlant.step` reports, at the start of the hold (after
 
 * ``acceleration``: the joint part ``qacc[3:9]`` (rad/s^2);
 * ``cop``: the centre of pressure of the **stance** foot's contacts. With
-  contact forces :math:`f_i` at points :math:`p_i`, the wrench about the
-  world origin is :math:`F = \sum f_i`, :math:`M = \sum p_i \times f_i`
-  and the CoP on z = 0 is :math:`(-M_y / F_z,\; M_x / F_z)` (m), NaN when
-  :math:`F_z \le 0` (no stance contact). Its y is that of the contact
+  contact forces :math:`f_i` at points :math:`p_i`, the CoP on z = 0 is
+  :math:`\sum_i p_i f_{z,i} / \sum_i f_{z,i}` (m), a convex combination of
+  the contact points, NaN when :math:`\sum f_{z,i} \le 0` (no stance
+  contact). Its y is that of the contact
   points only: the planar base, not the ground, carries the roll moment.
   The contact is soft: when the torque switches, the foot briefly takes up
   about 1 - solimp[0] of its unconstrained acceleration, so at that
@@ -24,6 +24,16 @@ What :meth:`MujocoPlant.step` reports, at the start of the hold (after
   the contact time constant (2 substeps) and is below 0.1 mm 5 ms into a
   hold (``tests/test_plant_mujoco.py``);
 * ``ground_force``: :math:`\sum f_i` over every foot-ground contact (N);
+* ``zmp``: the true ZMP, the CoP of every foot-ground contact (both feet),
+  x measured from the stance sole point under the ankle (m); with no foot
+  on the floor, the ground projection of the CoM. It is built
+  from the measured contact forces, never from the raw accelerations: right
+  after a torque switch the soft contact distorts ``qacc``, and the
+  welded-foot ZMP of x and ``acceleration`` was 40 mm off the CoP at sample
+  0 of the paper's step;
+* ``support``: the support interval [back, front] along x from the same
+  point (m): the stance sole, and its hull with the swing sole where the
+  swing foot bears load;
 * ``foot_pose``: the stance sole frame (the sole point under the ankle)
   in the world, (x, z, pitch);
 * ``heel_contact`` / ``toe_contact``: some stance contact lies within
@@ -237,10 +247,34 @@ class MujocoPlant(Plant):
         pos = d.site_xpos[self._sole_site]
         return np.array([pos[0], pos[2], _pitch(d.site_xmat[self._sole_site].reshape(3, 3))])
 
-    def _contacts(self, d: mujoco.MjData, i: int) -> np.ndarray:
-        """Fill the foot contacts of run i from d's current contacts; return the total ground force."""
+    def _sole_edges_x(self, d: mujoco.MjData, foot: str) -> tuple[float, float]:
+        """World x of one foot's heel and toe edges on its sole (m)."""
+        p, body = self.params, self._foot[foot]
+        origin, rot = d.xpos[body], d.xmat[body].reshape(3, 3)
+        heel = origin + rot @ np.array([-p.heel_length, 0.0, -p.ankle_height])
+        toe = origin + rot @ np.array([p.toe_length, 0.0, -p.ankle_height])
+        return float(min(heel[0], toe[0])), float(max(heel[0], toe[0]))
+
+    def _support(self, d: mujoco.MjData, i: int, sole_x: float) -> np.ndarray:
+        """Support interval [back, front] along x from the stance sole point (m).
+
+        The stance sole; its hull with the swing sole where that foot bears
+        load (vertical force > 0), as in double support or a scuff.
+        """
+        back, front = self._sole_edges_x(d, "stance")
+        if self.swing_contact.force[i, 2] > 0:
+            swing_back, swing_front = self._sole_edges_x(d, "swing")
+            back, front = min(back, swing_back), max(front, swing_front)
+        return np.array([back - sole_x, front - sole_x])
+
+    def _contacts(self, d: mujoco.MjData, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Fill the foot contacts of run i from d's current contacts.
+
+        Returns the total ground force (N) and its moment about the world
+        origin (N m), both feet together.
+        """
         p = self.params
-        total = np.zeros(3)
+        total, total_moment = np.zeros(3), np.zeros(3)
         for foot, report in (("stance", self.stance_contact), ("swing", self.swing_contact)):
             geom, body = self._soles[foot], self._foot[foot]
             force, moment = np.zeros(3), np.zeros(3)
@@ -256,7 +290,10 @@ class MujocoPlant(Plant):
                 f = con.frame.reshape(3, 3).T @ self._force6[:3]
                 f = f if con.geom2 == geom else -f
                 force += f
-                moment += np.cross(con.pos, f)
+                # The CoP on the floor from the normal forces alone: a convex combination of
+                # the contact points. (The full moment about the origin adds z_i f_x,i / F_z
+                # from the contact points' depth, unbounded as the foot unloads.)
+                moment += (con.pos[1] * f[2], -con.pos[0] * f[2], 0.0)
                 x_local = (rot.T @ (con.pos - origin))[0]
                 heel |= x_local <= -p.heel_length + self.edge_tolerance
                 toe |= x_local >= p.toe_length - self.edge_tolerance
@@ -264,7 +301,8 @@ class MujocoPlant(Plant):
             report.cop[i] = (-moment[1] / force[2], moment[0] / force[2]) if force[2] > 0 else np.nan
             report.heel[i], report.toe[i] = heel, toe
             total += force
-        return total
+            total_moment += moment
+        return total, total_moment
 
     def _fell(self, d: mujoco.MjData, i: int) -> bool:
         if any(d.warning[w].number > 0 for w in _DIVERGED):
@@ -293,6 +331,8 @@ class MujocoPlant(Plant):
         acc = np.full((B, 6), np.nan)
         force = np.full((B, 3), np.nan)
         pose = np.full((B, 3), np.nan)
+        zmp = np.full((B, 2), np.nan)
+        support = np.full((B, 2), np.nan)
         fallen = np.zeros(B, dtype=bool)
         self.stance_contact = FootContact.empty(B)
         self.swing_contact = FootContact.empty(B)
@@ -308,8 +348,14 @@ class MujocoPlant(Plant):
                 d.ctrl[:] = tau[i]
                 mujoco.mj_forward(m, d)
                 acc[i] = d.qacc[3:9]
-                force[i] = self._contacts(d, i)
+                force[i], moment = self._contacts(d, i)
                 pose[i] = self._sole_pose(d)
+                support[i] = self._support(d, i, pose[i, 0])
+                if force[i, 2] > 0:  # the CoP of both feet, from the stance sole point under the ankle
+                    zmp[i] = (-moment[1] / force[i, 2] - pose[i, 0], moment[0] / force[i, 2])
+                else:  # no foot on the floor: the weight's line, the CoM's ground projection
+                    com = d.subtree_com[self._foot["stance"]]
+                    zmp[i] = (com[0] - pose[i, 0], com[1])
                 mujoco.mj_step(m, d, self.nstep)
                 fallen[i] = self._fell(d, i)
         finally:
@@ -317,4 +363,5 @@ class MujocoPlant(Plant):
         return PlantStep(x=self.x, acceleration=acc, cop=self.stance_contact.cop.copy(), ground_force=force,
                          foot_pose=pose, heel_contact=self.stance_contact.heel.copy(),
                          toe_contact=self.stance_contact.toe.copy(), fallen=fallen,
-                         fall_offset=np.where(fallen, np.where(stale, 0.0, self.dt), np.nan))
+                         fall_offset=np.where(fallen, np.where(stale, 0.0, self.dt), np.nan), zmp=zmp,
+                         support=support)

@@ -64,6 +64,11 @@ class PlantStep:
     the stance ankle, where the plant computes it (the rigid plant: its CoP),
     NaN where F_z <= 0; None
     lets the loop compute it from the joint state with the nominal model."""
+    support: np.ndarray | None = None
+    """(B, 2) *start*: the support interval [back, front] along x relative to
+    the stance ankle (m), where the plant measures it (a contact plant: the
+    stance sole and any other loaded sole); None means the stance sole of
+    sample 0, which is what the margin is taken against."""
 
 
 @dataclass

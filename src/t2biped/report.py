@@ -1,0 +1,148 @@
+"""What ``t2biped run`` prints: a run's numbers, what they mean, the verdict, what to try next.
+
+The text is written for someone who has not read the paper: it says what
+the ZMP and its margin are, why a positive mean margin can sit beside a
+fall, what a tip means on the plant that was run, and which command to try
+next. Every number comes from the record (:func:`t2biped.metrics.summarize`),
+so what is printed is what a saved run file says. Terms are defined once in
+``docs/glossary.md``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import textwrap
+from typing import Any
+
+import numpy as np
+
+from .choices import NOISE_READING_TEXT
+from .io import RunRecord
+
+__all__ = ["run_report", "GLOSSARY", "WIDTH"]
+
+#: Line width of the report (characters).
+WIDTH = 100
+
+
+def _wrap(text: str, indent: str = "  ") -> list[str]:
+    return textwrap.wrap(text, WIDTH, subsequent_indent=indent, break_on_hyphens=False)
+
+#: Where the terms of the report are defined (relative to the checkout).
+GLOSSARY = "docs/glossary.md"
+
+_CONTROLLER_TEXT = {"t2flc": "type-2 fuzzy trunk control", "t1flc": "type-1 fuzzy trunk control",
+                    "pid": "the PID baseline", "ctc": "computed torque alone (no trunk control)"}
+_ESTIMATOR_TEXT = {"none": "no estimator (the raw measurement)", "srukf": "SRUKF predictions",
+                   "ukf": "UKF predictions", "ekf": "EKF predictions", "pf": "particle-filter predictions",
+                   "pf-optimal": "optimal-proposal particle-filter predictions"}
+
+
+def _noise_text(config: Any) -> str:
+    variance = config.measurement_noise
+    if variance == 0 and config.process_noise == 0:
+        return "noise: none (a deterministic run)"
+    paper = " (the paper's)" if variance == 1e-3 else ""
+    text = f"noise: w, v ~ N(0, {variance:g} I){paper}; process noise on '{config.process_noise_on}': " \
+           f"{NOISE_READING_TEXT[config.process_noise_on]}"
+    if config.filter_process_noise is not None:
+        text += f"; the filters' Q = {config.filter_process_noise:g} I"
+    return text
+
+
+def _verdict(s: dict[str, Any], record: RunRecord, rigid: bool) -> list[str]:
+    t = record["t"]
+    n = record.n_samples
+    if rigid and s["tipped"]:
+        k = s["first_tip_sample"]
+        text = (f"verdict: FELL. The true ZMP left the sole at sample {k} (t = {t[k]:.3f} s). The welded plant "
+                "holds the foot flat whatever the ZMP does; a real foot would turn about its edge there (a tip), "
+                "so a tip counts as a fall.")
+        if s["mzsm"] > 0:
+            text += (f" The mean margin is positive because {n - s['samples_outside']} of the {n} samples keep "
+                     "the ZMP on the sole; one sample off it is enough to fall.")
+        return _wrap(text)
+    if s["physical_fall"]:
+        cause = ("the stance foot turned past the fall criterion's pitch, or the hip sank below half the leg "
+                 "length" if not rigid else "the ground would have to pull on the foot (vertical reaction <= 0)")
+        return _wrap(f"verdict: FELL at t = {s['fall_time']:.3f} s: {cause}. The record ends there.")
+    if s["tipped"]:  # a contact plant: the foot started to turn, the run ended before it fell
+        k = s["first_tip_sample"]
+        return _wrap(f"verdict: TIPPING. The stance foot lost its heel or toe contact at sample {k} "
+                     f"(t = {t[k]:.3f} s) and began to turn about its edge; the record ends before the plant's "
+                     "fall criterion.")
+    walked = f"{s['steps_walked']} steps" if record.meta.get("steps", 1) > 1 else "the step"
+    return _wrap(f"verdict: WALKED {walked.upper()} with the stance foot flat: the true ZMP stayed on the "
+                 f"support at every sample (minimum margin {s['min_margin']:+.4f} m).")
+
+
+def _next(config: Any, s: dict[str, Any], out: str, rigid: bool) -> list[str]:
+    tips = []
+    noisy = config.measurement_noise > 0
+    filtered = config.estimator != "none"
+    if rigid and s["tipped"] and noisy and config.process_noise_on == "model" and filtered \
+            and config.filter_process_noise is None:
+        tips.append("the filter's Q = 1e-3 (the paper's) makes it follow the noisy measurement: "
+                    "--filter-q 1e-9 matches it to this deterministic plant and keeps the foot flat")
+    elif s["tipped"] and noisy and not filtered:
+        tips.append("the raw measurement drives the loop: --estimator srukf --filter-q 1e-9 filters it")
+    elif s["fell"] and not rigid and noisy:
+        tips.append("--noise none for the noise-free run on this plant, or --plant rigid for the paper's welded foot")
+    elif not s["fell"]:
+        tips.append("t2biped table3 repeats this over 100 seeds and every configuration (about 30 s)")
+    viz = "" if importlib.util.find_spec("meshcat") else " (after pip install -e '.[viz]')"
+    tips.append(f"t2biped replay {out} shows the run in the browser{viz}")
+    lines = _wrap("next: " + tips[0], "      ")
+    for tip in tips[1:]:
+        lines += _wrap("      " + tip, "      ")
+    return lines
+
+
+def run_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: int, out: str) -> list[str]:
+    """The lines ``t2biped run`` prints for one saved run (without the final "saved" line).
+
+    Parameters
+    ----------
+    record : the run record, as saved.
+    config : the :class:`t2biped.config.SimConfig` it was run with.
+    summary : :func:`t2biped.metrics.summarize` of the record.
+    seed : the run's seed.
+    out : the record's path as the user gave it (for the replay command).
+    """
+    s, rigid = summary, config.plant == "rigid"
+    steps = record.meta.get("steps", 1)
+    what = "one step" if steps == 1 else f"a walk of {steps} steps"
+    preset = f" (T{config.controller[1]}FLC, preset {config.preset})" if config.controller in ("t1flc", "t2flc") else ""
+    plant = ("the welded-foot plant (the paper's: the stance foot cannot tip or slide)" if rigid else
+             "the MuJoCo contact plant (both feet on a floor; the ZMP is the measured centre of pressure)")
+    n = record.n_samples
+    k_min = int(np.argmin(record["margin"]))
+    support = "the sole" if rigid else "the loaded soles"
+    lines = [
+        *_wrap(f"{what} of the paper's Figure 2 loop: {_CONTROLLER_TEXT[config.controller]}{preset} on "
+               f"{_ESTIMATOR_TEXT[config.estimator]}, seed {seed}"),
+        f"plant: {plant}",
+        *_wrap(_noise_text(config)),
+        "",
+        "The ZMP (zero-moment point) is where the ground's reaction acts on the feet; a foot stays flat only",
+        "while it lies on the sole. The margin is its distance inside the nearer sole edge: positive on the",
+        f"sole, negative off it. Terms: {GLOSSARY}.",
+        f"  MZSM, the mean margin over the run (eq. 34)  {s['mzsm']:+.4f} m",
+        f"  minimum margin                              {s['min_margin']:+.4f} m at sample {k_min} "
+        f"(t = {record['t'][k_min]:.3f} s)",
+        f"  samples with the ZMP off {support:16s}   {s['samples_outside']} of {n}",
+    ]
+    if steps > 1:
+        lines.append(f"  steps walked                                {s['steps_walked']} of {steps}")
+    if not rigid:
+        lines.append(f"  largest stance-foot pitch                   {np.degrees(s['max_foot_pitch']):.2f} deg")
+    floor = "through the floor; the welded model lets it" if rigid else "pressed into the soft floor"
+    lines += [
+        f"  swing sole clearance                        {1000 * s['min_swing_clearance']:+.2f} mm minimum "
+        f"(negative: {floor})",
+        f"  estimation MSE                              {s['mse']:.3e} rad^2 (joint angles, mean over samples)",
+        "",
+    ]
+    lines += _verdict(s, record, rigid)
+    lines += _next(config, s, out, rigid)
+    return lines
