@@ -71,3 +71,43 @@ def test_a_missing_optional_package_names_its_extra(tmp_path):
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2, result.stderr
     assert "pip install 't2biped[viz]'" in result.stderr and "Traceback" not in result.stderr
+
+
+def _all_actions(parser, path=()):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _all_actions(sub, path + (name,))
+        elif not isinstance(action, argparse._HelpAction):
+            yield path, parser, action
+
+
+def test_every_option_has_help_and_shows_its_default():
+    import argparse
+
+    from t2biped.cli import build_parser
+
+    for path, parser, action in _all_actions(build_parser()):
+        where = f"t2biped {' '.join(path)} {'/'.join(action.option_strings) or action.dest}"
+        assert action.help and action.help != argparse.SUPPRESS, f"{where}: no help text"
+        if action.option_strings and action.default not in (None, False, argparse.SUPPRESS):
+            text = parser.formatter_class("x")._get_help_string(action) % {"default": action.default}
+            assert "default" in text, f"{where}: default {action.default!r} not shown"
+
+
+@pytest.mark.parametrize("args, hint", [
+    (["run", "--seeds", "3"], "did you mean --seed"),
+    (["run", "--plant", "mojoco"], "did you mean mujoco?"),
+    (["rnu"], "did you mean run?"),
+    (["table3", "--sedes", "3", "--out", "/nonexistent/x"], "did you mean --seeds"),
+])
+def test_near_miss_gets_did_you_mean(args, hint):
+    result = run_cli(*args)
+    assert result.returncode == 2 and hint in result.stderr and "Traceback" not in result.stderr
+
+
+def test_top_level_help_is_plain_text():
+    result = run_cli("--help")
+    assert result.returncode == 0 and "``" not in result.stdout and "t2biped run" in result.stdout

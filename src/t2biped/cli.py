@@ -17,10 +17,16 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .argtypes import float_in_range, int_at_least, int_in_range, path_arg
-from .choices import CONTROLLERS, ESTIMATORS, NOISE_READING_TEXT, PRESETS, is_preset_file
+from .choices import CONTROLLERS, ESTIMATORS, PRESETS, is_preset_file
+from .cliparser import Parser
 from .errors import SimulationError, T2BipedError
 
 EXIT_USAGE = 2
+DESCRIPTION = """\
+The biped of Wang et al. (2013), type-2 fuzzy trunk control on SRUKF state
+estimates, rebuilt on Pinocchio: simulate it, reproduce the paper's Table 3
+and Figure 4, replay runs in the browser. Start with `t2biped run`; each
+command has its own --help. Terms (ZMP, margin, MZSM, tip): docs/glossary.md."""
 #: Optional packages by top-level module, with the extra that installs each
 #: (pyproject.toml): a command that needs one names the install line.
 OPTIONAL_MODULES = {"meshcat": "viz", "dask": "dask", "distributed": "dask",
@@ -144,7 +150,7 @@ def preset_arg(text: str) -> str:
 def build_parser() -> argparse.ArgumentParser:
     from .experiments.cli import add_physics_arguments
 
-    parser = argparse.ArgumentParser(prog="t2biped", description=__doc__.splitlines()[0])
+    parser = Parser(prog="t2biped", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("urdf", help="write biped7.urdf, biped7_stance.urdf and biped7_mujoco.xml")
@@ -159,15 +165,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
-    p.add_argument("--controller", choices=CONTROLLERS, default="t2flc")
-    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
+    p.add_argument("--controller", choices=CONTROLLERS, default="t2flc",
+                   help="trunk controller: t2flc (the paper's type-2 fuzzy), t1flc (its type-1 counterpart), "
+                        "pid (the baseline) or ctc (computed torque, no trunk control)")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf",
+                   help="state estimator the controllers act on: srukf (the paper's), ukf, ekf, pf, pf-optimal, "
+                        "or none (the raw measurement)")
     p.add_argument("--preset", type=preset_arg, default="calibrated",
                    help="fuzzy preset (t1flc/t2flc only): paper, calibrated (default: the one that "
                         "keeps this robot's foot flat noise-free) or a tuned PRESET.toml")
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)
-    p.add_argument("--seed", type=int_at_least(0), default=0)
+    p.add_argument("--seed", type=int_at_least(0), default=0,
+                   help="seed of the run's noise draws; one run per call (table3 runs many seeds)")
     p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")
     p.set_defaults(func=_cmd_run)
 
@@ -182,7 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
-    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants", "integrators"])
+    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants", "integrators"],
+                   help="fuzzy (against pyit2fls), estimators (against filterpy), runner (lockstep grid), "
+                        "plants (MuJoCo against rigid) or integrators")
     p.set_defaults(func=_cmd_bench)
 
     from .figures import add_figures_parser  # light: numpy only until it runs

@@ -80,7 +80,7 @@ def add_tune_parser(subparsers: Any) -> None:
                    help="closed-loop objective evaluations (default 240)")
     p.add_argument("--seeds", type=int_at_least(1), default=4, metavar="N",
                    help="training seeds S .. S+N-1 (default 4)")
-    p.add_argument("--first-seed", type=int_at_least(0), default=0, metavar="S")
+    p.add_argument("--first-seed", type=int_at_least(0), default=0, metavar="S", help="first training seed")
     p.add_argument("--holdout", type=int_at_least(1), default=50, metavar="N",
                    help="held-out seeds, from 1000 + S (default 50)")
     p.add_argument("--out", type=path_arg, required=True, metavar="PRESET.toml", help="the tuned preset file")
@@ -92,14 +92,16 @@ def add_tune_parser(subparsers: Any) -> None:
     p.add_argument("--widths", choices=["shared", "per_set"], default="shared",
                    help="T2 footprint widths: one scale per variable (default) or one per set")
     p.add_argument("--input-centres", action="store_true", help="also tune the input sets' centres")
-    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf", help="state estimator of the loop")
     p.add_argument("--noise", default="paper", help="'none', 'paper' or a variance (default paper)")
-    p.add_argument("--process-noise-on", choices=NOISE_READINGS, default="model")
-    p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR")
+    p.add_argument("--process-noise-on", choices=NOISE_READINGS, default="model",
+                   help="where the process noise w enters: state, model (only the filters' Q) or torque")
+    p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR",
+                   help="the filters' Q as a variance on every component (default: the noise's own)")
     p.add_argument("--model-error", type=model_error_arg, default=0.0, metavar="E",
                    help="plant model error, relative half-width (default 0)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint and start over")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(p, "evaluations")
     p.set_defaults(func=_cmd_tune)
 
@@ -109,15 +111,18 @@ def add_tune_parser(subparsers: Any) -> None:
                     "reports every controller (tuned, paper, calibrated; T1 and T2) on held-out seeds. "
                     "Writes presets/, typecompare.csv, typecompare.md and typecompare.png. Interrupted, "
                     "the same command resumes from the presets' checkpoints.")
-    p.add_argument("--out", type=path_arg, default=Path("out/typecompare"), metavar="DIR")
-    p.add_argument("--readings", default="model,state,torque", metavar="LIST")
-    p.add_argument("--model-errors", default="0,0.1,0.2", metavar="LIST")
-    p.add_argument("--budget", type=int_at_least(2), default=240, metavar="N")
-    p.add_argument("--popsize", type=int_at_least(1), default=2)
+    p.add_argument("--out", type=path_arg, default=Path("out/typecompare"), metavar="DIR", help="output folder")
+    p.add_argument("--readings", default="model,state,torque", metavar="LIST",
+                   help="comma-separated noise readings (state, model, torque)")
+    p.add_argument("--model-errors", default="0,0.1,0.2", metavar="LIST",
+                   help="comma-separated plant model errors, relative half-widths")
+    p.add_argument("--budget", type=int_at_least(2), default=240, metavar="N",
+                   help="closed-loop objective evaluations per tuned controller")
+    p.add_argument("--popsize", type=int_at_least(1), default=2, help="population = popsize x parameters")
     p.add_argument("--seeds", type=int_at_least(1), default=4, metavar="N", help="training seeds 0 .. N-1")
     p.add_argument("--holdout", type=int_at_least(1), default=50, metavar="N", help="held-out seeds 1000 ..")
     p.add_argument("--seed", type=int_at_least(0), default=0, help="the optimizer's seed")
-    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="srukf", help="state estimator of the loop")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(p, "evaluations")
     p.set_defaults(func=_cmd_compare)
