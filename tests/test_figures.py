@@ -65,9 +65,10 @@ def test_command_succeeds_and_names_what_is_missing(made):
 def test_image_is_written_valid_and_not_blank(made, name):
     out, _, text = made
     path = out / name
-    if name == "typecompare.png":
-        pytest.skip("--fast leaves out the T1-against-T2 study (minutes of tuning); "
-                    "test_typecompare_figure draws it from a table")
+    if name == "typecompare.png" and not path.exists():
+        assert "skipped" in text and "t2biped compare-types" in text, text
+        pytest.skip("no finished T1-against-T2 study here: skipped with a message (never a weaker "
+                    "one under its name); test_typecompare_figure draws it from a table")
     if name == "replay.png" and find_chromium() is None:
         assert not path.exists()
         pytest.skip("no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it)")
@@ -132,3 +133,32 @@ def test_typecompare_figure_draws_from_a_table(tmp_path):
     path = _figure(rows, tmp_path / "typecompare.png")
     with Image.open(path) as im:
         assert im.format == "PNG" and min(im.size) >= 200
+
+
+def test_without_a_study_typecompare_png_is_kept_not_replaced(tmp_path, monkeypatch, capsys):
+    """An existing picture stays byte-identical: no reduced study is drawn over it."""
+    monkeypatch.chdir(tmp_path)  # no out/typecompare/typecompare.csv here
+    (tmp_path / "img").mkdir()
+    kept = tmp_path / "img" / "typecompare.png"
+    kept.write_bytes(b"the full study's picture")
+    report = make_figures(tmp_path / "img", only=["typecompare.png"], progress=False, log=None)
+    assert kept.read_bytes() == b"the full study's picture"
+    assert "typecompare.png" in report.skipped and "compare-types" in report.skipped["typecompare.png"]
+    assert report.runs == 0
+
+
+def test_without_a_terminal_progress_goes_to_the_log_as_lines(tmp_path, capsys):
+    make_figures(tmp_path, only=["strip_none.png", "strip_model.png"], progress=None, log=None)
+    err = capsys.readouterr().err   # pytest's capture is not a terminal
+    assert "figures: strip_none.png..." in err and "figures: 2 of 2 runs (0 failed)" in err, err
+    assert "\r" not in err
+
+
+def test_failed_runs_are_named(tmp_path, capsys):
+    code = main(["figures", "--out", str(tmp_path), "--only", "figure4.png", "--seeds", "1",
+                 "--estimators", "pf,srukf", "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 0
+    n_failed = int(re.search(r"runs \((\d+) failed\)", out).group(1))
+    assert n_failed == 1 and out.count("\n  - ") == n_failed  # the bootstrap PF diverges at seed 0
+    assert "failed runs (" in out and "  - pf (" in out

@@ -62,8 +62,9 @@ IMAGES: dict[str, str] = {
                        "against plant model error, per noise reading",
 }
 #: Where the T1-against-T2 figure is redrawn from when that study has been run
-#: (``t2biped compare-types --out out/typecompare``, ~15 min); otherwise the
-#: figures command runs a reduced study itself (see :func:`make_figures`).
+#: (``t2biped compare-types --out out/typecompare``, ~15 min); otherwise
+#: :func:`make_figures` skips that image, and says so, rather than draw a
+#: weaker study under the same name.
 TYPECOMPARE_CSV = Path("out/typecompare/typecompare.csv")
 
 #: Images the site will show once their experiment exists: (file name, what
@@ -73,6 +74,10 @@ TODO: list[tuple[str, str, str]] = []
 
 #: Noise readings of the strips, in order; None is the noise-free run.
 STRIP_READINGS: tuple[str | None, ...] = (None, "state", "model", "torque")
+
+#: Why Figure 4's runs fail where they do: the README's finding, not a fault here.
+FAILED_RUNS_NOTE = ("Figure 4 counts them: the bootstrap particle filter diverges under the paper's noise, "
+                    "as docs/results.md reports")
 
 #: Seed of every single run drawn here (the README's main job uses seed 0).
 SEED = 0
@@ -351,27 +356,46 @@ class FiguresReport:
     skipped: dict[str, str] = field(default_factory=dict)
     runs: int = 0
     runs_failed: int = 0
+    failed: list[str] = field(default_factory=list)
+    """One line per failed run: which run, and why."""
     wall_s: float = 0.0
 
 
 class _Bar:
-    """tqdm on stderr counting runs, with failed runs and the image being drawn."""
+    """Progress on stderr: a tqdm bar on a terminal; without one (a log, CI), plain lines.
+
+    ``enabled``: True or False forces the bar on or off; None shows the bar
+    on a terminal and writes a line per image and per tenth of the runs
+    otherwise.
+    """
 
     def __init__(self, total: int, enabled: bool | None) -> None:
         from tqdm.auto import tqdm
 
         self.failed = 0
+        self.total, self.done = total, 0
+        self.lines = enabled is None and not sys.stderr.isatty()
         self.bar = tqdm(total=total, desc="figures", unit="run", file=sys.stderr, dynamic_ncols=True,
                         disable=None if enabled is None else not enabled, smoothing=0.1)
         self.image = ""
 
+    def _line(self, text: str) -> None:
+        if self.lines:
+            print(f"figures: {text}", file=sys.stderr, flush=True)
+
     def runs(self, n: int, failed: int = 0) -> None:
         self.failed += failed
+        tenth = max(1, self.total // 10)
+        before, self.done = self.done, self.done + n
+        if self.done // tenth > before // tenth or self.done == self.total:
+            self._line(f"{self.done} of {self.total} runs ({self.failed} failed)")
         self.bar.update(n)
         self._postfix()
 
     def drawing(self, name: str) -> None:
         self.image = name
+        if name != "done":
+            self._line(f"{name}...")
         self._postfix()
 
     def _postfix(self) -> None:
@@ -477,7 +501,9 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
                 r.index = len(results)
                 results.append(r)
                 report.runs += 1
-                report.runs_failed += 0 if r.ok else 1
+                if not r.ok:
+                    report.runs_failed += 1
+                    report.failed.append(r.describe_failure())
                 bar.runs(1, 0 if r.ok else 1)
             grid = GridResult(results=results, wall_s=time.perf_counter() - t0, backend=backend.describe(),
                               n_workers=1)
@@ -515,16 +541,14 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
                 rows = [{k: (float(v) if k not in ("reading", "controller", "type", "preset_file") else v)
                          for k, v in row.items()} for row in csv.DictReader(TYPECOMPARE_CSV.open())]
                 say(f"typecompare.png: redrawn from {TYPECOMPARE_CSV}")
+                wrote(typecompare_figure(rows, out_dir / "typecompare.png"))
             else:
-                from .experiments.typecompare import run_type_comparison
-                import tempfile
-
-                say("typecompare.png: no finished study at out/typecompare; running a reduced one "
-                    "(budget 48, 2 training and 10 held-out seeds)")
-                with tempfile.TemporaryDirectory() as tmp:
-                    rows = run_type_comparison(tmp, budget=48, train_seeds=2, holdout=10,
-                                               log=lambda _line: None).rows
-            wrote(typecompare_figure(rows, out_dir / "typecompare.png"))
+                # A reduced study would draw a weaker picture under the same name: never that.
+                why = (f"no finished study at {TYPECOMPARE_CSV}; run `t2biped compare-types --out "
+                       f"{TYPECOMPARE_CSV.parent}` (about 15 min on 2 cores) and then `t2biped figures "
+                       "--only typecompare.png`")
+                report.skipped["typecompare.png"] = why
+                say(f"skipped {out_dir / 'typecompare.png'}: {why}")
         bar.drawing("done")
         for name, what, waits in TODO:
             say(f"not yet: {name} ({what}; waits for {waits})")
@@ -546,13 +570,15 @@ def _cmd_figures(args: Any) -> int:
         seeds = min(seeds, 2)
         frame_step = max(frame_step, 8)
         estimators = estimators or ["ekf", "ukf", "srukf"]
-        if only is None:  # the T1-against-T2 study is minutes of tuning: not in a quick check
-            only = [name for name in IMAGES if name != "typecompare.png"]
     report = make_figures(args.out, seeds=seeds, frame_step=frame_step, estimators=estimators, only=only,
                           progress=False if args.no_progress else None)
     print(f"figures: {len(report.written)} images written, {len(report.skipped)} skipped"
           + (f" ({', '.join(report.skipped)})" if report.skipped else "")
           + f"; {report.runs} runs ({report.runs_failed} failed) in {report.wall_s:.1f} s")
+    if report.failed:
+        print(f"failed runs ({FAILED_RUNS_NOTE}):")
+        for line in report.failed:
+            print(f"  - {line}")
     return 0
 
 
