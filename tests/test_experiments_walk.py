@@ -27,8 +27,15 @@ def test_walk_files_match_records(tmp_path):
         assert float(row["steps_walked_mean"]) == np.mean(walked)
         survival = json.loads(row["survival"])
         assert survival == [np.mean([w >= s for w in walked]) for s in range(3)]
+        # Why they ended, recounted from the records: a tip (true ZMP off the sole) or walking all.
+        summaries = [summarize(r) for r in mine]
+        tips = sum(1 for x in summaries if x["tipped"] and x["steps_walked"] < 2)
+        assert int(row["ended_tip"]) == tips
+        assert int(row["walked_all"]) == sum(x["steps_walked"] == 2 for x in summaries)
+        assert int(row["ended_tip"]) + int(row["ended_fall"]) + int(row["walked_all"]) == 2
     assert (out / "survival.png").stat().st_size > 5000
-    assert "steps walked" in (out / "walk.md").read_text()
+    text = (out / "walk.md").read_text()
+    assert "steps walked" in text and "MZSM of step 0, 1" in text and "Noise: none" in text
 
 
 def _label(record):
@@ -36,3 +43,31 @@ def _label(record):
     est = "" if c["estimator"] == "none" else f"+{c['estimator']}"
     preset = f"@{c['preset']}" if c["controller"] in ("t1flc", "t2flc") else ""
     return f"{c['controller']}{est}{preset}"
+
+
+def test_walk_says_why_its_runs_end_under_noise(tmp_path, capsys):
+    out = tmp_path / "walk"
+    code = cli(["walk", "--seeds", "1", "--steps", "2", "--plants", "rigid", "--readings", "model",
+                "--presets", "calibrated", "--out", str(out), "--jobs", "1", "--no-progress"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "Noise: w, v ~ N(0, 0.001 I) (the paper's)" in printed and "ended by a tip" in printed
+    assert "ended by" in (out / "walk.md").read_text()
+
+
+def test_survival_curves_that_coincide_are_offset_and_say_so(tmp_path, monkeypatch):
+    from t2biped.experiments import walk
+
+    drawn = []
+    import matplotlib.axes
+
+    original = matplotlib.axes.Axes.step
+    monkeypatch.setattr(matplotlib.axes.Axes, "step",
+                        lambda self, x, y, *a, **k: drawn.append((np.asarray(y), k)) or original(self, x, y, *a, **k))
+    rows = [{"plant": "rigid", "reading": "model", "configuration": c, "survival": [1.0, 0.0, 0.0],
+             "steps": 2, "noise": 0.0} for c in ("a", "b", "c")]
+    walk.survival_figure(rows, tmp_path / "s.png")
+    ys = [y for y, _ in drawn]
+    assert len({tuple(y) for y in ys}) == 3                       # no two drawn on top of each other
+    assert np.allclose(np.mean(ys, axis=0), [1.0, 0.0, 0.0])       # offsets centred on the truth
+    assert len({k["linestyle"] for _, k in drawn}) == 3

@@ -349,7 +349,12 @@ def cmd_walk(args: argparse.Namespace) -> int:
         args.seeds, steps=args.steps, first_seed=args.first_seed, noise=args.noise, presets=presets,
         readings=args.readings, plants=args.plants, backend=backend, out_dir=args.out,
         save_runs=args.save_runs, progress=_progress(args), sim_extra=extra, partial=True, **stored))
-    return _finish(result, "walk", args)
+    status = _finish(result, "walk", args)
+    if result.rows and result.grid.n_ok:
+        from .walk import endings_line
+
+        print(endings_line(result.rows))
+    return status
 
 
 def add_parsers(subparsers: Any) -> None:

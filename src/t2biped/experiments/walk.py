@@ -34,12 +34,13 @@ from .stats import mean_ci, rate_ci
 from .store import prepare_store
 from .table3 import partial_header, run_line
 
-__all__ = ["walk_specs", "walk_rows", "run_walk", "WalkResult", "WALK_COLUMNS", "survival_figure"]
+__all__ = ["walk_specs", "walk_rows", "run_walk", "WalkResult", "WALK_COLUMNS", "survival_figure", "endings_line",
+           "noise_line"]
 
 WALK_COLUMNS = ["configuration", "display", "reading", "plant", "noise", "steps", "seeds", "n_runs", "n_ok",
                 "n_failed", "steps_walked_mean", "steps_walked_ci_low", "steps_walked_ci_high",
                 "completed_rate", "completed_ci_low", "completed_ci_high", "survival", "mzsm_per_step",
-                "impact_energy_loss_mean_j", "deduplicated"]
+                "impact_energy_loss_mean_j", "deduplicated", "ended_tip", "ended_fall", "walked_all"]
 
 
 def walk_specs(configs: Sequence[ConfigSpec], seeds: Sequence[int], *, steps: int, noise: float,
@@ -73,6 +74,10 @@ def walk_rows(grid: GridResult, configs: Sequence[ConfigSpec], *, steps: int, no
                     vals = [r.summary["mzsm_per_step"][s] for r in ok if len(r.summary["mzsm_per_step"]) > s]
                     per_step.append(float(np.mean(vals)) if vals else math.nan)
                 losses = [e for r in ok for e in r.summary["impact_energy_loss"]]
+                short = [r for r, w in zip(ok, walked) if w < steps]
+                # Why each walk ended: a tip (rigid plant: the true ZMP off the sole) or a fall
+                # (the vertical reaction gone, or the contact plant's fall criterion).
+                tips = sum(1 for r in short if r.summary["tipped"] and plant == "rigid")
                 rows.append({
                     "configuration": c.label, "display": c.display, "reading": reading, "plant": plant,
                     "noise": float(noise), "steps": int(steps),
@@ -82,27 +87,44 @@ def walk_rows(grid: GridResult, configs: Sequence[ConfigSpec], *, steps: int, no
                     "completed_rate": done.rate, "completed_ci_low": done.low, "completed_ci_high": done.high,
                     "survival": survival, "mzsm_per_step": per_step,
                     "impact_energy_loss_mean_j": float(np.mean(losses)) if losses else math.nan,
-                    "deduplicated": any(r.deduplicated for r in results)})
+                    "deduplicated": any(r.deduplicated for r in results),
+                    "ended_tip": tips, "ended_fall": len(short) - tips, "walked_all": len(ok) - len(short)})
     return rows
+
+
+#: Vertical spacing of coinciding survival curves (fraction of runs).
+SURVIVAL_OFFSET = 0.008
+_LINE_STYLES = ("-", "--", "-.", ":")
 
 
 def survival_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     """Fraction of runs still walking at the start of each step, a panel per (plant, reading)."""
+    from matplotlib.ticker import MaxNLocator
+
     from .plots import _figure
 
     panels = sorted({(r["plant"], r["reading"]) for r in rows})
-    cols = min(3, len(panels))
+    cols = math.ceil(math.sqrt(len(panels))) if panels else 1
     nrows = math.ceil(len(panels) / cols)
     fig = _figure(4.2 * cols, 3.2 * nrows)
     axes = np.atleast_1d(fig.subplots(nrows, cols, sharey=True, squeeze=False)).ravel()
     for ax, (plant, reading) in zip(axes, panels):
         mine = [r for r in rows if (r["plant"], r["reading"]) == (plant, reading)]
-        for r in mine:
+        # Curves that coincide (often: every run ends in the same step) are drawn with their own
+        # line style and a small vertical offset each, so that none hides another.
+        coincide = len({tuple(np.round(r["survival"], 12)) for r in mine}) < len(mine)
+        for j, r in enumerate(mine):
             s = np.arange(len(r["survival"]))
-            ax.step(s, r["survival"], where="post", label=r["configuration"], lw=1.4)
+            offset = SURVIVAL_OFFSET * (j - (len(mine) - 1) / 2) if coincide else 0.0
+            ax.step(s, np.asarray(r["survival"]) + offset, where="post", label=r["configuration"], lw=1.4,
+                    color=f"C{j % 10}", linestyle=_LINE_STYLES[(j // 10 + j) % len(_LINE_STYLES)])
+        if coincide:
+            ax.text(0.98, 0.5, f"coinciding curves offset by {SURVIVAL_OFFSET:g} each", transform=ax.transAxes,
+                    fontsize=6, color="0.35", ha="right")
         ax.set_title(f"{plant} plant, w on {reading}", fontsize=9)
-        ax.set_xlabel("steps completed")
-        ax.set_ylim(-0.03, 1.03)
+        ax.set_xlabel("steps completed (step 0 is the first)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylim(-0.08, 1.08)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("fraction of runs with >= that many steps")
     for ax in axes[len(panels):]:
@@ -114,9 +136,36 @@ def survival_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
+def _ended_by(row: dict[str, Any]) -> str:
+    parts = [f"{row['ended_tip']} tip", f"{row['ended_fall']} fall", f"{row['walked_all']} walked all"]
+    return ", ".join(p for p in parts if not p.startswith("0 ")) or "-"
+
+
+def noise_line(rows: Sequence[dict[str, Any]]) -> str:
+    """One sentence on the noise the walks ran under, which is why most of them end early."""
+    if not rows:
+        return ""
+    noise = rows[0]["noise"]
+    readings = sorted({r["reading"] for r in rows})
+    if noise == 0:
+        return "Noise: none (deterministic walks: every seed walks the same)."
+    paper = " (the paper's)" if noise == PAPER_NOISE else ""
+    return (f"Noise: w, v ~ N(0, {noise:g} I){paper} on every run, under the reading(s) {', '.join(readings)} "
+            "(docs/glossary.md); with it on, the walks end where 'ended by' says. `--noise none` walks "
+            "without noise.")
+
+
+def endings_line(rows: Sequence[dict[str, Any]]) -> str:
+    """What ``t2biped walk`` prints after the grid: why its runs ended, in one line."""
+    tips, falls, done = (sum(r[k] for r in rows) for k in ("ended_tip", "ended_fall", "walked_all"))
+    median = np.median([r["steps_walked_mean"] for r in rows if r["n_ok"]]) if rows else math.nan
+    return (f"walk: {tips} runs ended by a tip, {falls} by a fall, {done} walked every step "
+            f"(median over cells of the mean steps walked: {median:.2f}). {noise_line(rows)}")
+
+
 def walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult) -> str:
     headers = ["configuration", "plant", "reading", "steps walked [95% CI]", "walked all [95% CI]",
-               "MZSM of step 1, 2, ...", "ok/failed"]
+               "MZSM of step 0, 1, ...", "ended by", "ok/failed"]
     body = []
     for r in rows:
         per = ", ".join("-" if math.isnan(v) else f"{v:.4f}" for v in r["mzsm_per_step"][:5])
@@ -128,16 +177,20 @@ def walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult) -> str:
                      f"{r['completed_rate']:.2f} [{r['completed_ci_low']:.2f}, {r['completed_ci_high']:.2f}]"
                      if r["n_ok"] else "-",
                      per + (" ..." if len(r["mzsm_per_step"]) > 5 and per != "n/a" else ""),
+                     _ended_by(r),
                      f"{r['n_ok']}/{r['n_failed']}" + (" (det.)" if r["deduplicated"] else "")])
     steps = rows[0]["steps"] if rows else 0
     lines = [*partial_header(grid), f"# Walking: steps walked before a fall, {steps} steps planned", "",
-             markdown_table(headers, body, ["l", "l", "l", "r", "r", "l", "r"]), "",
+             noise_line(rows), "",
+             markdown_table(headers, body, ["l", "l", "l", "r", "r", "l", "l", "r"]), "",
              "- A walk ends at its first tip on the rigid plant (true ZMP off the sole) and at the "
              "contact plant's fall criterion on MuJoCo (foot tilt > 10 deg or hip below half the leg).",
              "- steps walked: whole steps completed before the fall; mean over runs, 95% t-interval. "
              "walked all: fraction of runs completing every step, Wilson 95% interval.",
-             "- MZSM of step s: over the runs that reached it, up to their fall (rigid plant only: on "
-             "MuJoCo the flat-foot ZMP of a rotating foot is not a margin; read the falls).",
+             "- MZSM of step s (step 0 is the first): over the runs that reached it, up to their fall (rigid "
+             "plant only; on MuJoCo read the falls).",
+             "- ended by: how the runs ended: a tip (rigid plant: the true ZMP left the sole), a fall (the "
+             "ground would have to pull, or MuJoCo's fall criterion), or walking every step.",
              "- survival.png draws the survival curves.", run_line(grid)]
     return "\n".join(lines) + "\n"
 
