@@ -128,7 +128,9 @@ def setup(app) -> None:
 
 html_theme = "alabaster"
 html_title = f"t2biped {release}"
-html_static_path: list[str] = []
+html_static_path: list[str] = ["_static"]
+#: Wide tables scroll inside the text column (docs/_static/tables.css).
+html_css_files = ["tables.css"]
 html_theme_options = {
     "description": "Wang et al. (2013) T2FLC + SRUKF biped walking, rebuilt on Pinocchio",
     "fixed_sidebar": True,

@@ -429,3 +429,16 @@ def test_written_files_follow_the_umask(tmp_path):
     finally:
         os.umask(mask)
     assert stat.S_IMODE((tmp_path / "x").stat().st_mode) == 0o640
+
+
+def test_cli_calibrate_default_writes_the_current_folder_not_the_shipped_preset(tmp_path, monkeypatch,
+                                                                              fast_calibration, capsys):
+    from t2biped.cli import main
+
+    shipped = calibrate.PRESET_DIR / "calibrated.toml"
+    before = shipped.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert main(["calibrate"]) == 0
+    assert (tmp_path / "calibrated.toml").is_file() and shipped.read_bytes() == before
+    assert "t2biped run --preset calibrated.toml" in capsys.readouterr().out
+    assert main(["calibrate", "--shipped", "--out", "x.toml"]) == 2

@@ -114,9 +114,15 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import write_calibrated
     from .fileio import check_output_path
 
-    if args.out is not None:
-        check_output_path(args.out, "--out")  # before the calibration, not after
-    print(f"wrote {write_calibrated(args.out)}")
+    if args.shipped and args.out is not None:
+        raise UsageError("--shipped rewrites the package's own preset: give --shipped or --out, not both")
+    out = None if args.shipped else (args.out if args.out is not None else Path("calibrated.toml"))
+    if out is not None:
+        check_output_path(out, "--out")  # before the calibration, not after
+    path = write_calibrated(out)
+    print(f"wrote {path}")
+    if out is not None:
+        print(f"use it with: t2biped run --preset {out}")
     return 0
 
 
@@ -182,8 +188,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("calibrate", help="rewrite the calibrated fuzzy preset from our model")
-    p.add_argument("--out", type=path_arg, default=None, help="output file (default: the shipped preset)")
+    p = sub.add_parser("calibrate", help="recompute the calibrated fuzzy preset from our model")
+    p.add_argument("--out", type=path_arg, default=None,
+                   help="output preset file (default: calibrated.toml in the current folder)")
+    p.add_argument("--shipped", action="store_true",
+                   help="rewrite the preset shipped inside the package instead (for maintainers)")
     p.set_defaults(func=_cmd_calibrate)
 
     from .experiments.cli import add_parsers as add_experiment_parsers

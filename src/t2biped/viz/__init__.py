@@ -9,7 +9,7 @@ For notebooks and scripts::
 
 What is drawn (see :mod:`t2biped.viz.scene`): the true robot (opaque blue,
 the trunk-rooted URDF placed from the stance foot), the estimated robot
-(the same model, translucent orange), the ground and the stance sole
+(the same model, an orange wireframe), the ground and the stance sole
 outline, the true ZMP (green pin) and the believed ZMP (red pin), the true
 trunk centroid (black) and the fuzzy controller's reference for it
 (magenta), animated one frame per sample at ``speed / dt`` frames per

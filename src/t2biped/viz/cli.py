@@ -21,7 +21,7 @@ from .errors import ReplayError
 EXIT_USAGE = 2
 
 DESCRIPTION = ("Replay a saved run in Meshcat: the true robot (opaque blue) and the estimated "
-               "one (translucent orange), the stance sole, the true (green) and believed (red) "
+               "one (orange wireframe), the stance sole, the true (green) and believed (red) "
                "ZMP, the trunk centroid (black) and its fuzzy-controller reference (magenta).")
 
 

@@ -14,7 +14,7 @@ Scene tree (every run under ``/t2biped/<label>``, runs offset in y)::
     /t2biped                 root, shifted so the look-at point is the world origin
       ground, grid           shared by all runs
       <label>/true/<link>    the true robot, opaque (animated)
-      <label>/estimate/<link>  the estimated robot, translucent (animated)
+      <label>/estimate/<link>  the estimated robot, an orange wireframe (animated)
       <label>/sole, sole_top   stance sole outline on the ground and on the foot
       <label>/zmp_true, zmp_believed   ZMP pins (animated)
       <label>/trunk_com, trunk_reference  true trunk centroid and the FLC's target (animated)
@@ -68,6 +68,8 @@ class Palette:
     left: int
     right: int
     opacity: float = 1.0
+    wireframe: bool = False
+    """Draw the boxes' edges only: a robot drawn over another then leaves its colours alone."""
 
     def color(self, link: str) -> int:
         if link.startswith("l_"):
@@ -79,8 +81,10 @@ class Palette:
 
 #: The true robot: opaque blues (left/stance leg darker, right/swing lighter).
 TRUE_PALETTE = Palette(trunk=0x2B5FD9, left=0x1D3F99, right=0x5A8AF2)
-#: The estimated robot: translucent oranges.
-ESTIMATE_PALETTE = Palette(trunk=0xFF8C1A, left=0xE06A00, right=0xFFA64D, opacity=0.4)
+#: The estimated robot: orange wireframes. (Translucent solid boxes over the
+#: true robot, which the estimate nearly covers, blended the blue into grey
+#: and purple.)
+ESTIMATE_PALETTE = Palette(trunk=0xFF8C1A, left=0xE06A00, right=0xFFA64D, opacity=0.9, wireframe=True)
 #: Markers.
 ZMP_TRUE_COLOR = 0x13A34A
 ZMP_BELIEVED_COLOR = 0xD7263D
@@ -217,11 +221,11 @@ def _positions(points: np.ndarray) -> np.ndarray:
     return out
 
 
-def _material(color: int, opacity: float = 1.0) -> g.MeshPhongMaterial:
+def _material(color: int, opacity: float = 1.0, wireframe: bool = False) -> g.MeshPhongMaterial:
     # Translucent boxes show their front faces only (three.js FrontSide = 0):
     # with meshcat's default DoubleSide every box would be two layers deep.
     return g.MeshPhongMaterial(color=color, opacity=opacity, transparent=opacity < 1.0,
-                               side=0 if opacity < 1.0 else 2)
+                               side=0 if opacity < 1.0 else 2, wireframe=wireframe, wireframeLinewidth=2.0)
 
 
 def _loop(points: np.ndarray, color: int) -> g.LineLoop:
@@ -287,7 +291,8 @@ def _draw_robot(vis: meshcat.Visualizer, base: str, palette: Palette, params: Bi
         node = vis[f"{base}/{visual.link}"]
         child = node[f"visual{i}"]
         size = [float(s) + inflate for s in visual.size]
-        child.set_object(g.Box(size), _material(palette.color(visual.link), palette.opacity))
+        child.set_object(g.Box(size), _material(palette.color(visual.link), palette.opacity,
+                                                palette.wireframe))
         child.set_transform(visual.origin)
     for link, transforms in placements.items():
         node = vis[f"{base}/{link}"]
@@ -450,7 +455,7 @@ def legend_html(runs: Sequence[ReplayRun], speed: float, offsets: Sequence[float
     """The key of the standalone page (colours, runs, time base)."""
     rows = [
         f"{_swatch(TRUE_PALETTE.trunk)}true robot &nbsp; "
-        f"{_swatch(ESTIMATE_PALETTE.trunk, 0.6)}estimated robot",
+        f"{_swatch(ESTIMATE_PALETTE.trunk, 0.6)}estimated robot (wireframe)",
         f"{_swatch(ZMP_TRUE_COLOR)}true ZMP &nbsp; {_swatch(ZMP_BELIEVED_COLOR)}believed ZMP "
         "&nbsp; (pins over the stance sole, outlined in black)",
         f"{_swatch(TRUNK_COM_COLOR)}trunk centroid &nbsp; "
