@@ -109,14 +109,22 @@ def check_shot(png, record, commands) -> dict[str, float]:
     est_px = project(trunk_points(record.x_est) + shift, camera, fov)
     assert np.linalg.norm(true_px.mean(0) - est_px.mean(0)) > 40, "robots overlap on screen"
     at_true, at_est = region(rgb, true_px), region(rgb, est_px)
+    # The wireframe's edges run along the trunk's outline: look at its whole length.
+    est_outline = np.vstack([project(trunk_points(record.x_est, h) + shift, camera, fov) for h in (0.05, 0.5, 0.95)])
+    at_est_outline = region(rgb, est_outline, pad=10)
+    # The estimate is an orange wireframe: at its trunk, the coloured (saturated) pixels are its
+    # edges, and they are orange; the rest is the grey scene showing through.
+    coloured = (at_est_outline.max(axis=-1) - at_est_outline.min(axis=-1)) > 0.1
     fractions = {
         "true colour at the true trunk": is_true_colour(at_true).mean(),
-        "estimate colour at the estimated trunk": is_estimate_colour(at_est).mean(),
+        "estimate colour at the estimated trunk": is_estimate_colour(at_est_outline[coloured]).mean(),
+        "coloured pixels at the estimated trunk": coloured.mean(),
         "estimate colour at the true trunk": is_estimate_colour(at_true).mean(),
         "true colour at the estimated trunk": is_true_colour(at_est).mean(),
     }
     assert fractions["true colour at the true trunk"] > 0.6, fractions
     assert fractions["estimate colour at the estimated trunk"] > 0.6, fractions
+    assert fractions["coloured pixels at the estimated trunk"] > 0.02, fractions  # edges are drawn
     assert fractions["estimate colour at the true trunk"] < 0.1, fractions
     assert fractions["true colour at the estimated trunk"] < 0.1, fractions
     # Both colours are rare elsewhere: they are the robots', not the scene's.
