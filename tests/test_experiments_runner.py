@@ -85,10 +85,10 @@ def test_failed_run_is_reported_with_config_and_seed_others_complete(serial_grid
 def test_a_fall_is_a_per_run_failure(monkeypatch):
     real = sim.simulate
 
-    def falls_for_seed_1(config, seed):
+    def falls_for_seed_1(config, seed, **kwargs):
         if seed == 1:
             raise SimulationError("sample 7: the robot has fallen")
-        return real(config, seed)
+        return real(config, seed, **kwargs)
 
     monkeypatch.setattr(sim, "simulate", falls_for_seed_1)
     specs = [RunSpec({"controller": "ctc", "estimator": "none", "process_noise": 1e-3,
@@ -104,7 +104,7 @@ def test_estimator_timer_measures_without_changing_numbers():
     config = sim.SimConfig(controller="t2flc", estimator="srukf")
     original = sim.make_estimator
     result = run_spec(RunSpec(config.to_dict(), 4, group="x"))
-    assert sim.make_estimator is original  # the wrapper is removed afterwards
+    assert sim.make_estimator is original  # a wrapper passed in, no module patched
     assert result.ok
     t = result.timing
     assert t["n_update"] == 41 and t["n_predict"] == 40

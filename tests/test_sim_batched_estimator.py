@@ -49,8 +49,10 @@ def test_timing_shares_a_batched_call_among_its_runs() -> None:
     config = sim.SimConfig(controller="t2flc", estimator="srukf", preset="calibrated")
     original = sim.make_batch_estimator
     with estimator_timer() as probe:
-        sim.simulate_many(config, [0, 1, 2])
+        timed = sim.simulate_many(config, [0, 1, 2], estimator_wrapper=probe.wrap)
     assert sim.make_batch_estimator is original
+    for a, b in zip(timed, sim.simulate_many(config, [0, 1, 2])):  # timing changes no number
+        np.testing.assert_array_equal(a["x_est"], b["x_est"])
     assert len(probe.estimators) == 3 and all(isinstance(e, RunShare) for e in probe.estimators)
     assert all(e.n_update == 41 and e.n_predict == 40 for e in probe.estimators)
     shares = [e.predict_s + e.update_s for e in probe.estimators]

@@ -3,8 +3,7 @@ the estimators (one per run, or one batched filter for a batch), the fuzzy
 trunk compensator, the plant, and the covariances of the noise readings.
 
 :mod:`t2biped.sim` imports these; ``t2biped.experiments.timing`` wraps
-``t2biped.sim.make_estimator`` / ``make_batch_estimator`` where the loop
-looks them up.
+nothing: a timer is a wrapper passed to the loop (``estimator_wrapper``).
 """
 
 from __future__ import annotations
@@ -19,6 +18,7 @@ import pinocchio as pin
 from .choices import is_preset_file
 from .config import SimConfig
 from .gait import GaitParams
+from .loop.registry import ESTIMATOR_KINDS, plant_kind, resolve
 from .model import mass_matrix
 
 __all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "make_plant",
@@ -69,7 +69,7 @@ def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
 #: Estimators the lockstep loop runs as one batched filter for the whole batch
 #: (:mod:`t2biped.estimation.batch`, batch-size invariant); the particle filters
 #: stay one object per run (their draws come from per-run generators).
-BATCHED_ESTIMATORS = ("srukf", "ukf", "ekf")
+BATCHED_ESTIMATORS = tuple(name for name, kind in ESTIMATOR_KINDS.items() if kind.batched)
 
 
 def _filter_covariances(config: SimConfig, Q_process: np.ndarray | None):
@@ -176,19 +176,6 @@ def _build_flc(config: SimConfig):
 
 def make_plant(config: SimConfig, model: pin.Model, n_runs: int, seeds: Sequence[int] | None = None):
     """The configured true dynamics for a batch of ``n_runs`` runs (``seeds``
-    draw each run's plant under model error)."""
-    if config.plant == "mujoco":
-        from .plants.mujoco import MujocoPlant
-
-        return MujocoPlant(config.biped, dt=config.gait.dt, n_runs=n_runs)
-    from .plants import RigidPlant
-
-    run_params = None
-    if config.model_error or config.payload:
-        from .uncertainty import plant_params_for_seed
-
-        seeds = range(n_runs) if seeds is None else seeds
-        run_params = [plant_params_for_seed(config.biped, config.model_error, config.payload, int(s))
-                      for s in seeds]
-    return RigidPlant(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps,
-                      params=config.biped, support=config.impact_support, run_params=run_params)
+    draw each run's plant under model error): the registry's plant class,
+    ``from_config``."""
+    return resolve(plant_kind(config.plant).factory).from_config(config, model, n_runs, seeds)

@@ -1,13 +1,17 @@
 """Names of the walking loop's configurations, in one light module.
 
 The command line builds its parsers from these without importing
-Pinocchio; :mod:`t2biped.sim` validates configurations against them.
+Pinocchio; :mod:`t2biped.sim` validates configurations against them. The
+plant, estimator and controller names come from the one table of names,
+:mod:`t2biped.loop.registry`.
 """
 
-CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
+from .loop.registry import CONTROLLER_KINDS, ESTIMATOR_KINDS, PLANT_KINDS
+
+CONTROLLERS = tuple(CONTROLLER_KINDS)
 #: Controllers with fuzzy trunk compensation.
-FLC_CONTROLLERS = ("t1flc", "t2flc")
-ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
+FLC_CONTROLLERS = tuple(name for name, kind in CONTROLLER_KINDS.items() if kind.fuzzy)
+ESTIMATORS = tuple(ESTIMATOR_KINDS)
 PRESETS = ("paper", "calibrated")
 
 
@@ -25,7 +29,7 @@ def is_preset_file(text: object) -> bool:
 NOISE_READINGS = ("state", "model", "torque")
 #: The true dynamics: ``rigid`` (the paper's welded stance foot) or
 #: ``mujoco`` (a contact simulation in which the foot can tip).
-PLANTS = ("rigid", "mujoco")
+PLANTS = tuple(PLANT_KINDS)
 #: What each reading means, for tables and the command line.
 NOISE_READING_TEXT = {
     "model": "the plant is deterministic; w enters only the estimators' Q (the paper's text on "

@@ -15,6 +15,7 @@ from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, NOISE_READINGS, P
 from .control import ComputedTorqueGains, PIDGains
 from .errors import ParameterError
 from .gait import GaitParams
+from .loop.registry import controller_kind, estimator_kind, plant_kind
 from .params import BipedParams, reject_unknown_fields
 
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
@@ -139,7 +140,7 @@ class SimConfig:
                 raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
         if not self.model_error < 1:
             raise ParameterError(f"SimConfig.model_error must lie in [0, 1), got {self.model_error!r}")
-        if self.plant == "mujoco" and (self.model_error or self.payload):
+        if not plant_kind(self.plant).model_error and (self.model_error or self.payload):
             raise ParameterError("SimConfig.model_error and payload need plant='rigid' (the MuJoCo plant "
                                  "builds one model for its batch; a perturbed MuJoCo plant is not built yet)")
         if not self.noise_floor > 0:
@@ -171,7 +172,7 @@ class SimConfig:
 
     @property
     def uses_flc(self) -> bool:
-        return self.controller in FLC_CONTROLLERS
+        return controller_kind(self.controller).fuzzy
 
     @property
     def rate_noise(self) -> float:
@@ -183,7 +184,7 @@ class SimConfig:
         """No random input reaches this configuration's runs (every seed gives the same record)."""
         plant_noise = self.process_noise_on != "model" and (self.process_noise > 0 or self.rate_noise > 0
                                                              or bool(self.process_noise_torque))
-        random_filter = self.estimator in ("pf", "pf-optimal")
+        random_filter = estimator_kind(self.estimator).random
         return not plant_noise and self.measurement_noise == 0 and not random_filter and self.model_error == 0
 
     def to_dict(self) -> dict[str, Any]:

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from .io import RunRecord
+from .loop.registry import plant_kind
 from .zmp import margin
 
 __all__ = ["CONTACT_EDGE_TOLERANCE", "run_metrics", "summarize"]
@@ -47,7 +48,7 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     m = margin(arrays["zmp_true"][:, 0], heel, toe)
     err2 = (arrays["x_true"][:, :6] - arrays["x_est"][:, :6]) ** 2
     per_joint = err2.mean(axis=0)
-    rigid = meta.get("plant", "rigid") == "rigid"
+    rigid = plant_kind(meta.get("plant", "rigid")).tip_is_fall
     if rigid:
         outside = np.flatnonzero(m < 0)
         tip_samples = outside

@@ -18,6 +18,7 @@ import numpy as np
 
 from .choices import NOISE_READING_TEXT
 from .io import RunRecord
+from .loop.registry import controller_kind, estimator_kind, plant_kind
 
 __all__ = ["run_report", "GLOSSARY", "WIDTH"]
 
@@ -30,13 +31,6 @@ def _wrap(text: str, indent: str = "  ") -> list[str]:
 
 #: Where the terms of the report are defined (relative to the checkout).
 GLOSSARY = "docs/glossary.md"
-
-_CONTROLLER_TEXT = {"t2flc": "type-2 fuzzy trunk control", "t1flc": "type-1 fuzzy trunk control",
-                    "pid": "the PID baseline", "ctc": "computed torque alone (no trunk control)"}
-_ESTIMATOR_TEXT = {"none": "no estimator (the raw measurement)", "srukf": "SRUKF predictions",
-                   "ukf": "UKF predictions", "ekf": "EKF predictions", "pf": "particle-filter predictions",
-                   "pf-optimal": "optimal-proposal particle-filter predictions"}
-
 
 def _noise_text(config: Any) -> str:
     variance = config.measurement_noise
@@ -79,7 +73,7 @@ def _verdict(s: dict[str, Any], record: RunRecord, rigid: bool) -> list[str]:
 def _next(config: Any, s: dict[str, Any], out: str, rigid: bool) -> list[str]:
     tips = []
     noisy = config.measurement_noise > 0
-    filtered = config.estimator != "none"
+    filtered = estimator_kind(config.estimator).filters
     if rigid and s["tipped"] and noisy and config.process_noise_on == "model" and filtered \
             and config.filter_process_noise is None:
         tips.append("the filter's Q = 1e-3 (the paper's) makes it follow the noisy measurement: "
@@ -109,18 +103,18 @@ def run_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: in
     seed : the run's seed.
     out : the record's path as the user gave it (for the replay command).
     """
-    s, rigid = summary, config.plant == "rigid"
+    s, rigid = summary, plant_kind(config.plant).tip_is_fall
     steps = record.meta.get("steps", 1)
     what = "one step" if steps == 1 else f"a walk of {steps} steps"
-    preset = f" (T{config.controller[1]}FLC, preset {config.preset})" if config.controller in ("t1flc", "t2flc") else ""
-    plant = ("the welded-foot plant (the paper's: the stance foot cannot tip or slide)" if rigid else
-             "the MuJoCo contact plant (both feet on a floor; the ZMP is the measured centre of pressure)")
+    preset = (f" ({config.controller.upper()}, preset {config.preset})"
+              if controller_kind(config.controller).fuzzy else "")
+    plant = plant_kind(config.plant).text
     n = record.n_samples
     k_min = int(np.argmin(record["margin"]))
     support = "the sole" if rigid else "the loaded soles"
     lines = [
-        *_wrap(f"{what} of the paper's Figure 2 loop: {_CONTROLLER_TEXT[config.controller]}{preset} on "
-               f"{_ESTIMATOR_TEXT[config.estimator]}, seed {seed}"),
+        *_wrap(f"{what} of the paper's Figure 2 loop: {controller_kind(config.controller).text}{preset} on "
+               f"{estimator_kind(config.estimator).text}, seed {seed}"),
         f"plant: {plant}",
         *_wrap(_noise_text(config)),
         "",

@@ -269,7 +269,7 @@ def _run_simulate(spec: RunSpec) -> tuple[dict[str, Any], dict[str, float], Any]
     config = SimConfig.from_dict(dict(spec.config))
     with estimator_timer() as probe:
         t0 = time.perf_counter()
-        record = simulate(config, spec.seed)
+        record = simulate(config, spec.seed, estimator_wrapper=probe.wrap)
         total = time.perf_counter() - t0
     timing = {"total_s": total}
     timing.update(probe.timing())
@@ -352,7 +352,7 @@ def _run_lockstep(items: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
         config = SimConfig.from_dict(dict(items[0][1].config))
         with estimator_timer() as probe:
             t0 = time.perf_counter()
-            outcomes = simulate_many(config, seeds, errors="return")
+            outcomes = simulate_many(config, seeds, errors="return", estimator_wrapper=probe.wrap)
             total = time.perf_counter() - t0
     except (KeyboardInterrupt, SystemExit):
         raise

@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from .aggregate import STAT_COLUMNS, group_results, group_stats
 from ..choices import NOISE_READING_TEXT, NOISE_READINGS
+from ..loop.registry import plant_kind
+from .aggregate import STAT_COLUMNS, group_results, group_stats
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt, fmt_ci, markdown_table, write_csv, atomic_write_text
 from .runner import Backend, GridResult, RunSpec, run_grid
@@ -147,7 +148,7 @@ def _rate(row: dict[str, Any]) -> str:
     """Tipped runs on the rigid plant; on a contact plant, the runs that fell."""
     if not row["n_ok"]:
         return "-"
-    if row.get("plant", "rigid") != "rigid":
+    if not plant_kind(row.get("plant", "rigid")).tip_is_fall:
         return f"{row['n_fell']}/{row['n_ok']} [{row['fall_ci_low']:.2f}, {row['fall_ci_high']:.2f}]"
     return f"{row['n_tipped']}/{row['n_ok']} [{row['tip_ci_low']:.2f}, {row['tip_ci_high']:.2f}]"
 
@@ -159,7 +160,8 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
     headers = ["configuration", "preset"]
     for noise in noises:
         t = _noise_title(noise)
-        fall = "tipped [95% CI]" if (rows[0]["plant"] if rows else "rigid") == "rigid" else "fell [95% CI]"
+        fall = "tipped [95% CI]" if plant_kind(rows[0]["plant"] if rows else "rigid").tip_is_fall \
+            else "fell [95% CI]"
         headers += [f"MZSM (m), {t} [95% CI]", "paper", fall, "swing sole min (mm)", "ok/failed"]
     align = ["l", "l"] + ["r"] * (len(headers) - 2)
     plant = rows[0]["plant"] if rows else "rigid"
@@ -195,7 +197,7 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
            "assumption fails: a real foot rotates about its edge (a fall). Wilson 95% interval.",
            "- swing sole min: lowest height of the swing sole above the ground over the step, mean "
            "over runs (negative: the welded model lets the swing foot pass through the floor)."]
-          if plant == "rigid" else
+          if plant_kind(plant).tip_is_fall else
           ["- fell: runs that met the plant's fall criterion (the stance foot pitched beyond 10 deg, the hip "
            "sank below half the leg length, or the simulation diverged). Wilson 95% interval.",
            "- On this plant the true ZMP is the measured CoP of both feet and the margin is taken against the "

@@ -1,43 +1,36 @@
 """Time spent in an estimator's ``predict`` and ``update`` during ``simulate``.
 
-``simulate`` builds its estimator with ``t2biped.sim.make_estimator`` and
-calls only ``update(y)``, ``predict(tau)`` and attribute reads on it. Inside
-:func:`estimator_timer`, that factory is wrapped so that the estimator it
-returns is a :class:`TimedEstimator`: a transparent proxy that forwards
-every call and attribute to the real estimator and adds up the wall time
-(``time.perf_counter``) of its ``predict`` and ``update`` calls. The numbers
-of the run are untouched (the same methods run on the same inputs).
-
-The wrapper is installed once for all threads that are inside a timer
-(reference counted) and only proxies estimators built by a thread that is
-inside one; other callers of ``make_estimator`` get the plain estimator.
+The loop takes an ``estimator_wrapper`` (:func:`t2biped.loop.lockstep.simulate_many`):
+called on every estimator it builds, it returns the object the loop uses.
+:meth:`TimerProbe.wrap` returns a :class:`TimedEstimator`, a transparent
+proxy that forwards every call and attribute to the real estimator and adds
+up the wall time (``time.perf_counter``) of its ``predict`` and ``update``
+calls. The numbers of the run are untouched (the same methods run on the
+same inputs).
 
 Batched estimators. ``simulate_many`` runs the SRUKF, UKF and EKF as *one*
-batched filter for all its runs (``t2biped.sim.make_batch_estimator``, also
-wrapped here): a :class:`TimedBatchEstimator` times each batched
-``predict``/``update`` call and charges every run that was active in it an
-equal share, the call's time divided by the number of active runs. The
-probe then holds one per-run view (:class:`RunShare`) per run of the batch,
-so ``probe.estimators[b]`` is run b's estimator time as before (for B = 1,
-the time of the filter itself).
+batched filter for all its runs: a :class:`TimedBatchEstimator` times each
+batched ``predict``/``update`` call and charges every run that was active in
+it an equal share, the call's time divided by the number of active runs.
+The probe then holds one per-run view (:class:`RunShare`) per run of the
+batch, so ``probe.estimators[b]`` is run b's estimator time (for B = 1, the
+time of the filter itself).
 
-If ``simulate`` one day records the time itself (``record.meta`` key
-``estimator_time_s``), prefer that; this module is the stand-in.
+Usage::
+
+    with estimator_timer() as probe:
+        records = simulate_many(config, seeds, estimator_wrapper=probe.wrap)
+    probe.timing()
 """
 
 from __future__ import annotations
 
-import threading
 import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 
 __all__ = ["TimedEstimator", "TimedBatchEstimator", "RunShare", "TimerProbe", "estimator_timer"]
 
-_local = threading.local()
-_lock = threading.Lock()
-_state: dict[str, Any] = {"depth": 0, "original": None, "wrapper": None,
-                          "original_batch": None, "wrapper_batch": None}
 
 
 class TimedEstimator:
@@ -141,10 +134,22 @@ class RunShare:
 
 
 class TimerProbe:
-    """Collects the estimators built while a timer is active in this thread."""
+    """Collects the estimators it wrapped (:meth:`wrap`), one timing per run."""
 
     def __init__(self) -> None:
         self.estimators: list[Any] = []   # TimedEstimator or RunShare, one per run
+
+    def wrap(self, estimator: Any, batched: bool) -> Any:
+        """The estimator the loop should use: a timed proxy, registered here."""
+        if estimator is None:
+            return None
+        if batched:
+            timed = TimedBatchEstimator(estimator)
+            self.estimators.extend(RunShare(timed, b) for b in range(estimator.n_runs))
+            return timed
+        timed = TimedEstimator(estimator)
+        self.estimators.append(timed)
+        return timed
 
     def timing(self) -> dict[str, float]:
         """``estimator_s`` (predict + update), its parts and call counts;
@@ -160,63 +165,7 @@ class TimerProbe:
         }
 
 
-def _make_wrapper(original):
-    def make_estimator(*args: Any, **kwargs: Any) -> Any:
-        estimator = original(*args, **kwargs)
-        probe = getattr(_local, "probe", None)
-        if estimator is None or probe is None:
-            return estimator
-        timed = TimedEstimator(estimator)
-        probe.estimators.append(timed)
-        return timed
-
-    make_estimator.__wrapped__ = original  # type: ignore[attr-defined]
-    make_estimator.__doc__ = original.__doc__
-    return make_estimator
-
-
-def _make_batch_wrapper(original):
-    def make_batch_estimator(*args: Any, **kwargs: Any) -> Any:
-        estimator = original(*args, **kwargs)
-        probe = getattr(_local, "probe", None)
-        if estimator is None or probe is None:
-            return estimator
-        timed = TimedBatchEstimator(estimator)
-        probe.estimators.extend(RunShare(timed, b) for b in range(estimator.n_runs))
-        return timed
-
-    make_batch_estimator.__wrapped__ = original  # type: ignore[attr-defined]
-    make_batch_estimator.__doc__ = original.__doc__
-    return make_batch_estimator
-
-
 @contextmanager
 def estimator_timer() -> Iterator[TimerProbe]:
-    """Context in which ``simulate``'s estimator is timed; yields the probe."""
-    from .. import sim
-
-    with _lock:
-        if _state["depth"] == 0:
-            _state["original"] = sim.make_estimator
-            _state["wrapper"] = _make_wrapper(sim.make_estimator)
-            sim.make_estimator = _state["wrapper"]
-            _state["original_batch"] = sim.make_batch_estimator
-            _state["wrapper_batch"] = _make_batch_wrapper(sim.make_batch_estimator)
-            sim.make_batch_estimator = _state["wrapper_batch"]
-        _state["depth"] += 1
-    probe = TimerProbe()
-    previous = getattr(_local, "probe", None)
-    _local.probe = probe
-    try:
-        yield probe
-    finally:
-        _local.probe = previous
-        with _lock:
-            _state["depth"] -= 1
-            if _state["depth"] == 0:
-                if sim.make_estimator is _state["wrapper"]:
-                    sim.make_estimator = _state["original"]
-                if sim.make_batch_estimator is _state["wrapper_batch"]:
-                    sim.make_batch_estimator = _state["original_batch"]
-                _state["original"] = _state["wrapper"] = None
-                _state["original_batch"] = _state["wrapper_batch"] = None
+    """A fresh probe; pass ``probe.wrap`` as the loop's ``estimator_wrapper``."""
+    yield TimerProbe()

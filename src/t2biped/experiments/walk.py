@@ -26,6 +26,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..choices import NOISE_READINGS, PLANTS
+from ..loop.registry import plant_kind
 from .aggregate import group_results
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt_ci, markdown_table, save_figure, write_csv, atomic_write_text
@@ -77,7 +78,7 @@ def walk_rows(grid: GridResult, configs: Sequence[ConfigSpec], *, steps: int, no
                 short = [r for r, w in zip(ok, walked) if w < steps]
                 # Why each walk ended: a tip (rigid plant: the true ZMP off the sole) or a fall
                 # (the vertical reaction gone, or the contact plant's fall criterion).
-                tips = sum(1 for r in short if r.summary["tipped"] and plant == "rigid")
+                tips = sum(1 for r in short if r.summary["tipped"] and plant_kind(plant).tip_is_fall)
                 rows.append({
                     "configuration": c.label, "display": c.display, "reading": reading, "plant": plant,
                     "noise": float(noise), "steps": int(steps),
@@ -169,7 +170,7 @@ def walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult) -> str:
     body = []
     for r in rows:
         per = ", ".join("-" if math.isnan(v) else f"{v:.4f}" for v in r["mzsm_per_step"][:5])
-        if r["plant"] != "rigid":  # the flat-foot ZMP of a foot already rotating means nothing
+        if not plant_kind(r["plant"]).tip_is_fall:  # a contact plant: read its falls
             per = "n/a"
         body.append([r["display"] + (f" ({r['configuration'].split('@')[1]})" if "@" in r["configuration"] else ""),
                      r["plant"], r["reading"],

@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from ..control import computed_torque, feedforward_torques
 from ..errors import ParameterError
+from ..loop.registry import PLANT_KINDS
 from ..gait import GaitParams, GaitPlan, plan_step
 from ..mjcf import ContactParams
 from ..model import stance_model
@@ -132,7 +133,7 @@ def bench_closed_loop(batch_sizes: tuple[int, ...] = (1, 10), repeats: int = 2) 
     rows = []
     for batch in batch_sizes:
         times = {}
-        for plant in ("rigid", "mujoco"):
+        for plant in PLANT_KINDS:
             config = SimConfig(preset="calibrated", process_noise=0.0, measurement_noise=0.0, plant=plant)
             simulate_many(config, [0])  # warm-up: models, presets, plans
             best = float("inf")

@@ -124,6 +124,12 @@ class MujocoPlant(Plant):
     heel/toe contact.
     """
 
+    @classmethod
+    def from_config(cls, config, model, n_runs: int, seeds=None) -> "MujocoPlant":
+        """The plant of a :class:`~t2biped.config.SimConfig` for ``n_runs`` runs (one robot
+        for the batch: ``model`` and ``seeds`` are not used)."""
+        return cls(config.biped, dt=config.gait.dt, n_runs=n_runs)
+
     def __init__(self, params: BipedParams | None = None, dt: float = 0.025, n_runs: int = 1,
                  contact: ContactParams | None = None, fall: FallCriterion | None = None,
                  edge_tolerance: float = 1e-3) -> None:

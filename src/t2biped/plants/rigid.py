@@ -43,6 +43,20 @@ class RigidPlant(Plant):
     ``substeps``: Dormand-Prince 5 steps per sample.
     """
 
+    @classmethod
+    def from_config(cls, config, model: pin.Model, n_runs: int, seeds=None) -> "RigidPlant":
+        """The plant of a :class:`~t2biped.config.SimConfig` for ``n_runs`` runs; ``seeds``
+        draw each run's robot under model error (``config.model_error``, ``payload``)."""
+        run_params = None
+        if config.model_error or config.payload:
+            from ..uncertainty import plant_params_for_seed
+
+            seeds = range(n_runs) if seeds is None else seeds
+            run_params = [plant_params_for_seed(config.biped, config.model_error, config.payload, int(s))
+                          for s in seeds]
+        return cls(model, dt=config.gait.dt, n_runs=n_runs, substeps=config.plant_substeps,
+                   params=config.biped, support=config.impact_support, run_params=run_params)
+
     def __init__(self, model: pin.Model, dt: float, n_runs: int = 1, substeps: int = 10,
                  params: BipedParams | None = None, support: str = "auto",
                  run_params: "list[BipedParams] | None" = None) -> None:

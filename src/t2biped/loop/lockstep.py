@@ -1,0 +1,268 @@
+"""The closed loop of the paper's Figure 2 for a batch of runs in lockstep: the stages, built once.
+
+:func:`simulate_many` turns the configuration into its parts once (plan,
+plant, estimator bank, fuzzy compensator, noise), builds the list of
+stages (:mod:`t2biped.loop.stages`) and runs::
+
+    for k in samples:
+        for stage in sample_stages: stage(k, state)
+        if k is the last sample: break
+        for stage in passage_stages: stage(k, state)
+
+The module docstring of :mod:`t2biped.sim` describes the data flow and the
+readings of the noise.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..build import _noise_covariances, make_batch_estimator, make_estimator, make_flc, make_plant, torque_noise
+from ..config import SimConfig
+from ..control import PID, ComputedTorqueGains, feedforward_torques
+from ..dynamics import BipedProcess
+from ..errors import ParameterError
+from ..exchange import exchange_jacobian, impact_map
+from ..gait import GaitParams, set_trunk_pitch, trunk_reference
+from ..io import RunRecord
+from ..model import landmarks, stance_model
+from ..params import BipedParams
+from ..walk_plan import plan_walk
+from . import stages as st
+from .estimators import BatchedBank, EstimatorBank, PerRunBank
+from .recorder import allocate_rows, finish_records
+from .registry import controller_kind, estimator_kind, plant_kind
+from .state import BatchState, RunState
+
+__all__ = ["simulate_many", "simulate", "EstimatorWrapper", "Parts", "build_parts", "initial_state",
+           "build_stages", "run_stages"]
+
+#: ``wrap(estimator, batched)`` -> the estimator the loop uses (a timer, say);
+#: called once per estimator built.
+EstimatorWrapper = Callable[[Any, bool], Any]
+
+
+def check_seed(seed: Any) -> int:
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+@functools.lru_cache(maxsize=16)
+def _setup(params: BipedParams, gait: GaitParams):
+    """The stance model and the walk plan, built once per process per (robot, gait).
+
+    Shared read-only: the loop and its plants make their own ``Data``; the
+    plan's arrays are only read.
+    """
+    return stance_model(params), plan_walk(gait, params)
+
+
+@dataclass
+class _Noise:
+    """Every run's noise, drawn up front from its seed (common random numbers)."""
+
+    V: np.ndarray
+    """(B, N, 12) measurement noise v."""
+    w_state: np.ndarray
+    """(B, N, 12) the ``state`` reading's w (zeros under the others)."""
+    tau_dist: np.ndarray
+    """(B, N, 6) the ``torque`` reading's disturbance (zeros under the others)."""
+    filter_seqs: list
+
+
+def _draw_noise(config: SimConfig, seeds: Sequence[int], n_samples: int, tau_sigma: np.ndarray) -> _Noise:
+    q_diag, r_diag = _noise_covariances(config)
+    B = len(seeds)
+    W = np.zeros((B, n_samples, 12))
+    V = np.zeros((B, n_samples, 12))
+    filter_seqs = []
+    for b, seed in enumerate(seeds):
+        noise_seq, filter_seq = np.random.SeedSequence(seed).spawn(2)
+        noise_rng = np.random.default_rng(noise_seq)
+        # Same draws under every reading: the state reading scales them by
+        # sqrt(Q), the torque reading drives the disturbance with the rate half.
+        W[b] = noise_rng.standard_normal((n_samples, 12))
+        V[b] = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
+        filter_seqs.append(filter_seq)
+    reading = config.process_noise_on
+    w_state = W * np.sqrt(q_diag) if reading == "state" else np.zeros_like(W)
+    tau_dist = W[:, :, 6:] * tau_sigma if reading == "torque" else np.zeros((B, n_samples, 6))
+    return _Noise(V, w_state, tau_dist, filter_seqs)
+
+
+def _bank(config: SimConfig, process: Any, x0: np.ndarray, noise: _Noise, Q_process: Any,
+          wrap: EstimatorWrapper | None) -> EstimatorBank:
+    B = len(noise.filter_seqs)
+    if estimator_kind(config.estimator).batched:
+        filter_ = make_batch_estimator(config, process, x0.copy(), B, Q_process)
+        return BatchedBank(wrap(filter_, True) if wrap else filter_)
+    filters = []
+    for seq in noise.filter_seqs:
+        est = make_estimator(config, process, x0.copy(), seq, Q_process)
+        filters.append(wrap(est, False) if (wrap and est is not None) else est)
+    return PerRunBank(filters)
+
+
+@dataclass
+class Parts:
+    """The loop's parts, turned from the configuration once (read-only while the loop runs)."""
+
+    config: SimConfig
+    model: Any
+    data: Any
+    plan: Any
+    plant: Any
+    process: Any
+    flc: Any
+    bank: EstimatorBank
+    noise: _Noise
+    x0: np.ndarray
+    tau_ff: np.ndarray
+    tau_sigma: np.ndarray
+    heel: float
+    toe: float
+    exchanges: frozenset
+
+    def impact(self, x: np.ndarray) -> np.ndarray:
+        """The support exchange on a state (impact, then the mirror map)."""
+        return impact_map(x, self.config.biped, self.config.impact_support).x_post
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """The Jacobian of :meth:`impact` at x."""
+        return exchange_jacobian(x, self.config.biped, self.config.impact_support)
+
+
+def build_parts(config: SimConfig, seeds: Sequence[int], compensator: Any = None,
+                estimator_wrapper: EstimatorWrapper | None = None) -> Parts:
+    """Plan, plant, estimators, fuzzy compensator and noise of a batch, from the configuration."""
+    B, p = len(seeds), config.biped
+    model, plan = _setup(p, config.gait)
+    data = model.createData()
+    process = BipedProcess(model, dt=config.gait.dt, **({} if config.filter_substeps is None
+                                                        else {"substeps": config.filter_substeps}))
+    plant = make_plant(config, model, B, seeds)
+    flc = make_flc(config) if compensator is None else compensator
+    lean0 = 0.0
+    if flc is not None:
+        # The step starts from the pose the trunk controller held at the end of
+        # the previous step, not upright: otherwise its first command would be a
+        # jump of the trunk reference.
+        lean0 = float(trunk_reference(flc(plan.hip[0, 0], plan.swing_ankle[0, 0]), plan.hip[0, 0], p,
+                                      max_lean=config.gait.max_lean))
+    x0 = np.concatenate([set_trunk_pitch(plan.q[0], lean0), plan.qd[0]])
+    tau_ff = feedforward_torques(model, plan.q, plan.qd, plan.qdd)
+    marks0 = landmarks(model, data, plan.q[0])
+    Q_process, tau_sigma = None, np.zeros(6)
+    if config.process_noise_on == "torque":
+        tau_sigma, Q_process = torque_noise(config, model, x0, tau_ff[0], process)
+    noise = _draw_noise(config, seeds, plan.t.shape[0], tau_sigma)
+    bank = _bank(config, process, x0, noise, Q_process, estimator_wrapper)
+    return Parts(config, model, data, plan, plant, process, flc, bank, noise, x0, tau_ff, tau_sigma,
+                 heel=marks0["heel"][0], toe=marks0["toe"][0],
+                 exchanges=frozenset(int(k) for k in plan.exchanges))  # samples that start a new step
+
+
+def initial_state(parts: Parts, seeds: Sequence[int]) -> BatchState:
+    """The batch at sample 0: every run active, at x0, with the torque holding the initial pose."""
+    config, plan, x0 = parts.config, parts.plan, parts.x0
+    B, n_samples = len(seeds), plan.t.shape[0]
+    runs = [RunState(s) for s in seeds]
+    if controller_kind(config.controller).joint == "pid":
+        for run in runs:
+            run.pid = PID.from_model(parts.model, plan.q[0], config.gait.dt, config.pid)
+    parts.plant.reset(np.repeat(x0[None], B, axis=0))
+    return BatchState(runs=runs, rec=allocate_rows(B, n_samples, parts.heel, parts.toe),
+                      lean=np.zeros((B, n_samples)),
+                      trunk_target=np.repeat(plan.hip[None, :, 0], B, axis=0),  # upright: CoM over the hip
+                      flc_inputs=np.repeat(np.stack([plan.hip[:, 0], plan.swing_ankle[:, 0]], axis=1)[None],
+                                           B, axis=0),
+                      x_prior=np.repeat(x0[None], B, axis=0), tau_prev=np.repeat(parts.tau_ff[:1], B, axis=0),
+                      stance_x=np.zeros(B), active=np.ones(B, dtype=bool))
+
+
+def build_stages(parts: Parts) -> tuple[list, list]:
+    """The stages of a sample, and those of the passage to the next one (module docstring)."""
+    config, plant, plan, model, data = parts.config, parts.plant, parts.plan, parts.model, parts.data
+    uses_estimator = estimator_kind(config.estimator).filters
+    n_samples = plan.t.shape[0]
+    sample = [
+        st.Measure(plant, parts.noise.V),
+        st.Estimate(parts.bank),
+        st.LookAhead(parts.process if uses_estimator else None, parts.exchanges, parts.impact, n_samples),
+        *([st.TrunkTarget(parts.flc, model, data, plan, config.biped, config.gait.max_lean)]
+          if parts.flc is not None else []),
+        st.JointReference(plan),
+        st.JointControl(model, data, plan, ComputedTorqueGains(config.kp, config.kv), parts.tau_ff,
+                        config.pid.feedforward),
+        st.PlantStep(plant, model, data, parts.noise.tau_dist, plan.t, parts.heel, parts.toe,
+                     stop_at_tip=config.stop_at_tip and plant_kind(config.plant).tip_is_fall),
+    ]
+    passage = [
+        st.Predict(parts.bank if uses_estimator else None),
+        *([st.Disturb(plant, parts.noise.w_state)] if config.process_noise_on == "state" else []),
+        st.Exchange(plant, parts.bank, parts.exchanges, parts.impact, parts.jacobian),
+        st.CheckPlant(plant),
+    ]
+    return sample, passage
+
+
+def run_stages(state: BatchState, sample: Sequence[Any], passage: Sequence[Any], n_samples: int) -> None:
+    """``for k: sample stages; unless k is the last sample, passage stages`` until no run is active."""
+    for k in range(n_samples):
+        if not state.refresh().size:
+            break
+        for stage in sample:
+            stage(k, state)
+        if k + 1 == n_samples:
+            break
+        for stage in passage:
+            stage(k, state)
+
+
+def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), *, compensator=None,
+                  errors: str = "raise", estimator_wrapper: EstimatorWrapper | None = None) -> list:
+    """Run the Figure 2 loop for every seed, in lockstep; one record per seed, in order.
+
+    All runs share one plant call per sample (``B`` = number of seeds). A
+    run that falls physically stops at the fall (its record ends there);
+    a run whose estimator or plant diverges numerically fails with a
+    :class:`~t2biped.errors.SimulationError`: raised (``errors="raise"``,
+    the first one) or put in that run's place in the list
+    (``errors="return"``). ``compensator`` (a callable (x_hip, x_ankle) ->
+    trunk-centroid x, m) replaces the configured fuzzy controller, e.g. a
+    preset being fitted. ``estimator_wrapper(estimator, batched)`` wraps
+    every estimator built (a timer: :func:`t2biped.experiments.timing.estimator_timer`).
+    """
+    config = SimConfig() if config is None else config
+    if errors not in ("raise", "return"):
+        raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
+    seeds = [check_seed(s) for s in seeds]
+    if not seeds:
+        raise ParameterError("simulate_many needs at least one seed")
+    if compensator is not None and not config.uses_flc:
+        raise ParameterError(f"a compensator needs a fuzzy controller configuration (t1flc/t2flc), "
+                             f"got controller={config.controller!r}")
+    parts = build_parts(config, seeds, compensator, estimator_wrapper)
+    state = initial_state(parts, seeds)
+    run_stages(state, *build_stages(parts), parts.plan.t.shape[0])
+    return finish_records(state, plan=parts.plan, config=config, bank=parts.bank, heel=parts.heel, toe=parts.toe,
+                          exchanges=parts.exchanges, w_state=parts.noise.w_state, tau_dist=parts.noise.tau_dist,
+                          tau_sigma=parts.tau_sigma, errors=errors)
+
+
+def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None,
+             estimator_wrapper: EstimatorWrapper | None = None) -> RunRecord:
+    """Run one step of the Figure 2 loop; returns the full record (no disk I/O).
+
+    The one-run case of :func:`simulate_many`: ``simulate(c, s)`` equals
+    ``simulate_many(c, [s])[0]``. A numerical divergence raises
+    :class:`~t2biped.errors.SimulationError`; a fall does not (see
+    ``summarize(record)["fell"]``).
+    """
+    return simulate_many(config, [check_seed(seed)], compensator=compensator,
+                         estimator_wrapper=estimator_wrapper)[0]

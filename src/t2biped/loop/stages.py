@@ -1,0 +1,327 @@
+"""The stages of the paper's Figure 2, each one call on the whole batch: ``stage(k, state)``.
+
+In a sample k, in order (:data:`t2biped.loop.simulate` builds the list once):
+
+1. :class:`Measure`: y(k) = x(k) + v(k).
+2. :class:`Estimate`: the estimator's update with y(k) -> x^(k|k).
+3. :class:`LookAhead`: the prediction of the next sample from the newest
+   estimate with the torque still held, x^-(k+1) = f(x^(k|k), tau(k-1))
+   (across the support exchange where the next sample starts a step);
+   without an estimator, y(k).
+4. :class:`TrunkTarget`: FK of that state -> hip and swing-ankle x -> fuzzy
+   controller -> trunk-centroid target -> IK box: the trunk lean.
+5. :class:`JointReference`: the planned legs with that lean.
+6. :class:`JointControl`: computed torque (eq. 33) or PID on x^(k|k) -> tau(k).
+7. :class:`PlantStep`: hold tau(k) over T -> x(k+1); the true ZMP, the margin
+   and the fall checks of sample k.
+
+Then, unless k was the last sample, the passage to the next one:
+
+8. :class:`Predict`: the estimator's time update with tau(k).
+9. :class:`Disturb`: under the ``state`` reading, w(k) added to x(k+1).
+10. :class:`Exchange`: at a touch-down, the support passes to the other leg
+    (plant, estimators, PID).
+11. :class:`CheckPlant`: a plant state gone NaN or inf fails its run.
+
+Every stage takes its parts as constructor arguments (the plant, the
+estimator bank, the fuzzy compensator, the plan), so a timed estimator or
+another plant is a different argument, not a patched module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+import pinocchio as pin
+
+from ..control import computed_torque
+from ..gait import set_trunk_pitch, trunk_reference
+from ..model import landmarks, total_com
+from ..zmp import ground_point, ground_wrench, margin
+from .estimators import EstimatorBank
+from .state import BatchState
+
+__all__ = ["Measure", "Estimate", "LookAhead", "TrunkTarget", "JointReference", "JointControl", "PlantStep",
+           "Predict", "Disturb", "Exchange", "CheckPlant", "flat_foot_zmp", "believed_zmp"]
+
+
+def flat_foot_zmp(model: pin.Model, data: pin.Data, state: np.ndarray,
+                  acceleration: np.ndarray) -> tuple[np.ndarray, bool]:
+    """ZMP (m) of the welded model at ``state`` = [q, qd] with joint accelerations.
+
+    Where the vertical ground reaction is <= 0 no ZMP exists: the CoM's
+    ground projection is returned with ``False`` (never a NaN).
+    """
+    q, v = state[:6], state[6:]
+    point = ground_point(*ground_wrench(model, data, q, v, acceleration))
+    if point is not None:
+        return point, True
+    return total_com(model, data, q)[1][:2], False
+
+
+def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
+                 acceleration: np.ndarray) -> tuple[np.ndarray, bool]:
+    """ZMP the controller believes in, from its state estimate (m): the
+    :func:`flat_foot_zmp` of the belief; where a noisy belief implies no
+    ground contact the record holds the believed CoM's ground projection and
+    ``zmp_believed_valid`` is False for that sample."""
+    return flat_foot_zmp(model, data, belief, acceleration)
+
+
+@dataclass
+class Measure:
+    """y(k) = x(k) + v(k); the sample's true state and measurement into the records."""
+
+    plant: Any
+    V: np.ndarray
+    """(B, N, 12) measurement noise, drawn up front from each run's seed."""
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        idx = state.refresh()
+        state.X = X = self.plant.x
+        state.Y = X + self.V[:, k]
+        rec = state.rec
+        rec["x_true"][idx, k] = X[idx]
+        rec["stance_ankle_x"][idx, k] = state.stance_x[idx]
+        rec["y_meas"][idx, k] = state.Y[idx]
+        rec["x_prior"][idx, k] = state.x_prior[idx]
+        state.belief = state.Y.copy()
+
+
+@dataclass
+class Estimate:
+    """The estimator's measurement update: x^(k|k) (y(k) itself without an estimator)."""
+
+    bank: EstimatorBank
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        self.bank.update(state, state.Y, k)
+        idx = state.refresh()
+        state.rec["x_est"][idx, k] = state.belief[idx]
+
+
+@dataclass
+class LookAhead:
+    """The state the trunk controller reads: the estimator's prediction of sample k+1.
+
+    A mean-only evaluation of the process model from x^(k|k) with tau(k-1)
+    still held; the filter's own time update (:class:`Predict`) uses the
+    torque actually applied. Without an estimator: y(k), for sample k.
+    """
+
+    process: Callable[[np.ndarray, np.ndarray], np.ndarray] | None
+    exchanges: frozenset
+    impact: Callable[[np.ndarray], np.ndarray]
+    n_samples: int
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        idx = state.idx
+        if self.process is not None and idx.size:
+            source = state.belief.copy()
+            source[idx] = self.process(state.belief[idx], state.tau_prev[idx])
+            if k + 1 in self.exchanges:  # the sample predicted starts a new step: predict across it
+                for b in idx:
+                    if np.all(np.isfinite(source[b])):
+                        source[b] = self.impact(source[b])
+            for b in idx:
+                if not np.all(np.isfinite(source[b])):
+                    state.fail(b, f"sample {k}: the estimator's prediction diverged (NaN or inf)")
+            idx = state.refresh()
+            state.source, state.target_sample = source, min(k + 1, self.n_samples - 1)
+        else:
+            state.source, state.target_sample = state.Y, k
+        state.rec["x_lookahead"][idx, k] = state.source[idx]
+
+
+@dataclass
+class TrunkTarget:
+    """Fuzzy trunk control: FK of the look-ahead -> (hip x, swing-ankle x) -> trunk target -> lean.
+
+    The IK box leans the trunk about the planned hip of the sample the
+    target is for: about the hip it read instead, the hip's estimation
+    error would enter the lean undamped (measured: 2-5 cm less margin under
+    the paper's noise).
+    """
+
+    flc: Callable[[float, float], float]
+    model: pin.Model
+    data: pin.Data
+    plan: Any
+    params: Any
+    max_lean: float
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        idx = state.idx
+        if not idx.size:
+            return
+        for b in idx:
+            marks = landmarks(self.model, self.data, state.source[b, :6])
+            state.flc_inputs[b, k] = (marks["hip"][0], marks["swing_ankle"][0])
+            # One scalar inference per run (~12 us), not one batched call: the
+            # batched path's matrix products round differently with the batch
+            # size (1e-17), and the closed loop would carry that into a run's
+            # numbers; this way a run is the same alone and in any batch.
+            state.trunk_target[b, k] = float(self.flc(state.flc_inputs[b, k, 0], state.flc_inputs[b, k, 1]))
+        state.lean[idx, k] = trunk_reference(state.trunk_target[idx, k], self.plan.hip[state.target_sample, 0],
+                                             self.params, max_lean=self.max_lean)
+
+
+@dataclass
+class JointReference:
+    """The planned joint angles of sample k with the trunk at its lean."""
+
+    plan: Any
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        idx = state.idx
+        state.q_ref = set_trunk_pitch(np.repeat(self.plan.q[k][None], state.n_runs, axis=0), state.lean[:, k])
+        state.rec["x_ref"][idx, k, :6], state.rec["x_ref"][idx, k, 6:] = state.q_ref[idx], self.plan.qd[k]
+        state.rec["qdd_ref"][idx, k] = self.plan.qdd[k]
+
+
+@dataclass
+class JointControl:
+    """tau(k) from the estimate: computed torque (eq. 33), or each run's PID."""
+
+    model: pin.Model
+    data: pin.Data
+    plan: Any
+    gains: Any
+    tau_ff: np.ndarray
+    pid_feedforward: bool
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        idx, belief, plan = state.idx, state.belief, self.plan
+        tau = np.zeros((state.n_runs, 6))
+        for b in idx:
+            pid = state.runs[b].pid
+            if pid is not None:
+                ff = self.tau_ff[k] if self.pid_feedforward else 0.0
+                tau[b] = pid(belief[b, :6], belief[b, 6:], state.q_ref[b], plan.qd[k], ff)
+            else:
+                tau[b] = computed_torque(self.model, self.data, belief[b, :6], belief[b, 6:], state.q_ref[b],
+                                         plan.qd[k], plan.qdd[k], self.gains)
+        state.rec["tau"][idx, k] = tau[idx]
+        state.tau = state.tau_prev = tau
+
+
+@dataclass
+class PlantStep:
+    """Hold tau(k) (plus the torque disturbance) over T: x(k+1), the true ZMP and the falls of sample k.
+
+    The true ZMP is the plant's own where it measures one (a contact plant:
+    the CoP), else the welded model's from the true state and acceleration.
+    A physical fall stops the run; with ``stop_at_tip``, on a plant whose
+    tip is a fall (:attr:`~t2biped.loop.registry.PlantKind.tip_is_fall`), so
+    does a true ZMP off the sole.
+    """
+
+    plant: Any
+    model: pin.Model
+    data: pin.Data
+    tau_dist: np.ndarray
+    """(B, N, 6) the torque disturbance of the ``torque`` reading (zeros otherwise)."""
+    t: np.ndarray
+    heel: float
+    toe: float
+    stop_at_tip: bool
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        idx, rec = state.idx, state.rec
+        step = self.plant.step(state.tau + self.tau_dist[:, k], state.active)
+        for name, value in (("a_true", step.acceleration), ("cop", step.cop),
+                            ("ground_force", step.ground_force), ("foot_pose", step.foot_pose),
+                            ("heel_contact", step.heel_contact), ("toe_contact", step.toe_contact)):
+            rec[name][idx, k] = value[idx]
+        for b in idx:
+            self._one_run(k, state, b, state.X[b], step)
+        state.refresh()
+
+    def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any) -> None:
+        rec, run = state.rec, state.runs[b]
+        marks = landmarks(self.model, self.data, x[:6])
+        rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
+        if step.support is not None and np.all(np.isfinite(step.support[b])):
+            rec["support"][b, k] = step.support[b]  # measured by the plant (a contact plant)
+        if step.zmp is not None and np.all(np.isfinite(step.zmp[b])):
+            rec["zmp_true"][b, k] = step.zmp[b]  # the plant's own model (the true one under model error)
+        else:  # computed here; where the foot is pulled off the ground, the CoM projection
+            rec["zmp_true"][b, k] = flat_foot_zmp(self.model, self.data, x, step.acceleration[b])[0]
+        a_believed = pin.aba(self.model, self.data, state.belief[b, :6], state.belief[b, 6:], state.tau[b])
+        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = believed_zmp(
+            self.model, self.data, state.belief[b], a_believed)
+        run.n_samples = k + 1
+        if step.fallen[b]:
+            run.physical_fall = True
+            run.fall_time = float(self.t[k] + step.fall_offset[b])
+            state.active[b] = False
+        elif self.stop_at_tip and margin(rec["zmp_true"][b, k, 0], self.heel, self.toe) < 0:
+            run.tip_stop = True
+            state.active[b] = False
+
+
+@dataclass
+class Predict:
+    """The estimator's time update with the torque applied: x^-(k+1|k) (y(k) without one)."""
+
+    bank: EstimatorBank | None
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        if self.bank is not None:
+            self.bank.predict(state, state.tau, k)
+        else:
+            state.x_prior[state.idx] = state.Y[state.idx]  # no estimator: the last measurement is all it knows
+        state.refresh()
+
+
+@dataclass
+class Disturb:
+    """The ``state`` reading: w(k) added to the true x(k+1) (the paper's equation read literally)."""
+
+    plant: Any
+    w_state: np.ndarray
+    """(B, N, 12) the state noise of each sample."""
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        self.plant.kick(np.where(state.active[:, None], self.w_state[:, k], 0.0))
+
+
+@dataclass
+class Exchange:
+    """Touch-down after sample k: the plant's exchange, then the estimators and each run's PID."""
+
+    plant: Any
+    bank: EstimatorBank
+    exchanges: frozenset
+    impact: Callable[[np.ndarray], np.ndarray]
+    jacobian: Callable[[np.ndarray], np.ndarray]
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        if k + 1 not in self.exchanges or not state.idx.size:
+            return
+        ex = self.plant.exchange(state.active)
+        for b in np.flatnonzero(state.active):
+            run = state.runs[b]
+            # NaN (a contact plant: the contacts did the impact) is stored as None in JSON
+            run.energy_lost.append(None if np.isnan(ex.energy_lost[b]) else float(ex.energy_lost[b]))
+            run.qd_jump.append(None if np.isnan(ex.qd_jump[b]).any() else [float(v) for v in ex.qd_jump[b]])
+            run.landing.append([float(ex.landing_height[b]), float(ex.landing_pitch[b])])
+            state.stance_x[b] = ex.stance_x[b]
+            if run.pid is not None:
+                run.pid.reset()  # the integral's joints change roles with the legs
+        self.bank.relabel(state, k, self.impact, self.jacobian)
+
+
+@dataclass
+class CheckPlant:
+    """A plant state gone NaN or inf fails its run (the runs of the passage, before an exchange)."""
+
+    plant: Any
+
+    def __call__(self, k: int, state: BatchState) -> None:
+        X_next = self.plant.x
+        for b in state.idx:
+            if not np.all(np.isfinite(X_next[b])):
+                state.fail(b, f"sample {k + 1}: the plant state diverged (NaN or inf)")
