@@ -248,7 +248,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return 1
     except (T2BipedError, ValueError, ImportError) as exc:
         print(f"t2biped {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return getattr(exc, "exit_status", EXIT_USAGE)  # 75: a store fault worth retrying
     except OSError as exc:  # a path the user gave cannot be read or written
         where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"t2biped {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)

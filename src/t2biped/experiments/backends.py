@@ -10,6 +10,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -146,7 +147,13 @@ def _iter_joblib(chunks, n_jobs: int, retries: int, notes: list[str]):
             notes.append(note)
             _note(f"t2biped: {note}")
         finally:
-            stream.close()  # on an interrupt: joblib aborts and stops its workers
+            # On an interrupt or a store fault: joblib aborts and stops its
+            # workers; its warning about finished tasks left unused is noise
+            # there (the caller reports the stop in one line).
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=r".*tasks have been successfully executed",
+                                        category=UserWarning)
+                stream.close()
 
 
 def _ignore_sigint() -> None:

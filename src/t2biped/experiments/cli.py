@@ -22,6 +22,13 @@ or SIGTERM the workers stop, the finished runs stay in the store, the
 tables are written from them with a ``PARTIAL: k of n runs`` line at the
 top of the Markdown, one line on stderr gives the command that resumes,
 and the exit status is 130.
+
+When the store cannot take a chunk (disk full, locked by another process
+for more than ``--store-timeout`` s, read-only, an I/O error), the chunk is
+retried once after a short wait, then the grid stops the same way: PARTIAL
+tables from the runs committed so far, one line on stderr naming the cause
+and the command that resumes, exit status 75 (EX_TEMPFAIL: retry later)
+or 2 (read-only: the user's to fix).
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ from ..argtypes import int_at_least, path_arg
 from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 
 from .output import output_set
+from .store import BUSY_TIMEOUT_S
 
 __all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_command", "cmd_table3",
            "cmd_filters", "cmd_sweep"]
@@ -82,10 +90,28 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                     help="SQLite file of the store (default: OUT/results.sqlite)")
     sx.add_argument("--no-store", action="store_true",
                     help="keep no store (an interrupt then loses the finished runs' numbers)")
+    st.add_argument("--store-timeout", type=_store_timeout, default=BUSY_TIMEOUT_S, metavar="S",
+                    help="seconds a store write waits for another process's lock before the grid "
+                         f"stops with a resume line (default {BUSY_TIMEOUT_S:g})")
     b = add_backend_arguments(p, "runs")
     b.add_argument("--retries", type=_nonneg_int, default=2, metavar="N",
                    help="resubmit the unfinished chunks up to N times per grid when local worker "
                         "processes die (killed, out of memory); default 2")
+
+
+#: Longest --store-timeout (s): a day; beyond that a held lock is a hang.
+MAX_STORE_TIMEOUT_S = 86400.0
+
+
+def _store_timeout(text: str) -> float:
+    """argparse type of --store-timeout: seconds, from 0 to a day."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid time {text!r} (seconds)") from None
+    if not 0 <= value <= MAX_STORE_TIMEOUT_S:
+        raise argparse.ArgumentTypeError(f"must be from 0 to {MAX_STORE_TIMEOUT_S:g} s, got {text}")
+    return value
 
 
 def add_backend_arguments(p: argparse.ArgumentParser, what: str) -> Any:
@@ -176,13 +202,15 @@ def store_from_args(args: argparse.Namespace) -> dict[str, Any]:
                          "fresh deletes them)")
     if args.no_store:
         return {"store": None, "resume": False, "fresh": False}
+    from .store import StoreTarget, check_store_path
+
     path = args.store if args.store is not None else Path(args.out) / "results.sqlite"
-    if path.is_dir():
-        raise ValueError(f"--store {path} is a folder; give a file name (e.g. {path / 'results.sqlite'})")
+    check_store_path(path, "--store" if args.store is not None else "results store")
     if args.resume and not path.exists():
         print(f"t2biped {args.command}: no results store at {path} yet; running every run",
               file=sys.stderr)
-    return {"store": path, "resume": args.resume, "fresh": args.fresh}
+    timeout = getattr(args, "store_timeout", BUSY_TIMEOUT_S)
+    return {"store": StoreTarget(path, timeout), "resume": args.resume, "fresh": args.fresh}
 
 
 def resume_command(args: argparse.Namespace) -> str:
@@ -210,6 +238,14 @@ def interrupted_line(args: argparse.Namespace, grid: Any = None, signame: str | 
     store = args.store if args.store is not None else Path(args.out) / "results.sqlite"
     tables = "; tables marked PARTIAL" if grid is not None and grid.partial else ""
     return f"{what}, kept in {store}{tables}. To resume: {resume_command(args)}"
+
+
+def store_fault_line(args: argparse.Namespace, grid: Any) -> str:
+    """The one line printed when a store fault stopped an experiment."""
+    tables = "; tables marked PARTIAL" if grid.partial else ""
+    return (f"t2biped {args.command}: stopped after {len(grid.results)} of {grid.n_specs} runs: "
+            f"{grid.store_fault_message} (the chunk was retried once); the committed runs are kept"
+            f"{tables}. To resume: {resume_command(args)}")
 
 
 def _run_experiment(args: argparse.Namespace, run: Any) -> Any:
@@ -254,6 +290,10 @@ def _finish(result: Any, what: str, args: argparse.Namespace | None = None) -> i
         if args is not None:
             print(interrupted_line(args, grid), file=sys.stderr)
         return 130
+    if grid.store_fault is not None:
+        if args is not None:
+            print(store_fault_line(args, grid), file=sys.stderr)
+        return grid.store_fault_status or 75
     if grid.n_ok == 0:
         print(f"t2biped {what}: every run failed; the tables hold no statistics", file=sys.stderr)
         return 1

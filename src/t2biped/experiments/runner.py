@@ -45,6 +45,17 @@ names the signal). Worker processes of the joblib backend ignore SIGINT
 (a Ctrl-C at a terminal reaches the whole process group): the main process
 stops them.
 
+Store faults: when a chunk cannot be committed (disk full, the store
+locked by another process beyond its timeout, read-only, an I/O error;
+:class:`~.store.StoreUnavailable`), the commit is tried once more after
+:func:`retry_backoff_s`; if it fails again the grid stops as on an
+interrupt. The workers are stopped, the result holds the runs committed
+so far (not the chunk in hand: the tables are those a ``resume`` starts
+from), ``GridResult.store_fault`` names the cause, and with
+``partial=True`` that result is returned; otherwise the
+:class:`~.store.StoreUnavailable` is raised with the result in its
+``grid``.
+
 Tasks are sent in chunks of several runs (``Backend.chunk_size``; by default
 about four chunks per worker, at most :data:`MAX_CHUNK` runs each) so that
 the ~0.05 s runs are not dominated by dispatch overhead, while the progress
@@ -66,8 +77,17 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "RunSpec", "RunResult", "GridResult", "Backend", "run_grid", "run_spec", "run_chunk",
     "summary_from_record", "run_file_name", "MAX_CHUNK", "SUMMARY_KEYS", "GridInterrupted",
-    "DEFAULT_RETRIES",
+    "DEFAULT_RETRIES", "STORE_RETRY_BACKOFF_S", "retry_backoff_s",
 ]
+
+#: Longest wait (s) before the one retry of a chunk whose commit failed.
+STORE_RETRY_BACKOFF_S = 2.0
+
+
+def retry_backoff_s(timeout: float) -> float:
+    """Seconds to wait before retrying a failed commit: the store's lock
+    timeout ``timeout`` (s), at most :data:`STORE_RETRY_BACKOFF_S`, at least 0.05 s."""
+    return max(0.05, min(STORE_RETRY_BACKOFF_S, float(timeout)))
 
 from .backends import (Backend, _chunks, _DaskSession, _iter_dask, _iter_joblib,  # noqa: F401
                        _progress, _quiet_dask_shutdown, _SignalGuard)
@@ -103,7 +123,7 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
     finished runs (``GridResult.interrupted`` set) instead of raising
     :class:`GridInterrupted`.
     """
-    from .store import open_store
+    from .store import StoreUnavailable, open_store
 
     all_specs = list(specs)
     for s in all_specs:
@@ -119,6 +139,7 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
     notes: list[str] = []
     n_workers = backend.n_jobs if backend.kind != "dask" else 1
     guard = _SignalGuard()
+    fault: StoreUnavailable | None = None
     try:
         if resume:
             results.update(db.get({i: all_specs[i] for i in to_run}))
@@ -131,7 +152,7 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
             for chunk_results in stream:
                 with guard.critical():  # a signal waits for this commit
                     if db is not None:
-                        db.put(chunk_results)
+                        _commit(db, chunk_results)
                     for r in chunk_results:
                         results[r.index] = r
                         n_failed += 0 if r.ok else 1
@@ -151,7 +172,7 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
                         try:
                             with _progress(len(pending), desc, progress) as bar:
                                 collect(stream, bar)
-                        except KeyboardInterrupt:
+                        except (KeyboardInterrupt, StoreUnavailable):
                             _quiet_dask_shutdown(session)
                             raise
                         finally:
@@ -167,6 +188,8 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
                         stream.close()
             except KeyboardInterrupt:
                 guard.signame = guard.signame or "SIGINT"
+            except StoreUnavailable as exc:  # the workers are stopped (stream.close)
+                fault = exc
     finally:
         if owned:
             db.close()
@@ -178,14 +201,32 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
                                    error_type=r.error_type, error=r.error, fell=r.fell,
                                    deduplicated=True, transient=r.transient)
     interrupted = guard.signame
-    if interrupted is None and len(results) != len(all_specs):  # pragma: no cover
+    if interrupted is None and fault is None and len(results) != len(all_specs):  # pragma: no cover
         missing = next(i for i in range(len(all_specs)) if i not in results)
         raise RuntimeError(f"{len(all_specs) - len(results)} runs returned no result "
                            f"(first: {all_specs[missing].describe()})")
     grid = GridResult(results=[results[i] for i in sorted(results)], wall_s=time.perf_counter() - t0,
                       backend=backend.describe(), n_workers=n_workers, n_specs=len(all_specs),
                       interrupted=interrupted, n_from_store=n_from_store, retries=len(notes),
-                      retry_notes=notes, store=None if db is None else str(db.path))
+                      retry_notes=notes, store=None if db is None else str(db.path),
+                      store_fault=None if fault is None else fault.cause,
+                      store_fault_message=None if fault is None else str(fault),
+                      store_fault_status=None if fault is None else fault.exit_status)
     if interrupted is not None and not partial:
         raise GridInterrupted(grid)
+    if fault is not None and not partial:
+        fault.grid = grid
+        raise fault
     return grid
+
+
+def _commit(db: "ResultStore", chunk_results) -> None:
+    """Write one chunk's results; on a store fault wait
+    :func:`retry_backoff_s` and try once more (raises the second fault)."""
+    from .store import StoreUnavailable
+
+    try:
+        db.put(chunk_results)
+    except StoreUnavailable:
+        time.sleep(retry_backoff_s(db.timeout))
+        db.put(chunk_results)

@@ -144,6 +144,11 @@ class GridResult:
     is the grid's size). ``n_from_store``: results taken from the store
     (resume); ``retries``: resubmissions after workers died, with a line
     each in ``retry_notes``; ``store``: path of the results store, if any.
+    ``store_fault``: when a commit to the store failed twice and stopped
+    the grid, its cause in words (``"disk full"``, ``"locked by PID 12"``...),
+    with the full message in ``store_fault_message`` and the exit status
+    the CLI gives in ``store_fault_status`` (75 retryable, 2 the user's to fix);
+    ``results`` then holds the committed runs only.
     """
 
     results: list[RunResult]
@@ -156,6 +161,9 @@ class GridResult:
     retries: int = 0
     retry_notes: list[str] = field(default_factory=list)
     store: str | None = None
+    store_fault: str | None = None
+    store_fault_message: str | None = None
+    store_fault_status: int | None = None
 
     def __post_init__(self) -> None:
         if self.n_specs < 0:
@@ -163,14 +171,15 @@ class GridResult:
 
     @property
     def partial(self) -> bool:
-        """Some specs have no result (the grid was interrupted)."""
+        """Some specs have no result (the grid was interrupted or its store failed)."""
         return len(self.results) < self.n_specs
 
     def partial_line(self) -> str:
         """'PARTIAL: k of n runs ...' for the top of a table, '' when complete."""
         if not self.partial:
             return ""
-        why = f" (interrupted by {self.interrupted})" if self.interrupted else ""
+        why = (f" (interrupted by {self.interrupted})" if self.interrupted else
+               f" (stopped: results store {self.store_fault})" if self.store_fault else "")
         return (f"PARTIAL: {len(self.results)} of {self.n_specs} runs{why}; the cells count only the "
                 "finished runs. Run the same command with --resume to complete it.")
 

@@ -51,9 +51,27 @@ Safety: the database is in WAL mode and each chunk is one transaction,
 so a process killed at any point leaves every committed chunk and none of
 a half-written one. Several processes may read the store while one writes
 (the tests poll it); two grids writing the same store at once wait for each
-other's transactions (busy timeout :data:`BUSY_TIMEOUT_S`). The file is
+other's transactions (busy timeout ``timeout``, default
+:data:`BUSY_TIMEOUT_S`, the CLI's ``--store-timeout``). The file is
 plain SQLite: ``sqlite3 out/results.sqlite 'select grp, seed, summary from
 runs'`` reads it.
+
+Faults (issue 23). Opening tells apart a file that is not ours
+(:class:`StoreError`: not SQLite, tables of another program, a ``runs``
+table of another layout, a newer layout, a device node such as
+``/dev/null``) from a store that is ours but cannot be written now
+(:class:`StoreUnavailable`: locked by another process beyond the timeout,
+read-only, disk full, an I/O error); the latter's message gives no
+destructive advice. A write that fails raises :class:`StoreUnavailable`
+with the cause in words (``disk full``, ``locked by PID 123``,
+``read-only``, ``I/O error``), whether it is worth retrying
+(``retryable``) and the exit status the CLI gives (75, EX_TEMPFAIL, when
+retryable; 2 otherwise); the transaction is rolled back, so the store
+keeps every earlier chunk and none of this one. :func:`~.runner.run_grid`
+retries the chunk once after a backoff, then stops the grid as an
+interrupt does. A row that does not read back as ours (a summary that is
+not an object, bad JSON: a tampered file) raises :class:`StoreError`
+naming the store and the row.
 """
 
 from __future__ import annotations
@@ -61,17 +79,21 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import math
 import os
 import sqlite3
+import stat
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 if TYPE_CHECKING:  # pragma: no cover
     from .runner import RunResult, RunSpec
 
-__all__ = ["ResultStore", "StoreError", "DEFAULT_STORE_NAME", "RESULT_OPTIONS", "SCHEMA_VERSION",
-           "config_hash", "code_fingerprint", "remove_store"]
+__all__ = ["ResultStore", "StoreError", "StoreUnavailable", "StoreTarget", "DEFAULT_STORE_NAME",
+           "RESULT_OPTIONS", "SCHEMA_VERSION", "BUSY_TIMEOUT_S", "EXIT_TEMPFAIL", "config_hash",
+           "code_fingerprint", "remove_store", "check_store_path"]
 
 #: File name of the store in an experiment's ``--out`` folder.
 DEFAULT_STORE_NAME = "results.sqlite"
@@ -81,8 +103,13 @@ DEFAULT_STORE_NAME = "results.sqlite"
 RESULT_OPTIONS = ("replay_estimator",)
 #: ``PRAGMA user_version`` of the layout below.
 SCHEMA_VERSION = 1
-#: Seconds a write waits for another process's transaction on the same store.
+#: Seconds a write waits for another process's transaction on the same store
+#: (default of ``--store-timeout``).
 BUSY_TIMEOUT_S = 30.0
+#: Exit status of a retryable store fault (``EX_TEMPFAIL`` of sysexits.h).
+EXIT_TEMPFAIL = 75
+#: Exit status of a store fault the user must fix (read-only, damaged).
+EXIT_USAGE = 2
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -110,7 +137,129 @@ _COLUMNS = ("config_hash", "seed", "version", "code", "kind", "grp", "config", "
 
 
 class StoreError(ValueError):
-    """The results store cannot be opened or used (the message names the file)."""
+    """The file is not a usable t2biped results store (the message names
+    the file, and the row when one is damaged); a user's mistake, exit 2."""
+
+    exit_status = EXIT_USAGE
+
+
+class StoreUnavailable(StoreError):
+    """The store is ours but cannot be written now.
+
+    ``cause``: what happened, in words (``"disk full"``, ``"locked by PID
+    123"``, ``"read-only"``, ``"I/O error"``...); ``retryable``: whether the
+    same write may succeed later (then ``exit_status`` is 75, EX_TEMPFAIL,
+    else 2); ``grid``: the partial :class:`~.runs.GridResult` when a grid
+    was stopped by it (set by :func:`~.runner.run_grid`).
+    """
+
+    def __init__(self, message: str, *, cause: str, retryable: bool) -> None:
+        super().__init__(message)
+        self.cause = cause
+        self.retryable = retryable
+        self.exit_status = EXIT_TEMPFAIL if retryable else EXIT_USAGE
+        self.grid: Any = None
+
+
+@dataclass(frozen=True)
+class StoreTarget:
+    """A store path with its lock timeout ``timeout`` (s), what the CLI
+    hands the experiments (``--store``, ``--store-timeout``)."""
+
+    path: Path
+    timeout: float = BUSY_TIMEOUT_S
+
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
+
+
+def check_store_path(path: str | os.PathLike[str], what: str = "results store") -> Path:
+    """``path`` as a Path if it can be a store file: absent, or a regular
+    file (a folder, a device node such as ``/dev/null``, a FIFO or a socket
+    is refused with :class:`StoreError` naming ``what``)."""
+    p = Path(os.fspath(path))
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        return p
+    except OSError as exc:
+        raise StoreError(f"{what} {p}: cannot read it ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(mode):
+        raise StoreError(f"{what} {p} is a folder; give a file name (e.g. {p / DEFAULT_STORE_NAME})")
+    if not stat.S_ISREG(mode):
+        kind = ("a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else
+                "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "special")
+        raise StoreError(f"{what} {p} is {kind}, not a regular file; give a file name in a folder "
+                         "you own (e.g. OUT/results.sqlite)")
+    return p
+
+
+def _lock_holders(path: Path) -> list[int]:
+    """PIDs of other processes holding a write lock on the store (its file
+    or its WAL index), from ``/proc/locks``; [] where that is not known."""
+    inodes = set()
+    for suffix in ("", "-shm"):
+        try:
+            st = os.stat(str(path) + suffix)
+        except OSError:
+            continue
+        inodes.add((os.major(st.st_dev), os.minor(st.st_dev), st.st_ino))
+    try:
+        lines = Path("/proc/locks").read_text().splitlines()
+    except OSError:
+        return []
+    me, pids = os.getpid(), []
+    for line in lines:
+        parts = line.split()
+        if "->" in parts:  # a waiter, not a holder
+            continue
+        try:
+            kind, pid, where = parts[3], int(parts[4]), parts[5]
+            major, minor, inode = where.split(":")
+            key = (int(major, 16), int(minor, 16), int(inode))
+        except (IndexError, ValueError):
+            continue
+        if kind == "WRITE" and key in inodes and pid != me and pid not in pids:
+            pids.append(pid)
+    return pids
+
+
+def _unavailable(path: Path, exc: sqlite3.Error, doing: str, timeout: float) -> StoreUnavailable:
+    """A :class:`StoreUnavailable` for a SQLite error ``exc`` met while
+    ``doing`` (e.g. "writing 12 runs to"), with the cause in words."""
+    name = getattr(exc, "sqlite_errorname", "") or ""
+    text = str(exc).lower()
+    if name.startswith("SQLITE_FULL") or "disk is full" in text:
+        cause, retryable, advice = "disk full", True, "free some space, then resume"
+    elif name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")) or "locked" in text or "busy" in text:
+        pids = _lock_holders(path)
+        who = f"PID {', '.join(map(str, pids))}" if pids else "another process (PID unknown)"
+        cause, retryable = f"locked by {who}", True
+        advice = (f"waited {timeout:g} s (--store-timeout); resume when that process is done, "
+                  "or give a larger --store-timeout")
+    elif name.startswith("SQLITE_READONLY") or "readonly" in text or "read-only" in text:
+        cause, retryable = "read-only", False
+        advice = "make the file and its folder writable, or give another --store; its rows are intact"
+    elif name.startswith("SQLITE_IOERR") or "i/o error" in text:
+        cause, retryable, advice = "I/O error", True, "check the disk (full? file-size limit?), then resume"
+    elif name.startswith("SQLITE_CANTOPEN") or "unable to open" in text:
+        cause, retryable = "cannot be opened", False
+        advice = "check that its folder is writable, or give another --store"
+    else:
+        cause, retryable, advice = f"SQLite error ({exc})", True, "resume when the cause is fixed"
+    detail = "" if cause.startswith("SQLite error") else f" (SQLite says: {exc})"
+    return StoreUnavailable(f"results store {path}: {cause} while {doing} it{detail}; {advice}",
+                            cause=cause, retryable=retryable)
+
+
+def _rollback(db: sqlite3.Connection) -> None:
+    """Roll back the open transaction, if SQLite has not already (it does
+    after SQLITE_FULL and some I/O errors)."""
+    if db.in_transaction:
+        try:
+            db.execute("ROLLBACK")
+        except sqlite3.Error:
+            pass
 
 
 def _json(value: Any) -> str:
@@ -154,9 +303,7 @@ def _version() -> str:
 def remove_store(path: str | os.PathLike[str]) -> bool:
     """Delete a store file and its WAL/shared-memory companions (``--fresh``);
     True if there was one. Refuses a path that is a folder."""
-    p = Path(os.fspath(path))
-    if p.is_dir():
-        raise StoreError(f"results store {p} is a folder, not a file")
+    p = check_store_path(path)
     existed = p.exists()
     for suffix in ("", "-wal", "-shm", "-journal"):
         try:
@@ -175,34 +322,54 @@ class ResultStore:
     that created the object uses its connection (workers never touch it).
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(os.fspath(path))
-        if self.path.is_dir():
-            raise StoreError(f"results store {self.path} is a folder, not a file")
+    def __init__(self, path: str | os.PathLike[str], *, timeout: float = BUSY_TIMEOUT_S) -> None:
+        if isinstance(path, StoreTarget):
+            path, timeout = path.path, path.timeout
+        if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout >= 0):
+            raise StoreError(f"the store timeout must be a time >= 0 s, got {timeout!r}")
+        self.path = check_store_path(path)
+        self.timeout = float(timeout)
         if not self.path.parent.is_dir():
             raise StoreError(f"results store {self.path}: its folder {self.path.parent} does not exist")
         self.version = _version()
         self.code = code_fingerprint()
         try:
-            self._db = sqlite3.connect(str(self.path), timeout=BUSY_TIMEOUT_S, isolation_level=None)
+            self._db = sqlite3.connect(str(self.path), timeout=self.timeout, isolation_level=None)
         except sqlite3.Error as exc:
-            raise StoreError(f"cannot open the results store {self.path}: {exc}") from None
+            raise _unavailable(self.path, exc, "opening", self.timeout) from None
         try:
             self._setup()
+        except StoreError:
+            self._db.close()
+            raise
         except sqlite3.DatabaseError as exc:
             self._db.close()
-            raise StoreError(f"{self.path} is not a t2biped results store (SQLite says: {exc}); "
-                             "give another --store or delete the file") from None
+            name = getattr(exc, "sqlite_errorname", "") or ""
+            if name.startswith(("SQLITE_NOTADB", "SQLITE_CORRUPT")) or "not a database" in str(exc):
+                raise StoreError(f"{self.path} is not a t2biped results store (SQLite says: {exc}); "
+                                 "give another --store or delete the file") from None
+            raise _unavailable(self.path, exc, "opening", self.timeout) from None
+
+    def _not_ours(self, why: str) -> StoreError:
+        return StoreError(f"{self.path} is not a t2biped results store: {why}; give another --store "
+                          "or delete the file")
 
     def _setup(self) -> None:
         db = self._db
         found = db.execute("PRAGMA user_version").fetchone()[0]
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if found > SCHEMA_VERSION:
-            raise sqlite3.DatabaseError(f"store layout {found} is newer than this t2biped's "
-                                        f"({SCHEMA_VERSION})")
+            raise StoreError(f"results store {self.path} has layout {found}, newer than this "
+                             f"t2biped's ({SCHEMA_VERSION}); use a newer t2biped or another --store")
         if tables and "runs" not in tables:
-            raise sqlite3.DatabaseError(f"it has tables {sorted(tables)} but no 'runs'")
+            raise self._not_ours(f"it has tables {sorted(tables)} but no 'runs'")
+        if "runs" in tables:
+            columns = tuple(r[1] for r in db.execute("PRAGMA table_info(runs)"))
+            if sorted(columns) != sorted(_COLUMNS):
+                missing = [c for c in _COLUMNS if c not in columns]
+                extra = [c for c in columns if c not in _COLUMNS]
+                raise self._not_ours(f"its 'runs' table has another layout (missing columns "
+                                     f"{missing}, unknown {extra})")
         # WAL: readers do not block the writer; a killed writer loses only
         # its uncommitted transaction. Falls back silently where WAL is not
         # possible (some network file systems): still one transaction per chunk.
@@ -216,7 +383,7 @@ class ResultStore:
             db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             db.execute("COMMIT")
         except BaseException:
-            db.execute("ROLLBACK")
+            _rollback(db)
             raise
 
     # -- context manager -------------------------------------------------
@@ -248,14 +415,18 @@ class ResultStore:
         from .runner import RunResult
 
         out: dict[int, RunResult] = {}
-        query = ("SELECT summary, timing, error_type, error, fell, saved, save_error FROM runs "
+        query = ("SELECT rowid, summary, timing, error_type, error, fell, saved, save_error FROM runs "
                  "WHERE config_hash=? AND seed=? AND version=? AND code=?")
         for index, spec in specs.items():
             h = config_hash(spec)
             row = self._db.execute(query, (h, spec.seed, self.version, self.code)).fetchone()
             if row is None:
                 continue
-            summary, timing, error_type, error, fell, saved, save_error = row
+            rowid, summary, timing, error_type, error, fell, saved, save_error = row
+            where = f"row {rowid} ({spec.group}, seed {spec.seed})"
+            summary = None if summary is None else self._read_json(summary, "summary", where)
+            timing = self._read_json(timing, "timing", where)
+            _check_row(self.path, where, spec.kind, summary, timing, error_type, error, saved, save_error)
             save_dir = spec.options.get("save_dir")
             if save_dir:
                 if (summary is not None and (saved is None or Path(saved).parent != Path(save_dir)
@@ -263,11 +434,18 @@ class ResultStore:
                     continue
             else:
                 saved, save_error = None, None
-            out[index] = RunResult(index=index, spec=spec,
-                                   summary=None if summary is None else json.loads(summary),
-                                   timing=json.loads(timing), error_type=error_type, error=error,
+            out[index] = RunResult(index=index, spec=spec, summary=summary,
+                                   timing=timing, error_type=error_type, error=error,
                                    fell=bool(fell), saved=saved, save_error=save_error, from_store=True)
         return out
+
+    def _read_json(self, text: Any, column: str, where: str) -> Any:
+        if not isinstance(text, str):
+            raise _tampered(self.path, where, f"its {column} is {type(text).__name__}, not JSON text")
+        try:
+            return json.loads(text)
+        except (ValueError, RecursionError) as exc:
+            raise _tampered(self.path, where, f"its {column} is not valid JSON ({exc})") from None
 
     # -- writing -----------------------------------------------------------
     def put(self, results: Iterable["RunResult"]) -> int:
@@ -287,34 +465,85 @@ class ResultStore:
                          r.error_type, r.error, int(bool(r.fell)), r.saved, r.save_error, now))
         if not rows:
             return 0
-        marks = ",".join("?" * len(_COLUMNS))
-        db = self._db
-        db.execute("BEGIN IMMEDIATE")
         try:
-            db.executemany(f"INSERT OR REPLACE INTO runs ({','.join(_COLUMNS)}) VALUES ({marks})", rows)
-            db.execute("COMMIT")
+            self._write(rows)
+        except sqlite3.Error as exc:
+            _rollback(self._db)
+            raise _unavailable(self.path, exc, f"writing {len(rows)} runs to", self.timeout) from None
         except BaseException:
-            db.execute("ROLLBACK")
+            _rollback(self._db)
             raise
         return len(rows)
 
+    def _write(self, rows: Sequence[tuple[Any, ...]]) -> None:
+        """One transaction inserting ``rows`` (raises sqlite3.Error as is)."""
+        marks = ",".join("?" * len(_COLUMNS))
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        db.executemany(f"INSERT OR REPLACE INTO runs ({','.join(_COLUMNS)}) VALUES ({marks})", rows)
+        db.execute("COMMIT")
 
-def open_store(store: "ResultStore | str | os.PathLike[str] | None") -> tuple["ResultStore | None", bool]:
-    """``(store, owned)``: an open store for a path (owned: close it after), or the given one."""
+
+_LIST_KEYS = ("mzsm_per_step", "impact_energy_loss", "mse_per_joint")
+
+
+def _tampered(path: Path, where: str, why: str) -> StoreError:
+    return StoreError(f"results store {path}: {where} is damaged: {why}; run without --resume to "
+                      "replace its row, or give another --store")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_row(path: Path, where: str, kind: str, summary: Any, timing: Any, error_type: Any,
+               error: Any, saved: Any, save_error: Any) -> None:
+    """Refuse a stored row that this code could not have written (a
+    tampered file): the types every reader of a result relies on."""
+    from .runs import SUMMARY_KEYS
+
+    if not isinstance(timing, dict) or not all(_is_number(v) for v in timing.values()):
+        raise _tampered(path, where, "its timing is not an object of numbers")
+    for name, value in (("error_type", error_type), ("error", error), ("saved", saved),
+                        ("save_error", save_error)):
+        if value is not None and not isinstance(value, str):
+            raise _tampered(path, where, f"its {name} is {type(value).__name__}, not text")
+    if summary is None:
+        if error_type is None:
+            raise _tampered(path, where, "it has neither a summary nor an error")
+        return
+    if not isinstance(summary, dict):
+        raise _tampered(path, where, f"its summary is a JSON {type(summary).__name__}, not an object")
+    missing = [k for k in SUMMARY_KEYS if k not in summary]
+    if missing:
+        raise _tampered(path, where, f"its summary lacks {', '.join(missing)}")
+    for key in SUMMARY_KEYS:
+        value = summary[key]
+        ok = (isinstance(value, list) and all(_is_number(v) for v in value) if key in _LIST_KEYS
+              else _is_number(value) or isinstance(value, bool))
+        if not ok:
+            raise _tampered(path, where, f"its summary's {key} is {value!r}")
+
+
+def open_store(store: "ResultStore | StoreTarget | str | os.PathLike[str] | None"
+               ) -> tuple["ResultStore | None", bool]:
+    """``(store, owned)``: an open store for a path or a :class:`StoreTarget`
+    (owned: close it after), or the given one."""
     if store is None or isinstance(store, ResultStore):
         return store, False
     return ResultStore(store), True
 
 
-def prepare_store(store: "ResultStore | str | os.PathLike[str] | bool | None",
+def prepare_store(store: "ResultStore | StoreTarget | str | os.PathLike[str] | bool | None",
                   out_dir: "str | os.PathLike[str] | None", *, resume: bool = False,
-                  fresh: bool = False) -> "ResultStore | Path | None":
+                  fresh: bool = False) -> "ResultStore | StoreTarget | Path | None":
     """The store an experiment uses, from its ``store`` argument.
 
     ``True`` (the experiments' default): ``out_dir/results.sqlite``, or no
     store without ``out_dir``; ``None``/``False``: no store; a path or an
     open :class:`ResultStore`: that one. ``fresh`` deletes the file first
     (a new, empty store); ``resume`` needs a store, and excludes ``fresh``.
+    A :class:`StoreTarget` (path and lock timeout) is passed on as it is.
     """
     if resume and fresh:
         raise ValueError("--resume and --fresh exclude each other (resume keeps the stored runs, "
@@ -332,7 +561,12 @@ def prepare_store(store: "ResultStore | str | os.PathLike[str] | bool | None",
         if fresh:
             raise ValueError("fresh=True needs a store path, not an open store")
         return store
-    path = Path(os.fspath(store))
+    if isinstance(store, StoreTarget):
+        check_store_path(store.path)
+        if fresh:
+            remove_store(store.path)
+        return store
+    path = check_store_path(store)
     if fresh:
         remove_store(path)
     return path
