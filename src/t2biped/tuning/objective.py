@@ -223,7 +223,55 @@ class Objective:
         tip, mzsm = self.evaluate(theta)
         return score(tip, mzsm, len(self.seeds), 0.5 * self.sim_config.biped.sole_length)
 
+    def problem(self) -> dict[str, Any]:
+        """Every setting that changes ``J``, flat and JSON-plain: the kind,
+        the training seeds, the parameter space (template, widths, centres),
+        the model error and payload, the frame map and every field of the
+        loop's :class:`~t2biped.config.SimConfig` (nested ones dotted, e.g.
+        ``gait.steps``). A tuning checkpoint carries it, so that a
+        checkpoint of another problem is refused, naming the keys that differ."""
+        import dataclasses
+
+        space = self.space
+        out: dict[str, Any] = {
+            "kind": self.kind, "training_seeds": list(self.seeds),
+            "template": space.template.name, "widths": space.widths,
+            "input_centres": space.input_centres, "monotone": space.monotone,
+            "max_width_scale": space.max_width_scale, "max_width_sigmas": space.max_width_sigmas,
+            "centre_bounds": {k: list(v) for k, v in sorted(dict(space.centre_bounds).items())},
+            "theta_names": list(space.names),
+            "model_error": self.model_error, "payload": self.payload,
+            "frame_map": dataclasses.asdict(self.frame_map),
+        }
+        _flatten("sim_config", dataclasses.asdict(self.sim_config), out)
+        return {k: _json_plain(v) for k, v in out.items()}
+
     def describe(self) -> str:
         """One line for provenance records."""
         return (f"J = tip_rate + (h - clip(mean_mzsm, -h, h)) / (2 h (n + 1)), h = sole/2, n = {len(self.seeds)} "
                 f"runs; {self.kind.upper()}FLC in closed loop (t2biped.tuning.objective)")
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    """``out[prefix.key...] = leaf`` for every leaf of nested dicts."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}", v, out)
+    else:
+        out[prefix] = value
+
+
+def _json_plain(value: Any) -> Any:
+    """``value`` as plain JSON types (numpy scalars and tuples converted,
+    anything else by ``repr``), so that it compares equal after a round trip."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if isinstance(value, dict):
+        return {str(k): _json_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_plain(v) for v in value]
+    return repr(value)

@@ -33,9 +33,11 @@ Checkpoint (stop and resume)
 After every generation a JSON file is written atomically (temporary file,
 then rename; :func:`t2biped.fileio.atomic_write`)::
 
-    {"format": "t2biped-de-checkpoint", "version": 1,
+    {"format": "t2biped-de-checkpoint", "version": 2,
      "settings": {...},              # bounds, budget, popsize, seed, strategy,
                                      # mutation, recombination, init, x0, N_P, G
+     "problem": {...},               # every setting that changes the objective
+     "problem_hash": "...",          # SHA-256 of "problem" (sorted-key JSON)
      "generation": g, "nfev": n,
      "population": [[...], ...],     # solver's members, scaled to [0, 1]
      "population_theta": [[...]],    # the same in parameter units (for humans)
@@ -46,8 +48,15 @@ then rename; :func:`t2biped.fileio.atomic_write`)::
      "history": [best_fun after each generation]}
 
 Floats are written with ``repr`` (JSON's float format), which reads back
-exactly. Resuming rebuilds the solver with the same settings (a mismatch
-raises ParameterError naming the settings that differ) and restores the
+exactly. Resuming rebuilds the solver with the same settings and the same
+``problem`` (the caller's description of its objective, e.g.
+:meth:`~t2biped.tuning.objective.Objective.problem`: noise, reading,
+estimator, seeds, template, widths, model error, plant, gait, filter Q...;
+a mismatch of either raises ParameterError naming the keys that differ,
+so a checkpoint copied from another tuning run is never reused), checks
+every field (types, shapes, ``0 <= generation <= G``, ``nfev`` of that
+generation, finite energies and history, a generator state of the
+solver's kind: :func:`load_checkpoint`) and restores the
 population, energies, evaluation count, permutation buffer and generator
 state: the remaining generations draw exactly the numbers an uninterrupted
 run would, so the final result is identical (tested). The solver's
@@ -69,10 +78,11 @@ import numpy as np
 from t2biped.errors import ParameterError
 
 __all__ = ["optimize", "plan_budget", "OptimizeResult", "Progress", "TqdmProgress", "load_checkpoint",
-           "STRATEGIES", "CHECKPOINT_FORMAT"]
+           "STRATEGIES", "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "problem_hash"]
 
 CHECKPOINT_FORMAT = "t2biped-de-checkpoint"
-CHECKPOINT_VERSION = 1
+#: 2: the checkpoint names its problem (``problem``, ``problem_hash``).
+CHECKPOINT_VERSION = 2
 #: scipy's built-in mutation strategies.
 STRATEGIES: tuple[str, ...] = ("best1bin", "best1exp", "rand1bin", "rand1exp", "rand2bin", "rand2exp",
                                "randtobest1bin", "randtobest1exp", "currenttobest1bin", "currenttobest1exp",
@@ -197,30 +207,118 @@ def _settings(bounds: np.ndarray, budget: int, popsize: int, seed: int, strategy
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Read a checkpoint file (see module docstring). PathError if the path
-    is unusable, ParameterError naming the file if it is not a checkpoint."""
+    """Read and check a checkpoint file (see module docstring). PathError if
+    the path is unusable, ParameterError naming the file and the field if
+    it is not a checkpoint or a field has the wrong type or value. Checks
+    against a particular run (shapes, settings, problem) are :func:`optimize`'s."""
     from t2biped.fileio import check_input_file
 
     p = check_input_file(path, "checkpoint file")
+    if p.stat().st_size > MAX_CHECKPOINT_BYTES:
+        raise ParameterError(f"{p}: {p.stat().st_size} bytes, more than a checkpoint's "
+                             f"{MAX_CHECKPOINT_BYTES} limit")
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"{p}: not a DE checkpoint (invalid JSON: {exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        why = "nested too deep" if isinstance(exc, RecursionError) else f"invalid JSON: {exc}"
+        raise ParameterError(f"{p}: not a DE checkpoint ({why})") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ParameterError(f"{p}: not a DE checkpoint (format is not {CHECKPOINT_FORMAT!r})")
+    if data.get("version") == 1:
+        raise ParameterError(f"{p}: a version-1 checkpoint, written before checkpoints named the "
+                             "tuning problem they belong to; it cannot be checked, start over (--fresh)")
     if data.get("version") != CHECKPOINT_VERSION:
         raise ParameterError(f"{p}: checkpoint version {data.get('version')!r}, expected {CHECKPOINT_VERSION}")
-    missing = {"settings", "generation", "nfev", "population", "energies", "random_population_index",
-               "rng_state", "best_x", "best_fun", "history"} - set(data)
+    missing = {"settings", "problem", "problem_hash", "generation", "nfev", "population", "energies",
+               "random_population_index", "rng_state", "best_x", "best_fun", "history"} - set(data)
     if missing:
         raise ParameterError(f"{p}: checkpoint lacks {sorted(missing)}")
+    _check_fields(data, p)
     return data
 
 
-def _write_checkpoint(path: Path, solver: Any, settings: dict, generation: int, history: list[float]) -> None:
+#: Largest checkpoint file read (bytes): a population of thousands of
+#: members of a few dozen parameters is a few MB.
+MAX_CHECKPOINT_BYTES = 64 * 1024 * 1024
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_fields(data: dict[str, Any], p: Path) -> None:
+    """Types and values of every field of a checkpoint (ParameterError
+    naming the file and the field)."""
+
+    def bad(field: str, why: str) -> ParameterError:
+        return ParameterError(f"{p}: checkpoint field {field!r} {why}; start over with --fresh "
+                              "(resume=False) if the file was edited or damaged")
+
+    def reals(field: str, value: Any, *, finite: bool = True) -> None:
+        if not isinstance(value, list) or not all(_is_real(v) for v in value):
+            raise bad(field, "must be a list of numbers")
+        if finite and not all(math.isfinite(v) for v in value):
+            raise bad(field, "must hold finite numbers only (no NaN or infinity)")
+
+    for field in ("settings", "problem"):
+        if not isinstance(data[field], dict):
+            raise bad(field, f"must be an object, got {type(data[field]).__name__}")
+    if not isinstance(data["problem_hash"], str):
+        raise bad("problem_hash", "must be a string")
+    if problem_hash(data["problem"]) != data["problem_hash"]:
+        raise bad("problem_hash", "does not match its 'problem'")
+    for field in ("generation", "nfev"):
+        if not _is_int(data[field]) or data[field] < 0:
+            raise bad(field, f"must be an integer >= 0, got {data[field]!r}")
+    pop = data["population"]
+    if not isinstance(pop, list) or not pop or not all(isinstance(m, list) for m in pop):
+        raise bad("population", "must be a non-empty list of members (lists of numbers)")
+    for member in pop:
+        reals("population", member)
+        if not all(0.0 <= v <= 1.0 for v in member):
+            raise bad("population", "must hold members scaled to [0, 1]")
+    reals("energies", data["energies"])
+    index = data["random_population_index"]
+    if not isinstance(index, list) or not all(_is_int(i) and 0 <= i < len(pop) for i in index):
+        raise bad("random_population_index", f"must be a list of member indices 0..{len(pop) - 1}")
+    reals("best_x", data["best_x"])
+    if not _is_real(data["best_fun"]) or not math.isfinite(data["best_fun"]):
+        raise bad("best_fun", f"must be a finite number, got {data['best_fun']!r}")
+    reals("history", data["history"])
+    if len(data["history"]) != data["generation"]:
+        raise bad("history", f"has {len(data['history'])} entries for generation {data['generation']}")
+    state = data["rng_state"]
+    if not (isinstance(state, dict) and isinstance(state.get("bit_generator"), str)
+            and isinstance(state.get("state"), dict)):
+        raise bad("rng_state", "must be a numpy bit-generator state "
+                               "({'bit_generator': NAME, 'state': {...}, ...})")
+
+
+def problem_hash(problem: Any) -> str:
+    """Hex SHA-256 of ``problem`` as sorted-key JSON."""
+    import hashlib
+
+    text = json.dumps(problem, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _diff_keys(a: Any, b: Any) -> list[str]:
+    """Keys of two dicts whose values differ (a missing key counts)."""
+    a = a if isinstance(a, dict) else {}
+    b = b if isinstance(b, dict) else {}
+    return sorted(k for k in a.keys() | b.keys() if k not in a or k not in b or a[k] != b[k])
+
+
+def _write_checkpoint(path: Path, solver: Any, settings: dict, problem: dict, generation: int,
+                      history: list[float]) -> None:
     from t2biped.fileio import atomic_write
 
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "settings": settings,
+            "problem": problem, "problem_hash": problem_hash(problem),
             "generation": generation, "nfev": int(solver._nfev),
             "population": solver.population.tolist(),
             "population_theta": solver._scale_parameters(solver.population).tolist(),
@@ -239,6 +337,9 @@ def _restore(solver: Any, data: dict, where: Path) -> None:
 
             raise RuntimeError(f"scipy {scipy.__version__}'s DifferentialEvolutionSolver has no {attr!r}: "
                                f"resuming {where} is not supported with this scipy")
+    lengths = {len(m) for m in data["population"]}
+    if len(lengths) != 1:
+        raise ParameterError(f"{where}: checkpoint field 'population' has members of lengths {sorted(lengths)}")
     pop = np.array(data["population"], dtype=float)
     energies = np.array(data["energies"], dtype=float)
     index = np.array(data["random_population_index"], dtype=solver._random_population_index.dtype)
@@ -246,13 +347,28 @@ def _restore(solver: Any, data: dict, where: Path) -> None:
             or index.shape != solver._random_population_index.shape:
         raise ParameterError(f"{where}: checkpoint arrays do not match the population shape "
                              f"{solver.population.shape}")
+    best_x = np.array(data["best_x"], dtype=float)
+    if best_x.shape != (pop.shape[1],):
+        raise ParameterError(f"{where}: checkpoint field 'best_x' has {best_x.size} entries, expected "
+                             f"{pop.shape[1]}")
+    rng = solver.random_number_generator.bit_generator
+    state = data["rng_state"]
+    if state.get("bit_generator") != type(rng).__name__:
+        raise ParameterError(f"{where}: checkpoint field 'rng_state' is of a {state.get('bit_generator')!r} "
+                             f"generator, the solver's is {type(rng).__name__}")
+    before = rng.state
+    try:
+        rng.state = state
+    except (TypeError, ValueError, KeyError, OverflowError) as exc:
+        rng.state = before
+        raise ParameterError(f"{where}: checkpoint field 'rng_state' is not a valid "
+                             f"{type(rng).__name__} state ({exc})") from None
     solver.population = pop
     solver.population_energies = energies
     solver._random_population_index = index
     solver._nfev = int(data["nfev"])
     solver.feasible = np.ones(pop.shape[0], dtype=bool)
     solver.constraint_violation = np.zeros((pop.shape[0], 1))
-    solver.random_number_generator.bit_generator.state = data["rng_state"]
 
 
 def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[float]] | np.ndarray,
@@ -261,7 +377,8 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
              init: str = "latinhypercube", x0: Sequence[float] | np.ndarray | None = None,
              workers: Callable | int = 1, checkpoint: str | Path | None = None, resume: bool = True,
              stop_after: int | None = None,
-             progress: bool | Callable[[Progress], None] | None = None) -> OptimizeResult:
+             progress: bool | Callable[[Progress], None] | None = None,
+             problem: dict[str, Any] | None = None) -> OptimizeResult:
     """Minimize ``func`` over the box ``bounds`` by differential evolution.
 
     Parameters
@@ -295,6 +412,11 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
     progress:
         True: a tqdm bar (evaluations, best value); a callable receives a
         :class:`Progress` after each generation; None/False: silent.
+    problem:
+        JSON-able description of what ``func`` computes (every setting that
+        changes its values, e.g. ``Objective.problem()``), written into the
+        checkpoint; resuming from a checkpoint of another problem raises
+        ParameterError naming the keys that differ. None: ``{}``.
 
     Raises
     ------
@@ -339,6 +461,11 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
     n_pop, generations, nfev_total = plan_budget(budget, dim, popsize)
     settings = _settings(b, budget, popsize, seed, strategy, mutation, recombination, init, x0_arr,
                          n_pop, generations)
+    if problem is None:
+        problem = {}
+    if not isinstance(problem, dict):
+        raise ParameterError(f"problem must be a dict of the objective's settings, got {type(problem).__name__}")
+    problem = json.loads(json.dumps(problem, sort_keys=True, default=repr))  # as it reads back
     ckpt = None
     if checkpoint is not None:
         from t2biped.fileio import check_output_path
@@ -355,11 +482,22 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
     history: list[float] = []
     if ckpt is not None and resume and ckpt.exists():
         data = load_checkpoint(ckpt)
-        diff = sorted(k for k in settings.keys() | data["settings"].keys()
-                      if settings.get(k) != data["settings"].get(k))
+        diff = _diff_keys(settings, data["settings"])
         if diff:
             raise ParameterError(f"{ckpt}: checkpoint was made with other settings ({', '.join(diff)}); "
-                                 f"use the same ones, or resume=False to start afresh")
+                                 f"use the same ones, or start afresh (--fresh, resume=False)")
+        if data["problem_hash"] != problem_hash(problem):
+            diff = _diff_keys(problem, data["problem"])
+            raise ParameterError(f"{ckpt}: checkpoint belongs to another tuning problem (differs in "
+                                 f"{', '.join(diff)}); use the same settings, another --out, or start "
+                                 "afresh (--fresh, resume=False)")
+        if data["generation"] > generations:
+            raise ParameterError(f"{ckpt}: checkpoint field 'generation' is {data['generation']}, past the "
+                                 f"budget's {generations} generations")
+        expected = n_pop * (data["generation"] + 1) if data["generation"] else 0
+        if data["nfev"] != expected:
+            raise ParameterError(f"{ckpt}: checkpoint field 'nfev' is {data['nfev']}, but generation "
+                                 f"{data['generation']} of {n_pop} members has spent {expected}")
         _restore(solver, data, ckpt)
         generation = int(data["generation"])
         history = [float(v) for v in data["history"]]
@@ -384,7 +522,7 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
                 done_here += 1
                 history.append(float(solver.population_energies[0]))
                 if ckpt is not None:
-                    _write_checkpoint(ckpt, solver, settings, generation, history)
+                    _write_checkpoint(ckpt, solver, settings, problem, generation, history)
                 if callback is not None:
                     callback(Progress(generation, generations, int(solver._nfev), nfev_total,
                                       float(solver.population_energies[0]), np.asarray(solver.x).copy()))

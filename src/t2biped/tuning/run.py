@@ -109,7 +109,9 @@ def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_see
         result = optimize(objective, objective.bounds, budget, seed=seed, popsize=popsize,
                           x0=space.encode(template), workers=workers,
                           checkpoint=out.with_name(out.name + ".ckpt.json"), resume=resume,
-                          progress=progress if progress is not None else None)
+                          progress=progress if progress is not None else None,
+                          problem={**objective.problem(), "holdout_seeds": hold,
+                                   "plant_model_error": model_error})
     train_stats = objective.evaluate(np.asarray(result.x))
     path = write_tuned_preset(out, objective, result, name=out.stem,
                               description=f"{kind.upper()}FLC tuned by t2biped tune on seeds {train[0]}-{train[-1]}",
