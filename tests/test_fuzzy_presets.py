@@ -118,7 +118,7 @@ def _broken(path, value):
 @pytest.mark.parametrize(
     "path, value, message",
     [
-        (("inputs", "hip", "sigma"), 0.0, r"inputs\.hip\.sigma must be > 0"),
+        (("inputs", "hip", "sigma"), 0.0, r"inputs\.hip\.sigma must be >= 1e-06"),
         (("inputs", "hip", "sigma"), "0.01", r"inputs\.hip\.sigma must be a number"),
         (("inputs", "ankle", "universe"), [0.2, 0.0], r"inputs\.ankle\.universe must have lo < hi"),
         (("inputs", "hip", "sets", "M"), [0.08, 0.078], r"inputs\.hip\.sets\.M: m1 must be <= m2"),
@@ -154,7 +154,7 @@ def test_bad_sources(tmp_path):
         load_preset(other)
     broken = tmp_path / "broken.toml"
     broken.write_text((PRESET_DIR / "paper.toml").read_text().replace("sigma = 0.02", "sigma = -0.02"))
-    with pytest.raises(ParameterError, match=r"broken\.toml: inputs\.ankle\.sigma must be > 0"):
+    with pytest.raises(ParameterError, match=r"broken\.toml: inputs\.ankle\.sigma must be >= 1e-06"):
         T2FLC.from_preset(broken)
     with pytest.raises(ParameterError, match="preset must be"):
         load_preset(42)

@@ -9,6 +9,9 @@ CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
 FLC_CONTROLLERS = ("t1flc", "t2flc")
 ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
 PRESETS = ("paper", "calibrated")
+#: Most steps of a walk (``GaitParams.steps``, the CLI's ``--steps``): 1000
+#: steps are 1000 s of the loop, 40,000 samples at the paper's timing.
+MAX_STEPS = 1000
 
 
 def is_preset_file(text: object) -> bool:

@@ -94,6 +94,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .choices import MAX_STEPS
 from .errors import ParameterError, ShapeError
 from .params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 
@@ -108,6 +109,9 @@ DEFAULT_MAX_LEAN = 0.5
 
 #: Relative tolerance for step_time / dt to count as an integer.
 _SAMPLE_TOL = 1e-9
+#: Most samples of a planned walk (all steps): what a run file may hold
+#: (:data:`t2biped.io.MAX_SAMPLES`), so a plan never outgrows its record.
+MAX_WALK_SAMPLES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -181,6 +185,8 @@ class GaitParams:
             if f.name == "steps":
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                     raise ParameterError(f"GaitParams.steps must be an int >= 1, got {value!r}")
+                if value > MAX_STEPS:
+                    raise ParameterError(f"GaitParams.steps must be at most {MAX_STEPS}, got {value!r}")
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"GaitParams.{f.name} must be a number, got {value!r}")
@@ -208,6 +214,10 @@ class GaitParams:
         if self.lift_profile not in LIFT_PROFILES:
             raise ParameterError(f"GaitParams.lift_profile must be one of {LIFT_PROFILES}, "
                                  f"got {self.lift_profile!r}")
+        if self.walk_samples > MAX_WALK_SAMPLES:
+            raise ParameterError(f"GaitParams: {self.steps} steps of {self.samples - 1} samples are "
+                                 f"{self.walk_samples} samples, more than {MAX_WALK_SAMPLES} "
+                                 "(use fewer steps or a longer dt)")
         if self.steps > 1:
             self.check_periodic()
 

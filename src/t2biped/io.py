@@ -38,6 +38,15 @@ one. :func:`load_run` turns every way a file can be wrong (missing,
 truncated, corrupt, not ours, another schema version, missing or
 inconsistent arrays, invalid values) into a :class:`RunFileError` whose
 message names the file and the problem.
+
+Hostile files: before any array is allocated, the ``.npy`` header of every
+member is read (small, at most numpy's 10,000 bytes) and its declared shape
+checked against the record schema's limits: rows at most
+:data:`MAX_SAMPLES`, at most :data:`MAX_ROW_ELEMENTS` values per row, the ``__header__`` member at most :data:`MAX_HEADER_BYTES`,
+and all members together at most :data:`MAX_RECORD_BYTES`; so a header
+claiming shape (10**12, 12) is refused, not allocated. The JSON header is
+refused if nested deeper than :data:`MAX_HEADER_DEPTH`
+(:func:`t2biped.parselimits.nesting_depth`, before parsing).
 """
 
 from __future__ import annotations
@@ -59,6 +68,7 @@ import numpy as np
 from . import __version__
 from .errors import T2BipedError
 from .fileio import atomic_write, check_input_file, check_output_path
+from .parselimits import nesting_depth
 
 __all__ = [
     "SCHEMA_VERSION", "FORMAT", "HEADER_KEY", "REQUIRED_ARRAYS", "N_STATE", "N_JOINTS",
@@ -101,6 +111,18 @@ REQUIRED_ARRAYS: dict[str, tuple[int | None, ...]] = {
 #: m; states and ZMPs are relative to it). A version-1 file (always one step
 #: on the stance foot at the origin) is read with these filled in.
 STEP_ARRAYS = {"step_index": 0, "stance_ankle_x": 0.0}
+
+#: Most samples (rows) a run file may declare: 10**6 samples are 25,000 s
+#: of the loop at the paper's 25 ms (the CLI caps --steps well below).
+MAX_SAMPLES = 1_000_000
+#: Most elements per row of an array outside the schema (e.g. flc_inputs).
+MAX_ROW_ELEMENTS = 4096
+#: Most bytes of the JSON header member.
+MAX_HEADER_BYTES = 16 * 1024 * 1024
+#: Deepest nesting of the JSON header (ours is 4 deep).
+MAX_HEADER_DEPTH = 64
+#: Most bytes all arrays of one run file may declare together.
+MAX_RECORD_BYTES = 2 * 1024**3
 
 # Array names become zip member names and attribute names: keep them plain
 # identifiers so that neither a path separator nor a dunder can sneak in.
@@ -540,10 +562,68 @@ def _open_npz(path: Path) -> Any:
     return npz
 
 
+def _size(n: int) -> str:
+    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    return str(n)  # pragma: no cover
+
+
+def _declared(npz: Any, path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype each ``.npy`` member declares, read from the member
+    headers only (nothing allocated), checked against the record schema
+    and the limits above. Raises RunFileError naming the file and array."""
+    out: dict[str, tuple[tuple[int, ...], np.dtype]] = {}
+    total = 0
+    for member in npz.zip.namelist():
+        if not member.endswith(".npy"):
+            continue
+        name = member[:-4]
+        try:
+            with npz.zip.open(member) as fh:
+                version = np.lib.format.read_magic(fh)
+                reader = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                          else np.lib.format.read_array_header_2_0)
+                shape, _, dtype = reader(fh)
+        except (RecursionError, MemoryError, SyntaxError) as exc:
+            raise RunFileError(f"{path}: the .npy header of array {name!r} is not a plain header "
+                               f"({type(exc).__name__}: nested too deep or too large)") from None
+        except _READ_ERRORS as exc:
+            raise RunFileError(f"run file {path} is truncated or corrupt: cannot read the header of "
+                               f"array {name!r} ({type(exc).__name__}: {exc})") from None
+        shape = tuple(int(d) for d in shape)
+        nbytes = math.prod(shape) * dtype.itemsize
+        if name == HEADER_KEY:
+            if len(shape) != 1 or nbytes > MAX_HEADER_BYTES:
+                raise RunFileError(f"{path}: its {HEADER_KEY} member declares shape {shape} "
+                                   f"({_size(nbytes)}), not a header of at most {_size(MAX_HEADER_BYTES)}")
+        else:
+            # The caps only: a row shape that disagrees with the schema but
+            # is small is read and reported against the header (load_run).
+            rows = shape[0] if shape else 0
+            if rows > MAX_SAMPLES:
+                raise RunFileError(f"{path}: array {name!r} declares shape {shape} ({_size(nbytes)}), "
+                                   f"more than the {MAX_SAMPLES} samples a run record may hold; "
+                                   "not allocated")
+            if math.prod(shape[1:]) > MAX_ROW_ELEMENTS:
+                raise RunFileError(f"{path}: array {name!r} declares shape {shape}: "
+                                   f"{math.prod(shape[1:])} values per sample, more than "
+                                   f"{MAX_ROW_ELEMENTS}; not allocated")
+        total += nbytes
+        if total > MAX_RECORD_BYTES:
+            raise RunFileError(f"{path}: its arrays declare {_size(total)} or more, more than a run "
+                               f"record's limit of {_size(MAX_RECORD_BYTES)}; not allocated")
+        out[name] = (shape, dtype)
+    return out
+
+
 def _read_member(npz: Any, name: str, path: Path) -> np.ndarray:
     """Decompress one member fully (so CRC and truncation errors surface here)."""
     try:
         return npz[name]
+    except MemoryError:
+        raise RunFileError(f"{path}: array {name!r} does not fit in memory") from None
     except _READ_ERRORS as exc:
         raise RunFileError(f"run file {path} is truncated or corrupt: cannot read array "
                            f"{name!r} ({type(exc).__name__}: {exc})") from exc
@@ -553,14 +633,23 @@ def _parse_header(npz: Any, path: Path) -> dict[str, Any]:
     if HEADER_KEY not in npz.files:
         raise RunFileError(f"{path} is not a t2biped run file: it has no {HEADER_KEY} member "
                            "(a plain .npz?)")
+    _declared(npz, path)  # every member's declared size, before anything is allocated
     raw = _read_member(npz, HEADER_KEY, path)
     if raw.dtype != np.uint8 or raw.ndim != 1:
         raise RunFileError(f"{path}: header must be a 1-D uint8 array of UTF-8 JSON, "
                            f"got dtype {raw.dtype} shape {raw.shape}")
     try:
-        header = json.loads(raw.tobytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = raw.tobytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise RunFileError(f"{path}: header is not valid UTF-8 JSON ({exc})") from exc
+    depth = nesting_depth(text)
+    if depth > MAX_HEADER_DEPTH:
+        raise RunFileError(f"{path}: header is nested {depth} deep, more than a run file's "
+                           f"{MAX_HEADER_DEPTH}: not a t2biped run file")
+    try:
+        header = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise RunFileError(f"{path}: header is not valid UTF-8 JSON ({exc})") from None
     if not isinstance(header, dict):
         raise RunFileError(f"{path}: header must be a JSON object, got {type(header).__name__}")
     if header.get("format") != FORMAT:

@@ -39,8 +39,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..argtypes import int_at_least, path_arg
-from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
+from ..argtypes import int_at_least, int_in_range, path_arg
+from ..choices import CONTROLLERS, ESTIMATORS, MAX_STEPS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 
 from .output import output_set
 from .store import BUSY_TIMEOUT_S
@@ -52,6 +52,8 @@ __all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_comman
 _int_at_least = int_at_least  # the one integer type, shared with the other CLIs
 _positive_int = _int_at_least(1)
 _nonneg_int = _int_at_least(0)
+#: --steps: 1 .. MAX_STEPS (a walk's memory and time grow with it).
+_steps = int_in_range(1, MAX_STEPS, " (steps of a walk)")
 #: A particle filter needs two particles at least (one cannot be resampled
 #: into a distribution); refused here, before any run.
 _particles = _int_at_least(2, " (a particle filter needs at least 2 particles)")
@@ -152,8 +154,9 @@ def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False,
                    help="plant model error: masses, inertias, CoMs scaled by factors uniform in "
                         "[1-E, 1+E] drawn from each seed; controllers keep the nominal model (default 0)")
     if steps:
-        p.add_argument("--steps", type=_positive_int, default=1, metavar="N",
-                       help="steps of the periodic gait to walk (default 1, the paper's single step)")
+        p.add_argument("--steps", type=_steps, default=1, metavar="N",
+                       help=f"steps of the periodic gait to walk, 1 to {MAX_STEPS} (default 1, the "
+                            "paper's single step)")
     if readings:
         p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=list(NOISE_READINGS),
                        metavar="LIST",
@@ -459,7 +462,8 @@ def add_parsers(subparsers: Any) -> None:
                     "reading and plant; a tip ends a walk on the rigid plant, the fall criterion on "
                     "MuJoCo. Writes walk.csv, walk.md and survival.png.")
     _common(p, seeds=100, out="out")
-    p.add_argument("--steps", type=_positive_int, default=10, metavar="N", help="steps to walk (default 10)")
+    p.add_argument("--steps", type=_steps, default=10, metavar="N",
+                   help=f"steps to walk, 1 to {MAX_STEPS} (default 10)")
     p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
     p.add_argument("--presets", default="paper,calibrated", metavar="LIST",

@@ -10,7 +10,7 @@ are those of the application; metres for the biped)::
     hip = "..."
 
     [inputs.hip]                        # first input: columns of the table
-    sigma = 0.01                        # fixed std of every set of the input
+    sigma = 0.01                        # fixed std of every set of the input (>= 1e-6)
     universe = [0.02, 0.14]             # [lo, hi], lo < hi
     [inputs.hip.sets]                   # LABEL = [m1, m2], m1 <= m2
     US = [0.027, 0.029]                 # label order = column order of [rules]
@@ -35,6 +35,15 @@ TOML is read with :mod:`tomllib` (Python >= 3.11) or, on Python 3.10, with
 the ``tomli`` package if it is installed; JSON presets and dicts need
 nothing.  Presets are data, not code: loading one never executes anything.
 
+Hostile files: a preset file larger than :data:`MAX_PRESET_BYTES`, or
+nested deeper than :data:`MAX_PRESET_DEPTH` (brackets or braces, counted
+outside strings and comments before the parser sees the text, whose
+recursion would otherwise overflow), is refused with a ParameterError
+naming the file. Physical bounds: ``sigma >= MIN_SIGMA`` (1e-6, in the
+variable's unit: a micrometre for the biped; below it the Gaussian's
+``1 / sigma**2`` overflows to a division by zero), every set's width
+``m2 - m1`` finite and >= 0.
+
 :func:`preset_to_toml` / :func:`write_preset` write a preset back as TOML
 (floats with ``repr``, which reads back exactly, so write -> load gives the
 same sets bit for bit); the ``[provenance]`` table, if any, is written last.
@@ -51,6 +60,7 @@ from typing import Any, Mapping
 
 from t2biped.errors import ParameterError
 from t2biped.fileio import check_input_file
+from t2biped.parselimits import nesting_depth
 from t2biped.fuzzy.sets import IT2GaussianUncertMean
 
 __all__ = [
@@ -191,6 +201,15 @@ def _check_keys(table: Mapping[str, Any], where: str, required: set[str], option
         )
 
 
+#: Smallest sigma of a variable's sets (the variable's unit: m for the biped).
+MIN_SIGMA = 1e-6
+#: Largest preset file read (bytes); the shipped ones are about 3 kB.
+MAX_PRESET_BYTES = 1024 * 1024
+#: Deepest nesting of arrays and inline tables in a preset file (the
+#: schema needs 2: a rule row, a [m1, m2] pair).
+MAX_PRESET_DEPTH = 32
+
+
 def _number(x: Any, where: str) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise ParameterError(f"{where} must be a number, got {x!r}")
@@ -210,8 +229,9 @@ def _variable(name: str, obj: Any, where: str) -> Variable:
     table = _expect_table(obj, where)
     _check_keys(table, where, {"sigma", "universe", "sets"}, set())
     sigma = _number(table["sigma"], f"{where}.sigma")
-    if sigma <= 0.0:
-        raise ParameterError(f"{where}.sigma must be > 0, got {sigma!r}")
+    if not sigma >= MIN_SIGMA:
+        raise ParameterError(f"{where}.sigma must be >= {MIN_SIGMA:g} (the variable's unit, m for the "
+                             f"biped), got {sigma!r}")
     lo, hi = _pair(table["universe"], f"{where}.universe")
     if not lo < hi:
         raise ParameterError(f"{where}.universe must have lo < hi, got [{lo!r}, {hi!r}]")
@@ -225,6 +245,9 @@ def _variable(name: str, obj: Any, where: str) -> Variable:
         m1, m2 = _pair(mm, f"{where}.sets.{label}")
         if m1 > m2:
             raise ParameterError(f"{where}.sets.{label}: m1 must be <= m2, got [{m1!r}, {m2!r}]")
+        if not math.isfinite(m2 - m1):
+            raise ParameterError(f"{where}.sets.{label}: the width m2 - m1 must be finite, "
+                                 f"got [{m1!r}, {m2!r}]")
         sets.append((label, m1, m2))
     return Variable(name=name, sigma=sigma, universe=(lo, hi), sets=tuple(sets))
 
@@ -412,11 +435,32 @@ def _read_toml(path: Path) -> dict[str, Any]:
                 f"reading the TOML preset {path} on Python < 3.11 needs the 'tomli' "
                 "package (pip install tomli); alternatively give a JSON preset or a dict"
             ) from exc
+    text = _read_limited(path)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: invalid TOML: {exc}") from exc
+    except RecursionError:  # pragma: no cover - the depth check comes first
+        raise ParameterError(f"{path}: nested too deep to be a preset") from None
+
+
+def _read_limited(path: Path) -> str:
+    """The text of a preset file, refused (ParameterError naming it) if it is
+    larger than :data:`MAX_PRESET_BYTES`, not UTF-8, or nested deeper than
+    :data:`MAX_PRESET_DEPTH`."""
     with open(path, "rb") as fh:
-        try:
-            return tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{path}: invalid TOML: {exc}") from exc
+        raw = fh.read(MAX_PRESET_BYTES + 1)
+    if len(raw) > MAX_PRESET_BYTES:
+        raise ParameterError(f"{path}: larger than {MAX_PRESET_BYTES} bytes, too large to be a preset")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text ({exc})") from None
+    depth = nesting_depth(text)
+    if depth > MAX_PRESET_DEPTH:
+        raise ParameterError(f"{path}: nested {depth} deep (arrays or tables), more than a preset's "
+                             f"{MAX_PRESET_DEPTH}")
+    return text
 
 
 def available_presets() -> list[str]:
@@ -450,7 +494,7 @@ def load_preset(source: str | os.PathLike[str] | Mapping[str, Any] | FuzzyPreset
         data = _read_toml(path)
     elif suffix == ".json":
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = json.loads(_read_limited(path))
         except json.JSONDecodeError as exc:
             raise ParameterError(f"{path}: invalid JSON: {exc}") from exc
     else:
