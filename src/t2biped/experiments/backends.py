@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 from .runs import DEFAULT_RETRIES, MAX_CHUNK, RunResult, RunSpec, _worker_chunk, run_chunk
+from .watchdog import Watched, watch_parent
 
 __all__ = ["Backend"]
 
@@ -127,7 +128,10 @@ def _iter_joblib(chunks, n_jobs: int, retries: int, notes: list[str]):
     while remaining:
         parallel = Parallel(n_jobs=n_jobs, backend="loky", batch_size=1, pre_dispatch="2*n_jobs",
                             return_as="generator_unordered")
-        stream = parallel(delayed(_worker_chunk)(chunk) for chunk in list(remaining.values()))
+        # Watched: each worker ends itself within seconds if this process dies
+        # (kill -9), instead of idling for loky's 300 s timeout.
+        task = Watched(_worker_chunk, os.getpid())
+        stream = parallel(delayed(task)(chunk) for chunk in list(remaining.values()))
         try:
             for chunk_results in stream:
                 remaining.pop(chunk_results[0].index, None)
@@ -176,6 +180,19 @@ def _make_ignore_sigint_plugin():
     return IgnoreSigint()
 
 
+def _make_watch_plugin(pid: int):
+    """A worker plugin that starts :func:`~.watchdog.watch_parent` of
+    process ``pid`` (this one) in every worker of our LocalCluster: they
+    end themselves when this process dies."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class WatchParent(WorkerPlugin):
+        def setup(self, worker: Any) -> None:
+            watch_parent(pid)
+
+    return WatchParent()
+
+
 class _DaskSession:
     """A Dask client (and the LocalCluster it owns, if any), closed on exit."""
 
@@ -203,6 +220,8 @@ class _DaskSession:
                 # Our workers leave SIGINT to this process (a terminal's
                 # Ctrl-C reaches them too); workers restarted later as well.
                 self.client.register_plugin(_make_ignore_sigint_plugin(), name="t2biped-ignore-sigint")
+                # ... and do not outlive it (kill -9 of this process).
+                self.client.register_plugin(_make_watch_plugin(os.getpid()), name="t2biped-watch-parent")
             else:
                 self.client = Client(self.backend.scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:

@@ -303,19 +303,27 @@ def _finish(result: Any, what: str, args: argparse.Namespace | None = None) -> i
     return 0
 
 
+def preset_list(text: str) -> list[str]:
+    """The fuzzy presets of ``--presets TEXT`` (table3, walk): at least one,
+    each a built-in name or an existing PRESET.toml, none twice (its runs
+    would count twice). ValueError naming the option otherwise."""
+    presets = [p.strip() for p in text.split(",") if p.strip()]
+    if not presets:
+        raise ValueError(f"--presets: give at least one of {', '.join(PRESETS)} or a PRESET.toml, got {text!r}")
+    for p in presets:
+        if p not in PRESETS and not is_preset_file(p):
+            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from {', '.join(PRESETS)} "
+                             "or give an existing PRESET.toml")
+    if len(set(presets)) != len(presets):
+        raise ValueError(f"--presets: a preset is listed twice ({text}); its runs would count twice")
+    return presets
+
+
 def cmd_table3(args: argparse.Namespace) -> int:
     from .configs import parse_noise_list
     from .table3 import run_table3
 
-    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
-    if not presets:
-        raise ValueError("--presets: give at least one of paper, calibrated")
-    for p in presets:
-        if p not in PRESETS and not is_preset_file(p):
-            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated "
-                             "or give an existing PRESET.toml")
-    if len(set(presets)) != len(presets):
-        raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
+    presets = preset_list(args.presets)
     _check_folders(args)
     noises = parse_noise_list(args.noise)
     backend = backend_from_args(args)
@@ -381,7 +389,7 @@ def _list_of(allowed: tuple[str, ...], what: str):
 def cmd_walk(args: argparse.Namespace) -> int:
     from .walk import run_walk
 
-    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
+    presets = preset_list(args.presets)
     _check_folders(args)
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
     if args.model_error:

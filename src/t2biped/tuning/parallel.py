@@ -39,9 +39,14 @@ class JoblibMap:
         self.backend = backend
 
     def __call__(self, func: Callable[[Any], Any], iterable: Iterable[Any]) -> list:
+        import os
+
         from joblib import Parallel, delayed
 
-        return list(Parallel(n_jobs=self.n_jobs, backend=self.backend)(delayed(func)(x) for x in iterable))
+        from t2biped.experiments.watchdog import Watched
+
+        task = Watched(func, os.getpid())  # the workers end themselves if this process dies
+        return list(Parallel(n_jobs=self.n_jobs, backend=self.backend)(delayed(task)(x) for x in iterable))
 
     def __repr__(self) -> str:
         return f"JoblibMap(n_jobs={self.n_jobs})"
