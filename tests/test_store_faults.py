@@ -345,3 +345,29 @@ def test_a_tampered_row_stops_resume_with_one_line_naming_store_and_row(
     # without --resume the row is replaced and the tables are right again
     assert main([*TABLE3, "--out", str(out)]) == 0
     assert comparable(out) == comparable(reference)
+
+
+def test_tables_that_do_not_fit_on_the_disk_give_the_resume_line_and_75(reference, tmp_path, monkeypatch, capsys):
+    """A disk that fills up after the last commit: the tables cannot be
+    written, the runs are all in the store; the resume writes them."""
+    import errno
+
+    from t2biped.experiments import output
+
+    real = output.stage
+
+    def stage(path, data, **kw):
+        if str(path).endswith("table3.md"):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, data, **kw)
+
+    out = tmp_path / "o"
+    monkeypatch.setattr(output, "stage", stage)
+    assert main([*TABLE3, "--out", str(out)]) == EXIT_TEMPFAIL
+    line = _one_line(capsys.readouterr().err)
+    assert "No space left on device" in line and "no table was changed" in line
+    assert not any((out / name).exists() for name in TABLES)  # none half-replaced
+    monkeypatch.undo()
+    assert main(_resume_argv(line)) == 0
+    assert "18 taken from" in capsys.readouterr().out
+    assert comparable(out) == comparable(reference)

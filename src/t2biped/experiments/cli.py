@@ -34,12 +34,14 @@ or 2 (read-only: the user's to fix).
 from __future__ import annotations
 
 import argparse
+import errno
 import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
 from ..argtypes import int_at_least, int_in_range, path_arg
+from ..errors import T2BipedError
 from ..choices import CONTROLLERS, ESTIMATORS, MAX_STEPS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 
 from .output import output_set
@@ -251,14 +253,38 @@ def store_fault_line(args: argparse.Namespace, grid: Any) -> str:
             f"{tables}. To resume: {resume_command(args)}")
 
 
+#: errno values of a full disk, a full quota, a file-size limit.
+_NO_SPACE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+
+
+class OutputSpaceError(T2BipedError):
+    """The tables could not be written for lack of space; the runs are in
+    the store, so it is worth retrying (exit status 75, EX_TEMPFAIL)."""
+
+    exit_status = 75
+
+
 def _run_experiment(args: argparse.Namespace, run: Any) -> Any:
     """``run()`` inside an output set (the files of the experiment are
     replaced together or not at all). ``args.interrupt_message`` tells the
     main program what to print if a KeyboardInterrupt escapes (a second
     Ctrl-C while the tables are written): the resume command."""
     args.interrupt_message = lambda signame: interrupted_line(args, signame=signame)
-    with output_set():
-        return run()
+    try:
+        with output_set():
+            return run()
+    except OSError as exc:
+        if exc.errno not in _NO_SPACE:
+            raise
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        if getattr(args, "no_store", False):
+            kept = "--no-store: the finished runs were not kept; free some space and run it again"
+        else:
+            store = args.store if args.store is not None else Path(args.out) / "results.sqlite"
+            kept = (f"the finished runs are kept in {store}; free some space. To resume: "
+                    f"{resume_command(args)}")
+        raise OutputSpaceError(f"cannot write{where} ({exc.strerror or exc}); no table was changed; "
+                               f"{kept}") from None
 
 
 def _check_folders(args: argparse.Namespace) -> None:
