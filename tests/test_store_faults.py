@@ -371,3 +371,32 @@ def test_tables_that_do_not_fit_on_the_disk_give_the_resume_line_and_75(referenc
     assert main(_resume_argv(line)) == 0
     assert "18 taken from" in capsys.readouterr().out
     assert comparable(out) == comparable(reference)
+
+
+def test_a_read_error_during_resume_names_the_store(reference, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "results.sqlite").write_bytes((reference / "results.sqlite").read_bytes())
+
+    class Locked:
+        def __init__(self, db):
+            self._db = db
+
+        def execute(self, sql, *args):
+            if sql.startswith("SELECT rowid, summary"):
+                raise sqlite3.OperationalError("database is locked")
+            return self._db.execute(sql, *args)
+
+        def __getattr__(self, name):
+            return getattr(self._db, name)
+
+    real_setup = ResultStore._setup
+
+    def setup(self):
+        real_setup(self)
+        self._db = Locked(self._db)
+
+    monkeypatch.setattr(ResultStore, "_setup", setup)
+    assert main([*TABLE3, "--out", str(out), "--resume", "--store-timeout", "0.1"]) == EXIT_TEMPFAIL
+    line = _one_line(capsys.readouterr().err)
+    assert "locked by" in line and "while reading" in line and "waited 0.1 s" in line

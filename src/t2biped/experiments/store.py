@@ -419,7 +419,10 @@ class ResultStore:
                  "WHERE config_hash=? AND seed=? AND version=? AND code=?")
         for index, spec in specs.items():
             h = config_hash(spec)
-            row = self._db.execute(query, (h, spec.seed, self.version, self.code)).fetchone()
+            try:
+                row = self._db.execute(query, (h, spec.seed, self.version, self.code)).fetchone()
+            except sqlite3.Error as exc:  # locked (no WAL), I/O error, damaged
+                raise _unavailable(self.path, exc, "reading", self.timeout) from None
             if row is None:
                 continue
             rowid, summary, timing, error_type, error, fell, saved, save_error = row
