@@ -117,8 +117,10 @@ def test_cli_table3_keeps_the_old_set_when_a_write_fails(tmp_path, failing_write
     code = main(["table3", "--seeds", "1", "--presets", "paper", "--noise", "none", "--jobs", "1",
                  "--no-progress", "--out", str(tmp_path)])
     err = capsys.readouterr().err
-    assert code == 2, err
+    # a full disk is worth retrying (issue 23): 75, and the runs are in the store
+    assert code == 75, err
     assert "No space left on device" in err and str(tmp_path / "table3_runs.csv") in err
+    assert err.count("\n") == 1 and err.rstrip().endswith("--resume")
     assert ".tmp" not in err and "Traceback" not in err
     assert contents(tmp_path) == OLD
     # and without the failure the whole set is replaced
