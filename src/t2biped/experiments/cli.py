@@ -9,7 +9,10 @@ Exit status of a handler: 0 when the files are written (runs that failed,
 e.g. a PID robot that fell, are data: counted in the tables and listed on
 stderr), 1 when every run of the grid failed (nothing to tabulate: most
 likely a broken installation, the first errors are printed), 130 when
-SIGINT (Ctrl-C) or SIGTERM stopped the grid.
+SIGINT (Ctrl-C) or SIGTERM stopped the grid, 75 (EX_TEMPFAIL) when a
+retryable store fault stopped it or the disk had no room for the tables
+(the runs are in the store: resume later), 2 for a store the user must fix
+(read-only, not ours, tampered).
 
 Results store and interrupts (:mod:`.store`): every finished run is kept in
 ``--store`` (default ``OUT/results.sqlite``) as soon as its chunk is done.
