@@ -13,6 +13,9 @@ CONTROLLERS = tuple(CONTROLLER_KINDS)
 FLC_CONTROLLERS = tuple(name for name, kind in CONTROLLER_KINDS.items() if kind.fuzzy)
 ESTIMATORS = tuple(ESTIMATOR_KINDS)
 PRESETS = ("paper", "calibrated")
+#: Most steps of a walk (``GaitParams.steps``, the CLI's ``--steps``): 1000
+#: steps are 1000 s of the loop, 40,000 samples at the paper's timing.
+MAX_STEPS = 1000
 
 
 def is_preset_file(text: object) -> bool:

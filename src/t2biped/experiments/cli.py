@@ -9,7 +9,10 @@ Exit status of a handler: 0 when the files are written (runs that failed,
 e.g. a PID robot that fell, are data: counted in the tables and listed on
 stderr), 1 when every run of the grid failed (nothing to tabulate: most
 likely a broken installation, the first errors are printed), 130 when
-SIGINT (Ctrl-C) or SIGTERM stopped the grid.
+SIGINT (Ctrl-C) or SIGTERM stopped the grid, 75 (EX_TEMPFAIL) when a
+retryable store fault stopped it or the disk had no room for the tables
+(the runs are in the store: resume later), 2 for a store the user must fix
+(read-only, not ours, tampered).
 
 Results store and interrupts (:mod:`.store`): every finished run is kept in
 ``--store`` (default ``OUT/results.sqlite``) as soon as its chunk is done.
@@ -22,20 +25,30 @@ or SIGTERM the workers stop, the finished runs stay in the store, the
 tables are written from them with a ``PARTIAL: k of n runs`` line at the
 top of the Markdown, one line on stderr gives the command that resumes,
 and the exit status is 130.
+
+When the store cannot take a chunk (disk full, locked by another process
+for more than ``--store-timeout`` s, read-only, an I/O error), the chunk is
+retried once after a short wait, then the grid stops the same way: PARTIAL
+tables from the runs committed so far, one line on stderr naming the cause
+and the command that resumes, exit status 75 (EX_TEMPFAIL: retry later)
+or 2 (read-only: the user's to fix).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
-from ..argtypes import int_at_least, path_arg
-from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
+from ..argtypes import int_at_least, int_in_range, path_arg
+from ..errors import T2BipedError
+from ..choices import CONTROLLERS, ESTIMATORS, MAX_STEPS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 
 from .output import output_set
+from .store import BUSY_TIMEOUT_S
 
 __all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_command", "cmd_table3",
            "cmd_filters", "cmd_sweep"]
@@ -44,6 +57,8 @@ __all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_comman
 _int_at_least = int_at_least  # the one integer type, shared with the other CLIs
 _positive_int = _int_at_least(1)
 _nonneg_int = _int_at_least(0)
+#: --steps: 1 .. MAX_STEPS (a walk's memory and time grow with it).
+_steps = int_in_range(1, MAX_STEPS, " (steps of a walk)")
 #: A particle filter needs two particles at least (one cannot be resampled
 #: into a distribution); refused here, before any run.
 _particles = _int_at_least(2, " (a particle filter needs at least 2 particles)")
@@ -82,10 +97,28 @@ def _common(p: argparse.ArgumentParser, *, seeds: int, out: str) -> None:
                     help="SQLite file of the store (default: OUT/results.sqlite)")
     sx.add_argument("--no-store", action="store_true",
                     help="keep no store (an interrupt then loses the finished runs' numbers)")
+    st.add_argument("--store-timeout", type=_store_timeout, default=BUSY_TIMEOUT_S, metavar="S",
+                    help="seconds a store write waits for another process's lock before the grid "
+                         f"stops with a resume line (default {BUSY_TIMEOUT_S:g})")
     b = add_backend_arguments(p, "runs")
     b.add_argument("--retries", type=_nonneg_int, default=2, metavar="N",
                    help="resubmit the unfinished chunks up to N times per grid when local worker "
                         "processes die (killed, out of memory); default 2")
+
+
+#: Longest --store-timeout (s): a day; beyond that a held lock is a hang.
+MAX_STORE_TIMEOUT_S = 86400.0
+
+
+def _store_timeout(text: str) -> float:
+    """argparse type of --store-timeout: seconds, from 0 to a day."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid time {text!r} (seconds)") from None
+    if not 0 <= value <= MAX_STORE_TIMEOUT_S:
+        raise argparse.ArgumentTypeError(f"must be from 0 to {MAX_STORE_TIMEOUT_S:g} s, got {text}")
+    return value
 
 
 def add_backend_arguments(p: argparse.ArgumentParser, what: str) -> Any:
@@ -126,8 +159,9 @@ def add_physics_arguments(p: argparse.ArgumentParser, *, readings: bool = False,
                    help="plant model error: masses, inertias, CoMs scaled by factors uniform in "
                         "[1-E, 1+E] drawn from each seed; controllers keep the nominal model (default 0)")
     if steps:
-        p.add_argument("--steps", type=_positive_int, default=1, metavar="N",
-                       help="steps of the periodic gait to walk (default 1, the paper's single step)")
+        p.add_argument("--steps", type=_steps, default=1, metavar="N",
+                       help=f"steps of the periodic gait to walk, 1 to {MAX_STEPS} (default 1, the "
+                            "paper's single step)")
     if readings:
         p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=list(NOISE_READINGS),
                        metavar="LIST",
@@ -176,13 +210,15 @@ def store_from_args(args: argparse.Namespace) -> dict[str, Any]:
                          "fresh deletes them)")
     if args.no_store:
         return {"store": None, "resume": False, "fresh": False}
+    from .store import StoreTarget, check_store_path
+
     path = args.store if args.store is not None else Path(args.out) / "results.sqlite"
-    if path.is_dir():
-        raise ValueError(f"--store {path} is a folder; give a file name (e.g. {path / 'results.sqlite'})")
+    check_store_path(path, "--store" if args.store is not None else "results store")
     if args.resume and not path.exists():
         print(f"t2biped {args.command}: no results store at {path} yet; running every run",
               file=sys.stderr)
-    return {"store": path, "resume": args.resume, "fresh": args.fresh}
+    timeout = getattr(args, "store_timeout", BUSY_TIMEOUT_S)
+    return {"store": StoreTarget(path, timeout), "resume": args.resume, "fresh": args.fresh}
 
 
 def resume_command(args: argparse.Namespace) -> str:
@@ -212,14 +248,46 @@ def interrupted_line(args: argparse.Namespace, grid: Any = None, signame: str | 
     return f"{what}, kept in {store}{tables}. To resume: {resume_command(args)}"
 
 
+def store_fault_line(args: argparse.Namespace, grid: Any) -> str:
+    """The one line printed when a store fault stopped an experiment."""
+    tables = "; tables marked PARTIAL" if grid.partial else ""
+    return (f"t2biped {args.command}: stopped after {len(grid.results)} of {grid.n_specs} runs: "
+            f"{grid.store_fault_message} (the chunk was retried once); the committed runs are kept"
+            f"{tables}. To resume: {resume_command(args)}")
+
+
+#: errno values of a full disk, a full quota, a file-size limit.
+_NO_SPACE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+
+
+class OutputSpaceError(T2BipedError):
+    """The tables could not be written for lack of space; the runs are in
+    the store, so it is worth retrying (exit status 75, EX_TEMPFAIL)."""
+
+    exit_status = 75
+
+
 def _run_experiment(args: argparse.Namespace, run: Any) -> Any:
     """``run()`` inside an output set (the files of the experiment are
     replaced together or not at all). ``args.interrupt_message`` tells the
     main program what to print if a KeyboardInterrupt escapes (a second
     Ctrl-C while the tables are written): the resume command."""
     args.interrupt_message = lambda signame: interrupted_line(args, signame=signame)
-    with output_set():
-        return run()
+    try:
+        with output_set():
+            return run()
+    except OSError as exc:
+        if exc.errno not in _NO_SPACE:
+            raise
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        if getattr(args, "no_store", False):
+            kept = "--no-store: the finished runs were not kept; free some space and run it again"
+        else:
+            store = args.store if args.store is not None else Path(args.out) / "results.sqlite"
+            kept = (f"the finished runs are kept in {store}; free some space. To resume: "
+                    f"{resume_command(args)}")
+        raise OutputSpaceError(f"cannot write{where} ({exc.strerror or exc}); no table was changed; "
+                               f"{kept}") from None
 
 
 def _check_folders(args: argparse.Namespace) -> None:
@@ -254,25 +322,37 @@ def _finish(result: Any, what: str, args: argparse.Namespace | None = None) -> i
         if args is not None:
             print(interrupted_line(args, grid), file=sys.stderr)
         return 130
+    if grid.store_fault is not None:
+        if args is not None:
+            print(store_fault_line(args, grid), file=sys.stderr)
+        return grid.store_fault_status or 75
     if grid.n_ok == 0:
         print(f"t2biped {what}: every run failed; the tables hold no statistics", file=sys.stderr)
         return 1
     return 0
 
 
+def preset_list(text: str) -> list[str]:
+    """The fuzzy presets of ``--presets TEXT`` (table3, walk): at least one,
+    each a built-in name or an existing PRESET.toml, none twice (its runs
+    would count twice). ValueError naming the option otherwise."""
+    presets = [p.strip() for p in text.split(",") if p.strip()]
+    if not presets:
+        raise ValueError(f"--presets: give at least one of {', '.join(PRESETS)} or a PRESET.toml, got {text!r}")
+    for p in presets:
+        if p not in PRESETS and not is_preset_file(p):
+            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from {', '.join(PRESETS)} "
+                             "or give an existing PRESET.toml")
+    if len(set(presets)) != len(presets):
+        raise ValueError(f"--presets: a preset is listed twice ({text}); its runs would count twice")
+    return presets
+
+
 def cmd_table3(args: argparse.Namespace) -> int:
     from .configs import parse_noise_list
     from .table3 import run_table3
 
-    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
-    if not presets:
-        raise ValueError("--presets: give at least one of paper, calibrated")
-    for p in presets:
-        if p not in PRESETS and not is_preset_file(p):
-            raise ValueError(f"--presets: unknown fuzzy preset {p!r}; choose from paper, calibrated "
-                             "or give an existing PRESET.toml")
-    if len(set(presets)) != len(presets):
-        raise ValueError(f"--presets: a preset is listed twice ({args.presets}); its runs would count twice")
+    presets = preset_list(args.presets)
     _check_folders(args)
     noises = parse_noise_list(args.noise)
     backend = backend_from_args(args)
@@ -338,7 +418,7 @@ def _list_of(allowed: tuple[str, ...], what: str):
 def cmd_walk(args: argparse.Namespace) -> int:
     from .walk import run_walk
 
-    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
+    presets = preset_list(args.presets)
     _check_folders(args)
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
     if args.model_error:
@@ -424,7 +504,8 @@ def add_parsers(subparsers: Any) -> None:
                     "reading and plant; a tip ends a walk on the rigid plant, the fall criterion on "
                     "MuJoCo. Writes walk.csv, walk.md and survival.png.")
     _common(p, seeds=100, out="out")
-    p.add_argument("--steps", type=_positive_int, default=10, metavar="N", help="steps to walk (default 10)")
+    p.add_argument("--steps", type=_steps, default=10, metavar="N",
+                   help=f"steps to walk, 1 to {MAX_STEPS} (default 10)")
     p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
     p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
