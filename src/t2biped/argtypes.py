@@ -13,7 +13,9 @@ import math
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["int_at_least", "int_in_range", "float_in_range", "path_arg"]
+from .choices import PRESETS, is_preset_file
+
+__all__ = ["int_at_least", "int_in_range", "float_in_range", "path_arg", "preset_arg"]
 
 
 def int_in_range(minimum: int, maximum: int | None = None, why: str = "") -> Callable[[str], int]:
@@ -75,3 +77,14 @@ def path_arg(text: str) -> Path:
 
 
 path_arg.__name__ = "path"
+
+
+def preset_arg(text: str) -> str:
+    """argparse type: a built-in preset name or an existing .toml preset file."""
+    if text in PRESETS:
+        return text
+    if is_preset_file(text):
+        return str(Path(text).resolve())
+    if text.endswith(".toml"):
+        raise argparse.ArgumentTypeError(f"no preset file {text!r}")
+    raise argparse.ArgumentTypeError(f"choose from {', '.join(PRESETS)} or give a PRESET.toml, got {text!r}")

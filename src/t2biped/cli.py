@@ -16,8 +16,8 @@ import threading
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .argtypes import float_in_range, int_at_least, int_in_range, path_arg
-from .choices import CONTROLLERS, ESTIMATORS, PRESETS, is_preset_file
+from .argtypes import float_in_range, int_at_least, int_in_range, path_arg, preset_arg
+from .choices import CONTROLLERS, ESTIMATORS
 from .cliparser import Parser
 from .errors import SimulationError, T2BipedError
 
@@ -140,17 +140,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     result = bench.run_benchmark()
     print(bench.format_report(result))
     return 0
-
-
-def preset_arg(text: str) -> str:
-    """argparse type: a built-in preset name or an existing .toml preset file."""
-    if text in PRESETS:
-        return text
-    if is_preset_file(text):
-        return str(Path(text).resolve())
-    if text.endswith(".toml"):
-        raise argparse.ArgumentTypeError(f"no preset file {text!r}")
-    raise argparse.ArgumentTypeError(f"choose from {', '.join(PRESETS)} or give a PRESET.toml, got {text!r}")
 
 
 def build_parser() -> argparse.ArgumentParser:

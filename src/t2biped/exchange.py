@@ -1,7 +1,7 @@
 """Support exchange at touch-down: the impact of the landing foot and the
 relabelling of the legs, and the same map for estimators.
 
-A walk (:func:`t2biped.gait.plan_walk`) is a chain of single-support
+A walk (:func:`t2biped.walk_plan.plan_walk`) is a chain of single-support
 steps, each in the stance model's coordinates (:func:`t2biped.model.stance_model`,
 x = [q, qd], q = [stance ankle, knee, hip, swing hip, knee, ankle]). At
 touch-down the swing foot lands flat; the exchange map takes the state just

@@ -673,16 +673,3 @@ def trunk_com_x(q: np.ndarray, params: BipedParams | None = None) -> np.ndarray:
     """Trunk-CoM x (m) of joint vector(s) q (..., 6), closed form (the inverse
     of :func:`trunk_reference` when the lean is not saturated)."""
     return planar_fk(q, params)["trunk_com"][..., 0]
-
-
-_WALK_NAMES = ("LEGS", "WalkPlan", "plan_walk")
-
-
-def __getattr__(name: str):
-    """``t2biped.gait.plan_walk`` etc.: the multi-step walk lives in
-    :mod:`t2biped.walk_plan` (which imports this module, hence lazily)."""
-    if name in _WALK_NAMES:
-        from . import walk_plan
-
-        return getattr(walk_plan, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 from .errors import ParameterError
 from .params import BipedParams, DEFAULT_PARAMS
-from .urdf import _COLORS, _num, _vec
+from ._xml import _COLORS, _num, _vec
 
 __all__ = ["ContactParams", "DEFAULT_CONTACT", "MJCF_FILE", "BASE_JOINTS", "generate_mjcf"]
 

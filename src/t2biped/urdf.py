@@ -29,29 +29,14 @@ from typing import Literal
 
 from .errors import ParameterError
 from .fileio import check_output_dir, commit, discard, stage
+from ._xml import _COLORS, _num, _vec
+from .mjcf import MJCF_FILE, generate_mjcf
 from .params import BipedParams, DEFAULT_PARAMS
 
 Root = Literal["trunk", "stance"]
 
 #: File names written by :func:`write_all`.
 URDF_FILES: dict[str, str] = {"trunk": "biped7.urdf", "stance": "biped7_stance.urdf"}
-
-_COLORS = {
-    "trunk": (0.55, 0.55, 0.6, 1.0),
-    "left": (0.2, 0.4, 0.8, 1.0),
-    "right": (0.85, 0.45, 0.15, 1.0),
-}
-
-
-def _num(x: float) -> str:
-    # Round away float noise (0.1 + 0.2) so the file is stable and readable.
-    s = format(float(x) + 0.0, ".12g")
-    return "0" if s == "-0" else s
-
-
-def _vec(*xs: float) -> str:
-    return " ".join(_num(x) for x in xs)
-
 
 def _inertial(mass: float, com: tuple[float, float, float], inertia: float) -> str:
     i = _num(inertia)
@@ -212,8 +197,6 @@ def write_all(out_dir: str | Path, params: BipedParams | None = None) -> list[Pa
     file that failed. A target that is a directory or not a regular file
     (a FIFO, ``/dev/null``) is refused with a :class:`~t2biped.errors.PathError`.
     """
-    from .mjcf import MJCF_FILE, generate_mjcf  # mjcf imports this module
-
     out = check_output_dir(out_dir, "URDF folder")
     texts = {out / filename: generate(params, root=root)  # type: ignore[arg-type]
              for root, filename in URDF_FILES.items()}

@@ -136,7 +136,7 @@ def add_backend_arguments(p: argparse.ArgumentParser, what: str) -> Any:
 
 
 def _preset_arg(text: str) -> str:
-    from ..cli import preset_arg
+    from ..argtypes import preset_arg
 
     return preset_arg(text)
 
