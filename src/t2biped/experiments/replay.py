@@ -106,7 +106,7 @@ def run_replay(spec: Any) -> tuple[dict[str, Any], dict[str, float], Any]:
     """
     from ..io import RunRecord
     from ..sim import SimConfig, simulate
-    from .runner import summary_from_record
+    from .summary import summary_from_record
 
     target = spec.options.get("replay_estimator")
     config = SimConfig.from_dict(dict(spec.config))

@@ -89,7 +89,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .runner import RunResult, RunSpec
+    from .runs import RunResult, RunSpec
 
 __all__ = ["ResultStore", "StoreError", "StoreUnavailable", "StoreTarget", "DEFAULT_STORE_NAME",
            "RESULT_OPTIONS", "SCHEMA_VERSION", "BUSY_TIMEOUT_S", "EXIT_TEMPFAIL", "config_hash",
@@ -412,7 +412,7 @@ class ResultStore:
         and writes it); without ``save_dir`` the stored record path is not
         reported (this invocation did not ask for records).
         """
-        from .runner import RunResult
+        from .runs import RunResult
 
         out: dict[int, RunResult] = {}
         query = ("SELECT rowid, summary, timing, error_type, error, fell, saved, save_error FROM runs "
@@ -503,7 +503,7 @@ def _check_row(path: Path, where: str, kind: str, summary: Any, timing: Any, err
                error: Any, saved: Any, save_error: Any) -> None:
     """Refuse a stored row that this code could not have written (a
     tampered file): the types every reader of a result relies on."""
-    from .runs import SUMMARY_KEYS
+    from .summary import SUMMARY_KEYS
 
     if not isinstance(timing, dict) or not all(_is_number(v) for v in timing.values()):
         raise _tampered(path, where, "its timing is not an object of numbers")

@@ -1,0 +1,48 @@
+"""The per-run numbers the experiments aggregate, taken from a run record (one light module: the
+grid, the store and the replay runs all read it)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["SUMMARY_KEYS", "summary_from_record"]
+
+#: Keys of a successful simulate-run's summary (all deterministic in the seed).
+SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
+                "tipped", "first_tip_sample", "min_swing_clearance", "fell", "fall_time",
+                "physical_fall", "max_foot_pitch", "completed", "steps_walked", "mzsm_per_step",
+                "impact_energy_loss",
+                "mse", "mse_per_joint", "estimator_recoveries")
+
+
+def summary_from_record(record: Any) -> dict[str, Any]:
+    """The per-run numbers the experiments aggregate, from a run record.
+
+    Recomputed from the record's arrays (``t2biped.sim.summarize``), so a
+    saved record gives back exactly the summary the runner kept.
+    """
+    from ..sim import summarize
+
+    s = summarize(record)
+    n = int(record.n_samples)
+    return {
+        "mzsm": float(s["mzsm"]),
+        "min_margin": float(s["min_margin"]),
+        "samples_outside": int(s["samples_outside"]),
+        "n_samples": n,
+        "frac_outside": int(s["samples_outside"]) / n,
+        "tipped": bool(s["tipped"]),
+        "first_tip_sample": int(s["first_tip_sample"]),
+        "min_swing_clearance": float(s["min_swing_clearance"]),
+        "fell": bool(s["fell"]),
+        "fall_time": float(s["fall_time"]),
+        "physical_fall": bool(s["physical_fall"]),
+        "max_foot_pitch": float(s["max_foot_pitch"]),
+        "completed": bool(s["completed"]),
+        "steps_walked": int(s["steps_walked"]),
+        "mzsm_per_step": [float(v) for v in s["mzsm_per_step"]],
+        "impact_energy_loss": [float(v) for v in s["impact_energy_loss"]],
+        "mse": float(s["mse"]),
+        "mse_per_joint": [float(v) for v in s["mse_per_joint"]],
+        "estimator_recoveries": int(record.meta.get("estimator_recoveries", 0) or 0),
+    }
