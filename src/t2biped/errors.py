@@ -1,8 +1,10 @@
-"""Exception classes of t2biped.
+"""Exception classes of t2biped, all under :class:`T2BipedError`.
 
-Every class derives from ``ValueError`` so that callers who only know the
-standard library still catch bad input, while callers who care can tell
-the cases apart.
+Bad input (a parameter, a shape, a path, a file) derives from ``ValueError``
+too, so that callers who only know the standard library still catch it; a
+run that leaves the model's validity is a :class:`SimulationError`
+(``RuntimeError``), and a filter step that produces NaN from finite input is
+a :class:`t2biped.estimation.base.NumericalError`.
 """
 
 

@@ -136,7 +136,7 @@ _COLUMNS = ("config_hash", "seed", "version", "code", "kind", "grp", "config", "
             "timing", "error_type", "error", "fell", "saved", "save_error", "created")
 
 
-class StoreError(ValueError):
+class StoreError(T2BipedError, ValueError):
     """The file is not a usable t2biped results store (the message names
     the file, and the row when one is damaged); a user's mistake, exit 2."""
 
