@@ -88,6 +88,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
+from ..errors import T2BipedError
+
 if TYPE_CHECKING:  # pragma: no cover
     from .runs import RunResult, RunSpec
 
