@@ -391,11 +391,11 @@ def test_model_returning_nan_or_wrong_shape_leaves_state(cls) -> None:
 @pytest.mark.parametrize("cls", ALL)
 def test_bad_construction(cls) -> None:
     notpd = np.diag([1.0, 1.0, -1e-3, 1.0])
-    with pytest.raises(ParameterError, match="Q is not positive definite"):
+    with pytest.raises(ParameterError, match=r"Q is not positive semi-definite \(smallest eigenvalue -0.001"):
         _make(cls, Q=notpd)
     with pytest.raises(ParameterError, match="R is not positive definite"):
         _make(cls, R=np.diag([1.0, 0.0]))
-    with pytest.raises(ParameterError, match="P0 is not positive definite"):
+    with pytest.raises(ParameterError, match="P0 is not positive semi-definite"):
         _make(cls, P0=notpd)
     with pytest.raises(ParameterError, match="not symmetric"):
         _make(cls, Q=Q_NL + np.triu(np.full((4, 4), 1e-3), 1))
@@ -411,8 +411,7 @@ def test_bad_construction(cls) -> None:
         _make(cls, S0=np.eye(4))
     with pytest.raises(ParameterError, match="exactly one"):
         _make(cls, P0=None)
-    with pytest.raises(ParameterError, match="singular"):
-        _make(cls, P0=None, S0=np.diag([1.0, 1.0, 0.0, 1.0]))
+    _make(cls, P0=None, S0=np.diag([1.0, 1.0, 0.0, 1.0]))   # a singular root: P0 PSD, accepted
     with pytest.raises(ParameterError, match="callable"):
         _make(cls, f="not a function")
     flt = _make(cls)

@@ -31,8 +31,9 @@ containing NaN or inf raises ``ValueError`` by default
 it is treated like ``None`` (the whole update is skipped and counted,
 no partial update with the finite components).
 
-Bad construction input (wrong shapes, non-symmetric or non-positive-
-definite ``Q``, ``R``, ``P0``, a singular ``S0``, NaN anywhere) raises
+Bad construction input (wrong shapes, non-symmetric or indefinite ``Q`` or ``P0``
+(an eigenvalue below minus the rounding tolerance of :func:`psd_tolerance`; a singular
+PSD one is accepted), a non-positive-definite ``R``, NaN anywhere) raises
 :class:`~t2biped.errors.ShapeError` or :class:`~t2biped.errors.ParameterError`,
 both ``ValueError``.
 """
@@ -77,17 +78,62 @@ def as_state(x: Any, name: str = "x0", n: int | None = None) -> np.ndarray:
     return arr
 
 
-def as_covariance(M: Any, n: int | None, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a covariance matrix; return (symmetrized copy, lower Cholesky factor).
+#: PSD tolerance factor: an eigenvalue above ``-_PSD_RTOL * n * eps * |M|_2`` is rounding.
+_PSD_RTOL = 10.0
 
-    Requires shape (n, n) (any n >= 1 if ``n`` is None), finite entries,
-    symmetry to a relative 1e-10, and positive definiteness (the Cholesky
-    factorization must succeed).
+
+def psd_tolerance(lam: np.ndarray) -> float:
+    r"""Rounding tolerance of the eigenvalues ``lam`` of a symmetric n x n matrix M.
+
+    A PSD matrix assembled in floating point (e.g. ``G G^T var`` as in
+    ``filterpy.common.Q_discrete_white_noise``) carries entry errors of a few
+    eps |M|, and a backward-stable eigensolver adds O(n eps |M|_2) (Golub
+    and Van Loan, sec. 8.1): an eigenvalue of magnitude below
+    :math:`\tau = 10\, n\, \epsilon\, \|M\|_2` is zero to working precision.
+    """
+    return _PSD_RTOL * lam.shape[0] * np.finfo(float).eps * float(np.abs(lam).max(initial=0.0))
+
+
+def psd_sqrt(M: np.ndarray, name: str = "M") -> np.ndarray:
+    r"""Lower-triangular root ``L`` of a symmetric positive *semi*-definite ``M`` (L L^T = M).
+
+    Without jitter: :math:`M = V \Lambda V^T` (``eigh``), eigenvalues in
+    :math:`[-\tau, \tau]` (:func:`psd_tolerance`) set to zero (the directions
+    with no uncertainty are dropped), then :math:`B = V \Lambda^{1/2}` is made
+    lower-triangular by one QR of :math:`B^T` (:math:`B B^T = R^T R`, so
+    ``L = R^T`` up to column signs, normalized to a non-negative diagonal).
+    The zero directions show as zeros on the diagonal of ``L``. An eigenvalue
+    below :math:`-\tau` raises :class:`ParameterError` naming it.
+    """
+    lam, V = np.linalg.eigh(M)
+    tol = psd_tolerance(lam)
+    if lam.min() < -tol:
+        raise ParameterError(f"{name} is not positive semi-definite (smallest eigenvalue {lam.min():.3g}, "
+                             f"below the rounding tolerance -{tol:.3g} = -10 n eps |{name}|)")
+    B = V * np.sqrt(np.where(lam > tol, lam, 0.0))
+    R = qr_upper(np.ascontiguousarray(B.T))
+    L = R.T
+    return np.ascontiguousarray(L * np.where(np.diagonal(L) < 0.0, -1.0, 1.0))
+
+
+def as_covariance(M: Any, n: int | None, name: str, *,
+                  definite: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a covariance matrix; return (symmetrized copy, lower square root).
+
+    Requires shape (n, n) (any n >= 1 if ``n`` is None; a scalar ``s`` means
+    ``s I``, 1 x 1 when ``n`` is None), finite entries, symmetry to a
+    relative 1e-10, and positive semi-definiteness to rounding
+    (:func:`psd_sqrt`); with ``definite=True``, positive definiteness (the
+    Cholesky factorization must succeed). The root is the Cholesky factor
+    whenever that succeeds (the positive-definite path is unchanged), else
+    :func:`psd_sqrt`'s.
     """
     try:
         arr = np.array(M, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{name} must be a matrix of numbers: {exc}") from exc
+    if arr.ndim == 0:
+        arr = arr * np.eye(1 if n is None else n)
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] == 0 or (
             n is not None and arr.shape != (n, n)):
         want = f"({n}, {n})" if n is not None else "(m, m) with m >= 1"
@@ -101,8 +147,10 @@ def as_covariance(M: Any, n: int | None, name: str) -> tuple[np.ndarray, np.ndar
     arr = 0.5 * (arr + arr.T)
     L, info = chol_lower(arr)
     if info != 0 or not np.diagonal(L).min() > 0.0:
-        lam = float(np.linalg.eigvalsh(arr).min())
-        raise ParameterError(f"{name} is not positive definite (smallest eigenvalue {lam:.3g})")
+        if definite:
+            lam = float(np.linalg.eigvalsh(arr).min())
+            raise ParameterError(f"{name} is not positive definite (smallest eigenvalue {lam:.3g})")
+        L = psd_sqrt(arr, name)
     return arr, np.ascontiguousarray(L)
 
 
@@ -110,7 +158,8 @@ def as_sqrt(S: Any, n: int, name: str = "S0") -> np.ndarray:
     """Validate a covariance square root (P = S S^T); return it lower-triangular.
 
     A square ``S`` that is not lower-triangular is re-triangularized by a
-    QR factorization of ``S^T`` (``S S^T = R^T R``). It must be nonsingular.
+    QR factorization of ``S^T`` (``S S^T = R^T R``). A singular ``S``
+    (a positive semi-definite P) is accepted.
     """
     try:
         arr = np.array(S, dtype=float)
@@ -122,10 +171,12 @@ def as_sqrt(S: Any, n: int, name: str = "S0") -> np.ndarray:
         raise ParameterError(f"{name} contains NaN or inf")
     if np.any(np.triu(arr, 1)):
         arr = np.ascontiguousarray(qr_upper(arr.T).T)
-    d = np.abs(np.diagonal(arr))
-    if not d.min() > n * np.finfo(float).eps * max(float(d.max()), 1e-300):
-        raise ParameterError(f"{name} is singular: P0 = {name} {name}^T must be positive definite")
     return np.ascontiguousarray(arr)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 class Estimator(abc.ABC):
@@ -166,8 +217,8 @@ class Estimator(abc.ABC):
         self.nonfinite_measurement = nonfinite_measurement
         x0 = as_state(x0, "x0")
         self._n = n = x0.shape[0]
-        self._Q, self._sqrtQ = as_covariance(Q, n, "Q")
-        self._R, self._sqrtR = as_covariance(R, None, "R")
+        self._set_Q(Q)
+        self._set_R(R, None)
         self._m = self._R.shape[0]
         if (P0 is None) == (S0 is None):
             raise ParameterError(f"{self.name}: give exactly one of P0 (covariance) and S0 (its square root)")
@@ -296,23 +347,42 @@ class Estimator(abc.ABC):
 
     @property
     def Q(self) -> np.ndarray:
-        """Process noise covariance (n, n). Settable (validated, re-factored)."""
+        """Process noise covariance (n, n), read-only; assign to change it.
+
+        ``flt.Q = M`` validates M (symmetric positive semi-definite; a scalar
+        means ``s I``) and refreshes its square root (the SRUKF's QR input).
+        An item edit ``flt.Q[0, 0] = 0`` raises ``ValueError`` (read-only)
+        instead of being silently ignored by the cached root: write
+        ``Q = flt.Q.copy(); Q[0, 0] = 0; flt.Q = Q``.
+        """
         return self._Q
 
     @Q.setter
     def Q(self, value: Any) -> None:
-        self._Q, self._sqrtQ = as_covariance(value, self._n, "Q")
+        self._set_Q(value)
         self._noise_changed()
 
     @property
     def R(self) -> np.ndarray:
-        """Measurement noise covariance (m, m). Settable (same m; validated)."""
+        """Measurement noise covariance (m, m), read-only; assign to change it.
+
+        ``flt.R = M`` validates M (same m, symmetric positive definite; a
+        scalar ``s`` means ``s I``) and refreshes its root, as for :attr:`Q`.
+        """
         return self._R
 
     @R.setter
     def R(self, value: Any) -> None:
-        self._R, self._sqrtR = as_covariance(value, self._m, "R")
+        self._set_R(value, self._m)
         self._noise_changed()
+
+    def _set_Q(self, value: Any) -> None:
+        Q, sqrtQ = as_covariance(value, self._n, "Q")
+        self._Q, self._sqrtQ = _read_only(Q), _read_only(sqrtQ)
+
+    def _set_R(self, value: Any, m: int | None) -> None:
+        R, sqrtR = as_covariance(value, m, "R", definite=True)
+        self._R, self._sqrtR = _read_only(R), _read_only(sqrtR)
 
     def _noise_changed(self) -> None:
         """Hook: Q or R (and their roots) were replaced; subclasses refresh caches."""

@@ -74,7 +74,9 @@ class BatchEstimator:
         x0 = self._as_states(x0, n_runs)
         self._B, self._n = B, n = x0.shape
         self._Q, self._sqrtQ = as_covariance(Q, n, "Q")
-        self._R, self._sqrtR = as_covariance(R, None, "R")
+        self._R, self._sqrtR = as_covariance(R, None, "R", definite=True)
+        for a in (self._Q, self._sqrtQ, self._R, self._sqrtR):   # shared, fixed: read-only
+            a.flags.writeable = False
         self._m = self._R.shape[0]
         if (P0 is None) == (S0 is None):
             raise ParameterError(f"{self.name}: give exactly one of P0 (covariance) and S0 (its square root)")

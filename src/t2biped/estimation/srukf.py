@@ -90,7 +90,8 @@ class SRUKF(Estimator):
         Batched process model ``f(X, u)`` (N, n) -> (N, n) and measurement
         model ``h(X)`` (N, n) -> (N, m).
     Q, R : (n, n), (m, m) arrays
-        Process and measurement noise covariances (symmetric positive definite).
+        Process and measurement noise covariances: Q symmetric positive semi-definite
+        (singular allowed, e.g. ``filterpy.common.Q_discrete_white_noise``), R positive definite.
     x0 : (n,) array
         Initial mean.
     P0 : (n, n) array, optional

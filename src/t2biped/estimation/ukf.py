@@ -39,7 +39,8 @@ from typing import Any, Literal
 import numpy as np
 
 from ._linalg import chol_lower, solve_lower
-from .base import Estimator, MeasurementFunction, ProcessModel
+from ..errors import ParameterError
+from .base import Estimator, MeasurementFunction, ProcessModel, psd_sqrt
 from .cholupdate import nearest_pd_cholesky
 from .sigma_points import merwe_weights, sigma_offsets, unscented_mean
 
@@ -55,7 +56,8 @@ class UKF(Estimator):
         Batched process model ``f(X, u)`` (N, n) -> (N, n) and measurement
         model ``h(X)`` (N, n) -> (N, m).
     Q, R : (n, n), (m, m) arrays
-        Process and measurement noise covariances (symmetric positive definite).
+        Process and measurement noise covariances: Q symmetric positive semi-definite
+        (singular allowed, e.g. ``filterpy.common.Q_discrete_white_noise``), R positive definite.
     x0 : (n,) array
         Initial mean.
     P0 : (n, n) array, optional
@@ -85,11 +87,20 @@ class UKF(Estimator):
         self._cov = self._cov_prior = self._cov_post = P0
 
     def _sqrt(self, P: np.ndarray) -> tuple[np.ndarray, int]:
-        """(lower Cholesky factor of P, 1 if it needed the PD projection else 0)."""
+        """(lower root of P, 1 if it needed the PD projection else 0).
+
+        The Cholesky factor; for a P that is singular but positive
+        semi-definite to rounding (a P0 or Q with exactly known directions)
+        the jitter-free :func:`.psd_sqrt` (not a recovery); only a P
+        indefinite beyond rounding is projected (counted in ``n_recoveries``).
+        """
         L, info = chol_lower(P)
         if info == 0 and L.diagonal().min() > 0.0:
             return L, 0
-        return nearest_pd_cholesky(P), 1
+        try:
+            return psd_sqrt(P, "P"), 0
+        except ParameterError:
+            return nearest_pd_cholesky(P), 1
 
     def predict(self, u: Any = None) -> None:
         """Time update (module doc); sets ``x_prior``, ``P_prior`` (and ``x``, ``P``)."""

@@ -1,0 +1,42 @@
+"""The biped's loop and the single-run filters give the numbers they gave on
+the base commit of issue 25 (references in tests/data, see _loop_reference.py):
+the filterpy-shaped surface must not move the paper's path."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import _loop_reference as ref
+from t2biped.io import load_run, record_differences
+from t2biped.sim import simulate
+
+SAME_MACHINE = json.loads((ref.DATA / "reference_fingerprint.json").read_text())["fingerprint"] == ref.fingerprint()
+
+
+def _assert_same(actual: np.ndarray, expected: np.ndarray, what: str) -> None:
+    if SAME_MACHINE:
+        assert np.array_equal(actual, expected, equal_nan=True), what
+    else:  # other kernels: rounding differences only (see _loop_reference.py)
+        np.testing.assert_allclose(actual, expected, rtol=1e-8, atol=1e-12, err_msg=what)
+
+
+@pytest.mark.parametrize("estimator", ref.LOOP_ESTIMATORS)
+def test_loop_record_equals_the_base_commit(estimator: str) -> None:
+    saved = load_run(ref.DATA / f"loop_reference_{estimator}.npz")
+    now = simulate(ref.loop_config(estimator), seed=ref.LOOP_SEED)
+    if SAME_MACHINE:
+        assert record_differences(now, saved) == []
+    else:
+        for name in ("x_true", "x_est", "tau", "zmp_true", "margin"):
+            _assert_same(getattr(now, name), getattr(saved, name), name)
+
+
+def test_single_filters_equal_the_base_commit() -> None:
+    saved = np.load(ref.DATA / "single_filter_reference.npz")
+    now = ref.single_runs()
+    assert sorted(now) == sorted(saved.files)
+    for key in saved.files:
+        _assert_same(now[key], saved[key], key)
