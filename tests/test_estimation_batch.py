@@ -316,7 +316,7 @@ def test_srukf_downdate_failure_in_one_run_recovers_that_run_only() -> None:
     for b in range(B):
         np.testing.assert_allclose(batch.x[b], singles[b].x, rtol=0, atol=TOL)
         np.testing.assert_allclose(batch.P[b], singles[b].P, rtol=0, atol=TOL)
-        np.testing.assert_allclose(batch.S[b], singles[b].S, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(batch.S[b], singles[b].sqrtP, rtol=0, atol=1e-10)
     assert np.all(np.diagonal(batch.S, axis1=1, axis2=2) >= 0)
 
 

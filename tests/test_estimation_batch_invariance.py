@@ -166,5 +166,5 @@ def test_relabel_equals_single_run_relabel(biped, data, name) -> None:
         np.testing.assert_array_equal(flt.x_prior[i], flt.x[i])
         np.testing.assert_array_equal(flt.P_post[i], flt.P[i])
         if name == "srukf":
-            np.testing.assert_allclose(flt.S[i], s.S, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(flt.S[i], s.sqrtP, rtol=0, atol=1e-12)
             assert (np.diagonal(flt.S[i]) >= 0).all() and np.allclose(flt.S[i], np.tril(flt.S[i]), atol=0)

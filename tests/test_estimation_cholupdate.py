@@ -148,7 +148,7 @@ def test_srukf_counts_a_recovered_downdate() -> None:
     assert sr.weights.Wc0 < 0
     sr.predict()
     assert sr.n_recoveries == 1 and sr.n_cholupdate_recoveries == 1
-    assert np.isfinite(sr.S).all() and np.linalg.eigvalsh(sr.P).min() > 0
+    assert np.isfinite(sr.sqrtP).all() and np.linalg.eigvalsh(sr.P).min() > 0
     # the full-covariance UKF's prior is indefinite here; it recovers when it next factors it
     uk = UKF(_square_model, _first, Q, R, [0.0, 0.0], np.eye(2), **kw)
     uk.predict()

@@ -82,7 +82,7 @@ def test_srukf_equals_ukf_positive_w0(w0_in_qr: bool) -> None:
     assert dx < 1e-12 and dP < 1e-12, (dx, dP)
     assert sr.n_recoveries == 0 and uk.n_recoveries == 0
     # S is the Cholesky factor of P (lower, non-negative diagonal)
-    np.testing.assert_allclose(sr.S, np.linalg.cholesky(uk.P), atol=1e-12)
+    np.testing.assert_allclose(sr.sqrtP, np.linalg.cholesky(uk.P), atol=1e-12)
 
 
 def test_srukf_equals_ukf_negative_w0() -> None:
@@ -118,7 +118,7 @@ def test_srukf_reads_out_prior_for_next_sample() -> None:
     sr.predict()
     np.testing.assert_array_equal(sr.x_post, x_post)
     np.testing.assert_array_equal(sr.x, sr.x_prior)
-    np.testing.assert_allclose(sr.P_prior, sr.S_prior @ sr.S_prior.T)
+    np.testing.assert_allclose(sr.P_prior, sr.sqrtP_prior @ sr.sqrtP_prior.T)
     assert sr.K is not None and sr.K.shape == (4, 2)
 
 
@@ -449,7 +449,7 @@ def test_s0_any_square_root_and_readonly_outputs() -> None:
     A = rng.standard_normal((4, 4)) + 3 * np.eye(4)   # not triangular
     sr = _make(SRUKF, P0=None, S0=A)
     np.testing.assert_allclose(sr.P, A @ A.T, atol=1e-12)
-    assert np.allclose(np.triu(sr.S, 1), 0) and np.all(np.diagonal(sr.S) > 0)
+    assert np.allclose(np.triu(sr.sqrtP, 1), 0) and np.all(np.diagonal(sr.sqrtP) > 0)
     uk = _make(UKF, P0=None, S0=A)
     np.testing.assert_allclose(uk.P, A @ A.T, atol=1e-12)
     sr.predict()

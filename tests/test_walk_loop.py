@@ -99,7 +99,7 @@ def test_filter_carried_across_an_exchange_equals_one_started_fresh(estimator):
         np.testing.assert_allclose(carried.x, fresh.x, atol=1e-10)
         np.testing.assert_allclose(carried.P, fresh.P, atol=1e-12)
     if estimator == "srukf":
-        S = carried.S
+        S = carried.sqrtP
         assert np.allclose(S, np.tril(S)) and np.all(np.diag(S) >= 0)
 
 

@@ -18,6 +18,20 @@ Life cycle and read-outs (the same for all filters)::
     flt.update(y)    # x_post,  P_post  <- a posteriori estimate of x(k+1 | k+1)
     flt.x, flt.P     # the latest of the two (like filterpy)
 
+filterpy's surface (``docs/from-filterpy.md``). ``x`` and ``P`` are
+settable (validated; the SRUKF re-factors its root); ``Q`` and ``R`` are
+read-only arrays with validating setters (a scalar means ``s I``).
+``predict(u=None, dt=None, fx=None, **fx_args)`` and
+``update(z, R=None, hx_args=(), hx=None, **hx_kwargs)``; with ``dt`` given
+at construction, ``f`` is called ``f(X, dt, **fx_args)`` like filterpy's
+``fx``, and ``vectorize=False`` wraps per-state ``f(x, ...)``, ``h(x)``
+and hooks. After an update: ``y`` (residual), ``S`` (innovation covariance
+Pyy), ``SI``, ``log_likelihood``, ``likelihood``, ``mahalanobis``
+(computed on first access from the Cholesky factor of ``S``). Hooks by
+filterpy's names, batched over rows: ``residual_x(X, x)``,
+``residual_z(Y, y)``, ``x_mean_fn(X, Wm)``, ``z_mean_fn(Y, Wm)``,
+``state_add(X, dX)``.
+
 ``predict`` and ``update`` each compute everything into locals and
 commit only at the end: if any step raises (bad input, a model returning
 NaN, a covariance that cannot be factored), the filter is left exactly as
@@ -42,12 +56,13 @@ from __future__ import annotations
 
 import abc
 import math
+import sys
 from typing import Any, Callable, Literal
 
 import numpy as np
 
 from ..errors import ParameterError, ShapeError, T2BipedError
-from ._linalg import _add_reduce, all_finite, chol_lower, qr_upper
+from ._linalg import _add_reduce, all_finite, chol_lower, qr_upper, solve_lower
 
 __all__ = ["Estimator", "NumericalError", "ProcessModel", "MeasurementFunction", "as_state",
            "as_covariance", "as_sqrt"]
@@ -179,6 +194,37 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def per_state(fn: Callable[..., Any]) -> Callable[..., np.ndarray]:
+    """Batch a per-state function: ``fn(x, *args)`` on each row of ``X``, stacked (N, k).
+
+    What ``vectorize=False`` does to filterpy-style ``fx(x, dt)``, ``hx(x)``
+    and residual hooks (a scalar result is a 1-vector). One Python call per
+    row: convenient, not fast -- write batched models where speed matters.
+    """
+    def batched(X: np.ndarray, *args: Any, **kwargs: Any) -> np.ndarray:
+        rows = [np.ravel(np.asarray(fn(x, *args, **kwargs), dtype=float)) for x in X]
+        return np.array(rows, dtype=float).reshape(X.shape[0], -1)
+
+    batched.__wrapped__ = fn  # type: ignore[attr-defined]
+    return batched
+
+
+def per_state_pair(fn: Callable[..., Any]) -> Callable[..., np.ndarray]:
+    """Batch a per-state ``fn(x, dx)`` (filterpy's ``state_add``) over paired rows of X and dX."""
+    def batched(X: np.ndarray, D: np.ndarray) -> np.ndarray:
+        rows = [np.ravel(np.asarray(fn(x, d), dtype=float)) for x, d in zip(X, D)]
+        return np.array(rows, dtype=float).reshape(X.shape[0], -1)
+
+    batched.__wrapped__ = fn  # type: ignore[attr-defined]
+    return batched
+
+
+#: ``residual(A, b) -> A - b``: batched residual hook, rows of A (N, d) against b (d,).
+Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: ``mean_fn(Y, Wm) -> (d,)``: weighted mean of the rows of Y (N, d).
+MeanFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
 class Estimator(abc.ABC):
     """Base class: construction checks, read-outs, counters, model-call checks.
 
@@ -204,7 +250,9 @@ class Estimator(abc.ABC):
 
     def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
                  P0: Any = None, *, S0: Any = None,
-                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise",
+                 dt: float | None = None, vectorize: bool = True,
+                 residual_z: Residual | None = None, state_add: Callable | None = None) -> None:
         if not callable(f):
             raise ParameterError(f"{self.name}: f must be callable f(X, u) -> (N, n), got {type(f).__name__}")
         if not callable(h):
@@ -212,9 +260,23 @@ class Estimator(abc.ABC):
         if nonfinite_measurement not in ("raise", "skip"):
             raise ParameterError(
                 f"nonfinite_measurement must be 'raise' or 'skip', got {nonfinite_measurement!r}")
-        self.f = f
-        self.h = h
+        for hook_name, hook in (("residual_z", residual_z), ("state_add", state_add)):
+            if hook is not None and not callable(hook):
+                raise ParameterError(f"{self.name}: {hook_name} must be callable or None")
+        if dt is not None and not (isinstance(dt, (int, float, np.floating, np.integer))
+                                   and math.isfinite(dt) and dt > 0):
+            raise ParameterError(f"{self.name}: dt must be a finite number > 0 or None, got {dt!r}")
+        self.vectorize = bool(vectorize)
+        wrap = (lambda fn: fn) if self.vectorize else (lambda fn: None if fn is None else per_state(fn))
+        self.f = wrap(f)
+        self.h = wrap(h)
+        self.dt = None if dt is None else float(dt)
+        self.residual_z = wrap(residual_z)
+        self.state_add = state_add if self.vectorize or state_add is None else per_state_pair(state_add)
         self.nonfinite_measurement = nonfinite_measurement
+        self._wrap = wrap
+        self._innovation: tuple[np.ndarray, np.ndarray] | None = None
+        self._innov_cache: dict[str, Any] = {}
         x0 = as_state(x0, "x0")
         self._n = n = x0.shape[0]
         self._set_Q(Q)
@@ -317,13 +379,116 @@ class Estimator(abc.ABC):
 
     @property
     def x(self) -> np.ndarray:
-        """Latest state estimate (a posteriori after update, a priori after predict)."""
+        """Latest state estimate (a posteriori after update, a priori after predict), read-only.
+
+        Settable: ``flt.x = v`` validates ``v`` (shape (n,), finite) and makes
+        it the estimate the next :meth:`predict` or :meth:`update` starts
+        from (``x_prior`` and ``x_post`` keep the values of the last steps).
+        """
         return self._x
+
+    @x.setter
+    def x(self, value: Any) -> None:
+        self._set_x(_read_only(as_state(value, "x", self._n)))
 
     @property
     def P(self) -> np.ndarray:
-        """Covariance of :attr:`x`."""
-        return self._to_P(self._cov)
+        """Covariance of :attr:`x`, read-only.
+
+        Settable: ``flt.P = M`` validates ``M`` (symmetric positive
+        semi-definite; a scalar means ``s I``); the SRUKF recomputes its root.
+        In-place arithmetic (``flt.P *= 100``) raises ``ValueError``
+        (read-only); write ``flt.P = flt.P * 100``.
+        """
+        P = self._to_P(self._cov)
+        return P if P is self._cov else _read_only(P)
+
+    @P.setter
+    def P(self, value: Any) -> None:
+        P, L = as_covariance(value, self._n, "P")
+        self._set_cov(P, L)
+
+    def _set_x(self, x: np.ndarray) -> None:
+        self._x = x
+
+    def _set_cov(self, P: np.ndarray, L: np.ndarray) -> None:
+        """Store a validated covariance (P, a lower root L) in this filter's representation."""
+        self._cov = _read_only(P)
+
+    def _init_unscented_hooks(self, residual_x: Residual | None, x_mean_fn: MeanFunction | None,
+                              z_mean_fn: MeanFunction | None) -> None:
+        """Store the unscented filters' hooks (``residual_x`` wrapped per state if not vectorized)."""
+        for hook_name, hook in (("residual_x", residual_x), ("x_mean_fn", x_mean_fn), ("z_mean_fn", z_mean_fn)):
+            if hook is not None and not callable(hook):
+                raise ParameterError(f"{self.name}: {hook_name} must be callable or None")
+        self.residual_x = self._wrap(residual_x)
+        self.x_mean_fn = x_mean_fn
+        self.z_mean_fn = z_mean_fn
+
+    # --- filterpy's innovation read-outs ------------------------------------
+    def _set_innovation(self, r: np.ndarray, Ly: np.ndarray) -> None:
+        """Keep the last update's residual r = z - z^ and a lower root Ly of its covariance."""
+        self._innovation = (r, Ly)
+        self._innov_cache = {}
+
+    def _innov(self, key: str, make: Callable[[np.ndarray, np.ndarray], Any], before: Any) -> Any:
+        if self._innovation is None:
+            return before
+        if key not in self._innov_cache:
+            val = make(*self._innovation)
+            if isinstance(val, np.ndarray):
+                val.flags.writeable = False
+            self._innov_cache[key] = val
+        return self._innov_cache[key]
+
+    @property
+    def y(self) -> np.ndarray:
+        """Residual (innovation) of the last update, z - h(x^-) (zeros before any), as filterpy's ``y``."""
+        return self._innov("y", lambda r, L: r.copy(), np.zeros(self._m))
+
+    @property
+    def S(self) -> np.ndarray:
+        """Innovation covariance Pyy = cov(z - z^) of the last update (m, m), as filterpy's ``S``.
+
+        (The SRUKF's root of P, formerly ``S``, is :attr:`SRUKF.sqrtP`.)
+        """
+        return self._innov("S", lambda r, L: L @ L.T, np.zeros((self._m, self._m)))
+
+    @property
+    def SI(self) -> np.ndarray:
+        """Inverse of :attr:`S`, from its Cholesky factor (two triangular solves)."""
+        def make(r: np.ndarray, L: np.ndarray) -> np.ndarray:
+            Li = solve_lower(L, np.eye(self._m))
+            return Li.T @ Li
+        return self._innov("SI", make, np.zeros((self._m, self._m)))
+
+    def _whitened(self, r: np.ndarray, L: np.ndarray) -> np.ndarray:
+        return solve_lower(L, r)
+
+    @property
+    def mahalanobis(self) -> float:
+        r"""Mahalanobis distance of the last residual, :math:`\sqrt{y^T S^{-1} y} = |L^{-1} y|` (S = L L^T)."""
+        return self._innov("mahalanobis", lambda r, L: float(np.linalg.norm(self._whitened(r, L))), 0.0)
+
+    @property
+    def log_likelihood(self) -> float:
+        r"""Log-likelihood of the last measurement, :math:`\log N(y; 0, S)`.
+
+        :math:`-\tfrac12 (m \log 2\pi + 2 \sum_i \log L_{ii} + |L^{-1} y|^2)` with
+        S = L L^T (before any update: log of the smallest float, as filterpy).
+        """
+        def make(r: np.ndarray, L: np.ndarray) -> float:
+            w = self._whitened(r, L)
+            return float(-0.5 * (self._m * math.log(2 * math.pi) + 2.0 * np.log(np.abs(np.diagonal(L))).sum()
+                                 + w @ w))
+        return self._innov("log_likelihood", make, math.log(sys.float_info.min))
+
+    @property
+    def likelihood(self) -> float:
+        """exp(:attr:`log_likelihood`), floored at the smallest float (filterpy's convention)."""
+        if self._innovation is None:
+            return sys.float_info.min
+        return max(math.exp(self.log_likelihood), sys.float_info.min)
 
     @property
     def x_prior(self) -> np.ndarray:
@@ -388,18 +553,81 @@ class Estimator(abc.ABC):
         """Hook: Q or R (and their roots) were replaced; subclasses refresh caches."""
 
     # --- model calls and input checks -----------------------------------------
-    def _eval_f(self, X: np.ndarray, u: Any, check_finite: bool = True) -> np.ndarray:
-        """f(X, u) with its shape checked (and finiteness, unless the caller checks its result)."""
-        Y = np.asarray(self.f(X, u), dtype=float)
+    def _f_caller(self, u: Any = None, dt: float | None = None, fx: Callable | None = None,
+                  fx_args: dict[str, Any] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The process-model call of one predict, ``X -> f(X, ...)``; None for plain ``f(X, u)``.
+
+        Without ``dt`` at construction: ``f(X, u, **fx_args)``. With it
+        (filterpy's convention): ``f(X, dt, **fx_args)``, ``dt`` this call's or
+        the constructor's; an input ``u`` then goes in ``fx_args``.
+        """
+        if dt is None and fx is None and not fx_args and self.dt is None:
+            return None
+        fn = self.f if fx is None else self._wrap(fx)
+        if not callable(fn):
+            raise ParameterError(f"{self.name}.predict: fx must be callable, got {type(fx).__name__}")
+        kw = fx_args or {}
+        if self.dt is None:
+            if dt is not None:
+                raise ParameterError(f"{self.name}.predict: dt given, but f is f(X, u); construct the filter "
+                                     "with dt=... to call f(X, dt) as filterpy does")
+            return lambda X: fn(X, u, **kw)
+        if u is not None:
+            raise ParameterError(f"{self.name}.predict: this filter calls f(X, dt, **fx_args) (constructed with "
+                                 "dt); pass inputs as keyword arguments")
+        step = self.dt if dt is None else float(dt)
+        return lambda X: fn(X, step, **kw)
+
+    def _h_caller(self, hx: Callable | None = None, hx_args: Any = (),
+                  hx_kwargs: dict[str, Any] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The measurement-model call of one update, ``X -> h(X, *hx_args, **hx_kwargs)``; None for h(X)."""
+        if hx is None and not hx_kwargs and (hx_args is None or (isinstance(hx_args, tuple) and not hx_args)):
+            return None
+        fn = self.h if hx is None else self._wrap(hx)
+        if not callable(fn):
+            raise ParameterError(f"{self.name}.update: hx must be callable, got {type(hx).__name__}")
+        args = hx_args if isinstance(hx_args, tuple) else (hx_args,)
+        kw = hx_kwargs or {}
+        return lambda X: fn(X, *args, **kw)
+
+    def _residual_z1(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        """Innovation z - z^ (m,), through ``residual_z`` (called on a batch of one) if given."""
+        if self.residual_z is None:
+            return z - z_hat
+        r = np.asarray(self.residual_z(z[None, :], z_hat), dtype=float)
+        if r.shape != (1, self._m):
+            raise ShapeError(f"{self.name}.update: residual_z returned shape {r.shape}, expected (1, {self._m})")
+        return r[0]
+
+    def _state_add1(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """x + dx (n,), through ``state_add`` (called on a batch of one) if given."""
+        if self.state_add is None:
+            return x + dx
+        out = np.asarray(self.state_add(x[None, :], dx[None, :]), dtype=float)
+        if out.shape != (1, self._n):
+            raise ShapeError(f"{self.name}.update: state_add returned shape {out.shape}, expected (1, {self._n})")
+        return out[0]
+
+    def _update_R(self, R: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(R, its lower root) for one update: the filter's, or a validated override (scalar: s I)."""
+        if R is None:
+            return self._R, self._sqrtR
+        return as_covariance(R, self._m, "R", definite=True)
+
+    def _eval_f(self, X: np.ndarray, u: Any, check_finite: bool = True,
+                caller: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """f(X, u) (or ``caller(X)``) with its shape checked (and finiteness, unless the caller checks)."""
+        Y = np.asarray(self.f(X, u) if caller is None else caller(X), dtype=float)
         if Y.shape != X.shape:
             raise ShapeError(f"{self.name}.predict: f(X, u) returned shape {Y.shape}, expected {X.shape}")
         if check_finite:
             self._diagnose("predict", Y, "f(X, u)")
         return Y
 
-    def _eval_h(self, X: np.ndarray, check_finite: bool = True) -> np.ndarray:
-        """h(X) with its shape checked (and finiteness, unless the caller checks its result)."""
-        Y = np.asarray(self.h(X), dtype=float)
+    def _eval_h(self, X: np.ndarray, check_finite: bool = True,
+                caller: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """h(X) (or ``caller(X)``) with its shape checked (and finiteness, unless the caller checks)."""
+        Y = np.asarray(self.h(X) if caller is None else caller(X), dtype=float)
         if Y.shape != (X.shape[0], self._m):
             raise ShapeError(f"{self.name}.update: h(X) returned shape {Y.shape}, "
                              f"expected ({X.shape[0]}, {self._m})")
@@ -436,7 +664,10 @@ class Estimator(abc.ABC):
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{self.name}.update: measurement is not numeric: {exc}") from exc
         if arr.shape != (self._m,):
-            raise ShapeError(f"{self.name}.update: measurement must have shape ({self._m},), got {arr.shape}")
+            if arr.size == self._m == 1:           # a scalar z for a 1-D measurement
+                arr = arr.reshape(1)
+            else:
+                raise ShapeError(f"{self.name}.update: measurement must have shape ({self._m},), got {arr.shape}")
         if not all_finite(arr):
             if self.nonfinite_measurement == "skip":
                 return None

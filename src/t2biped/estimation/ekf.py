@@ -54,6 +54,9 @@ class EKF(Estimator):
         Jacobian of ``h`` at ``x`` (n,).
     fd_step : float, optional
         Relative finite-difference step (default ``FD_REL_STEP``).
+    dt, vectorize, residual_z, state_add
+        filterpy's conventions, as for :class:`~t2biped.estimation.ukf.UKF`
+        (with ``dt``, ``F_jac`` is called ``F_jac(x, dt, **fx_args)``).
     """
 
     name = "EKF"
@@ -62,7 +65,9 @@ class EKF(Estimator):
                  P0: Any = None, F_jac: Callable[[np.ndarray, Any], np.ndarray] | None = None,
                  H_jac: Callable[[np.ndarray], np.ndarray] | None = None, *, S0: Any = None,
                  fd_step: float | None = None,
-                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise",
+                 dt: float | None = None, vectorize: bool = True,
+                 residual_z: Callable | None = None, state_add: Callable | None = None) -> None:
         for name, jac in (("F_jac", F_jac), ("H_jac", H_jac)):
             if jac is not None and not callable(jac):
                 raise ParameterError(f"EKF: {name} must be callable or None")
@@ -72,7 +77,8 @@ class EKF(Estimator):
         self.F_jac = F_jac
         self.H_jac = H_jac
         self.fd_step = step
-        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement,
+                         dt=dt, vectorize=vectorize, residual_z=residual_z, state_add=state_add)
         self._I = np.eye(self._n)
 
     def _init_state(self, x0: np.ndarray, P0: np.ndarray, S0: np.ndarray) -> None:
@@ -110,36 +116,63 @@ class EKF(Estimator):
             raise ValueError(f"EKF: {what} returned NaN or inf; filter state left unchanged")
         return value, J
 
-    def predict(self, u: Any = None) -> None:
-        """Time update; sets ``x_prior``, ``P_prior`` (and ``x``, ``P``)."""
-        jac = None if self.F_jac is None else (lambda x: self.F_jac(x, u))
-        x, F = self._value_and_jac(self._x, lambda X: self._eval_f(X, u), jac, self._n, "F_jac(x, u)")
+    def predict(self, u: Any = None, dt: float | None = None, fx: Callable | None = None,
+                **fx_args: Any) -> None:
+        """Time update; sets ``x_prior``, ``P_prior`` (and ``x``, ``P``).
+
+        ``fx``, ``dt``, ``fx_args`` as for :meth:`UKF.predict <t2biped.estimation.ukf.UKF.predict>`
+        (a given ``F_jac`` is called with the same arguments as ``f``).
+        """
+        caller = self._f_caller(u, dt, fx, fx_args)
+        if self.F_jac is None:
+            jac = None
+        elif self.dt is None:
+            jac = (lambda x: self.F_jac(x, u, **fx_args))
+        else:
+            step = self.dt if dt is None else float(dt)
+            jac = (lambda x: self.F_jac(x, step, **fx_args))
+        x, F = self._value_and_jac(self._x, lambda X: self._eval_f(X, u, caller=caller), jac, self._n,
+                                   "F_jac(x, u)")
         P = F @ self._cov @ F.T + self._Q
         P = 0.5 * (P + P.T)
         self._check_finite("EKF.predict", x, P)
         self._commit_prior(np.ascontiguousarray(x), P)
 
-    def update(self, y: Any) -> None:
-        """Measurement update with ``y`` (m,); ``None`` (or NaN under "skip") skips it."""
-        y = self._measurement(y)
+    def update(self, z: Any, R: Any = None, hx_args: Any = (), *, hx: Callable | None = None,
+               **hx_kwargs: Any) -> None:
+        """Measurement update with ``z`` (m,) (a scalar if m = 1); ``None`` (or NaN under "skip") skips it.
+
+        ``R``, ``hx``, ``hx_args``, ``hx_kwargs`` as for :meth:`UKF.update
+        <t2biped.estimation.ukf.UKF.update>` (a given ``H_jac`` is called
+        ``H_jac(x, *hx_args, **hx_kwargs)``).
+        """
+        y = self._measurement(z)
         if y is None:
             self._skip_update()
             return
+        caller = self._h_caller(hx, hx_args, hx_kwargs)
+        R_k, sqrtR = (self._R, self._sqrtR) if R is None else self._update_R(R)
         x, P = self._x, self._cov
-        y_hat, H = self._value_and_jac(x, self._eval_h, self.H_jac, self._m, "H_jac(x)")
+        H_jac = self.H_jac
+        if H_jac is not None and caller is not None:
+            args = hx_args if isinstance(hx_args, tuple) else (hx_args,)
+            H_jac = (lambda x_: self.H_jac(x_, *args, **hx_kwargs))
+        y_hat, H = self._value_and_jac(x, lambda X: self._eval_h(X, caller=caller), H_jac, self._m, "H_jac(x)")
         PHt = P @ H.T
-        Pyy = H @ PHt + self._R
+        Pyy = H @ PHt + R_k
         Ly, info = chol_lower(Pyy)
         rec = 0
         if info != 0 or not np.diagonal(Ly).min() > 0.0:
             Ly, rec = nearest_pd_cholesky(Pyy), 1
         Kt = solve_lower(Ly, solve_lower(Ly, np.ascontiguousarray(PHt.T)), trans=True)
         K = Kt.T
-        x_new = x + K @ (y - y_hat)
+        r = self._residual_z1(y, y_hat)
+        x_new = self._state_add1(x, K @ r)
         A = self._I - K @ H
-        KSr = K @ self._sqrtR
+        KSr = K @ sqrtR
         P_new = A @ P @ A.T + KSr @ KSr.T
         P_new = 0.5 * (P_new + P_new.T)
         self._check_finite("EKF.update", x_new, P_new)
         self.n_recoveries += rec
+        self._set_innovation(r, Ly)
         self._commit_post(x_new, P_new)

@@ -171,6 +171,14 @@ class ParticleFilter(Estimator):
         self._x = self._x_prior = self._x_post = x
         self._cov = self._cov_prior = self._cov_post = P
 
+    def _set_x(self, x: np.ndarray) -> None:
+        raise ParameterError("ParticleFilter: x is the particles' weighted mean and cannot be set; "
+                             "build a new filter from (x0, P0)")
+
+    def _set_cov(self, P: np.ndarray, L: np.ndarray) -> None:
+        raise ParameterError("ParticleFilter: P is the particles' weighted covariance and cannot be set; "
+                             "build a new filter from (x0, P0)")
+
     @property
     def particles(self) -> np.ndarray:
         """Current particles (N, n)."""

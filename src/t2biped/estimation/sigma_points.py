@@ -35,7 +35,8 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["MerweWeights", "merwe_weights", "sigma_offsets", "sigma_points", "unscented_mean"]
+__all__ = ["MerweWeights", "merwe_weights", "sigma_offsets", "sigma_points", "unscented_mean", "ut_mean",
+           "deviations"]
 
 
 @dataclass(frozen=True)
@@ -133,3 +134,25 @@ def unscented_mean(Y: np.ndarray, Wm: np.ndarray) -> np.ndarray:
         return Wm @ Y
     Y0 = Y[0]
     return Y0 + Wm[1:] @ (Y[1:] - Y0)
+
+
+def ut_mean(Y: np.ndarray, Wm: np.ndarray, mean_fn=None) -> np.ndarray:
+    """Unscented mean of rows ``Y``: :func:`unscented_mean`, or a user's ``mean_fn(Y, Wm)``
+    (filterpy's ``x_mean_fn`` / ``z_mean_fn``, e.g. a circular mean for angles)."""
+    if mean_fn is None:
+        return unscented_mean(Y, Wm)
+    m = np.asarray(mean_fn(Y, Wm), dtype=float)
+    if m.shape != Y.shape[1:]:
+        raise ValueError(f"mean function returned shape {m.shape}, expected {Y.shape[1:]}")
+    return m
+
+
+def deviations(Y: np.ndarray, mean: np.ndarray, residual=None) -> np.ndarray:
+    """Rows ``Y_i - mean``, or a user's batched ``residual(Y, mean)`` (filterpy's
+    ``residual_x`` / ``residual_z``, e.g. an angle difference wrapped to [-pi, pi))."""
+    if residual is None:
+        return Y - mean
+    D = np.asarray(residual(Y, mean), dtype=float)
+    if D.shape != Y.shape:
+        raise ValueError(f"residual function returned shape {D.shape}, expected {Y.shape}")
+    return D

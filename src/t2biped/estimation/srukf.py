@@ -62,21 +62,29 @@ projected onto the positive-definite cone, and ``n_recoveries`` counts
 it; NaN/inf raise and leave the filter unchanged.
 
 The root's column signs are a free gauge (QR leaves them arbitrary); the
-read-out :attr:`SRUKF.S` returns the root with a non-negative diagonal,
-i.e. the Cholesky factor of :attr:`P`.
+read-out :attr:`SRUKF.sqrtP` returns the root with a non-negative diagonal,
+i.e. the Cholesky factor of :attr:`P`. (It was called ``S`` before; ``S`` is
+now filterpy's innovation covariance Pyy, as in every filter here.)
+
+Hooks (filterpy's names, batched): ``x_mean_fn`` / ``z_mean_fn`` replace the
+weighted means, and ``residual_x`` / ``residual_z`` the deviations
+``X*_i - x^-`` and ``Y_i - y^-`` that the QR factorizes (so the root is the
+root of the covariance of the *wrapped* residuals, as filterpy's P is); the
+innovation is ``residual_z(y, y^-)`` and the new mean ``state_add(x^-, K r)``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+import warnings
+from typing import Any, Callable, Literal
 
 import numpy as np
 
 from ._linalg import qr_upper, solve_lower, solve_upper, tril_sign_normalized
-from .base import Estimator, MeasurementFunction, ProcessModel
+from .base import Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, _read_only
 from .cholupdate import CholeskyUpdateError, cholupdate_or_refactor
-from .sigma_points import merwe_weights, sigma_offsets, unscented_mean
+from .sigma_points import deviations, merwe_weights, sigma_offsets, ut_mean
 
 __all__ = ["SRUKF"]
 
@@ -111,11 +119,17 @@ class SRUKF(Estimator):
         which no QR can do.
     nonfinite_measurement : {"raise", "skip"}
         What :meth:`update` does with a NaN/inf measurement.
+    dt, vectorize, residual_x, residual_z, x_mean_fn, z_mean_fn, state_add
+        filterpy's conventions and hooks, as for :class:`~t2biped.estimation.ukf.UKF`
+        (module doc: the QR works on the residuals).
 
     Attributes
     ----------
-    S, S_prior, S_post : (n, n) arrays
+    sqrtP, sqrtP_prior, sqrtP_post : (n, n) arrays
         Lower-triangular roots of ``P``, ``P_prior``, ``P_post``.
+    S, SI, y : arrays
+        Innovation covariance, its inverse and the residual of the last
+        update (filterpy's meaning).
     K : (n, m) array or None
         Kalman gain of the last update.
     n_recoveries : int
@@ -128,8 +142,14 @@ class SRUKF(Estimator):
     def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
                  P0: Any = None, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0, *,
                  S0: Any = None, w0_in_qr: bool = True,
-                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
-        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise",
+                 dt: float | None = None, vectorize: bool = True,
+                 residual_x: Residual | None = None, residual_z: Residual | None = None,
+                 x_mean_fn: MeanFunction | None = None, z_mean_fn: MeanFunction | None = None,
+                 state_add: Callable | None = None) -> None:
+        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement,
+                         dt=dt, vectorize=vectorize, residual_z=residual_z, state_add=state_add)
+        self._init_unscented_hooks(residual_x, x_mean_fn, z_mean_fn)
         self.weights = w = merwe_weights(self._n, alpha, beta, kappa)
         self.w0_in_qr = bool(w0_in_qr)
         self._fold_w0 = self.w0_in_qr and w.Wc0 >= 0.0
@@ -169,25 +189,42 @@ class SRUKF(Estimator):
     def _to_P(self, S: np.ndarray) -> np.ndarray:
         return S @ S.T
 
+    def _set_cov(self, P: np.ndarray, L: np.ndarray) -> None:
+        self._cov = _read_only(np.ascontiguousarray(L))     # the root; P itself is not kept
+
     def _relabel_cov(self, J: np.ndarray) -> np.ndarray:
         # (J S)(J S)^T = R^T R for R the triangle of the QR of (J S)^T: the
         # mapped root stays lower-triangular without forming J P J^T.
         return np.ascontiguousarray(tril_sign_normalized(qr_upper(np.ascontiguousarray((J @ self._cov).T)).T))
 
     @property
-    def S(self) -> np.ndarray:
-        """Lower-triangular root of :attr:`P` (non-negative diagonal), P = S S^T."""
+    def sqrtP(self) -> np.ndarray:
+        """Lower-triangular root of :attr:`P` (non-negative diagonal), P = sqrtP sqrtP^T."""
         return tril_sign_normalized(self._cov)
 
     @property
-    def S_prior(self) -> np.ndarray:
+    def sqrtP_prior(self) -> np.ndarray:
         """Lower-triangular root of :attr:`P_prior`."""
         return tril_sign_normalized(self._cov_prior)
 
     @property
-    def S_post(self) -> np.ndarray:
+    def sqrtP_post(self) -> np.ndarray:
         """Lower-triangular root of :attr:`P_post`."""
         return tril_sign_normalized(self._cov_post)
+
+    @property
+    def S_prior(self) -> np.ndarray:
+        """Deprecated alias of :attr:`sqrtP_prior` (``S`` is now the innovation covariance)."""
+        warnings.warn("SRUKF.S_prior is deprecated: use sqrtP_prior (S is now filterpy's innovation "
+                      "covariance)", DeprecationWarning, stacklevel=2)
+        return self.sqrtP_prior
+
+    @property
+    def S_post(self) -> np.ndarray:
+        """Deprecated alias of :attr:`sqrtP_post`."""
+        warnings.warn("SRUKF.S_post is deprecated: use sqrtP_post (S is now filterpy's innovation "
+                      "covariance)", DeprecationWarning, stacklevel=2)
+        return self.sqrtP_post
 
     @property
     def n_cholupdate_recoveries(self) -> int:
@@ -210,14 +247,19 @@ class SRUKF(Estimator):
         S, rec = cholupdate_or_refactor(S, D[0], self._Wc0)
         return S, int(rec)
 
-    def predict(self, u: Any = None) -> None:
-        """Time update (module doc); sets ``x_prior``, ``S_prior`` (and ``x``, ``S``)."""
+    def predict(self, u: Any = None, dt: float | None = None, fx: Callable | None = None,
+                **fx_args: Any) -> None:
+        """Time update (module doc); sets ``x_prior``, ``sqrtP_prior`` (and ``x``, ``sqrtP``).
+
+        ``fx``, ``dt`` and ``fx_args`` as for :meth:`UKF.predict <t2biped.estimation.ukf.UKF.predict>`.
+        """
+        caller = self._f_caller(u, dt, fx, fx_args)
         X = self._E @ self._cov.T                            # sigma points (2n+1, n) ...
         X += self._x                                         # ... x + gamma [0, S, -S]^T
-        Xf = self._eval_f(X, u, check_finite=False)          # one batched model call
+        Xf = self._eval_f(X, u, check_finite=False, caller=caller)   # one batched model call
         try:
-            x = unscented_mean(Xf, self.weights.Wm)
-            S, rec = self._sqrt_cov(Xf - x, self._A_x)
+            x = ut_mean(Xf, self.weights.Wm, self.x_mean_fn)
+            S, rec = self._sqrt_cov(deviations(Xf, x, self.residual_x), self._A_x)
         except CholeskyUpdateError:
             self._diagnose("predict", Xf, "f(X, u)")         # NaN from the model: say so
             raise
@@ -236,22 +278,33 @@ class SRUKF(Estimator):
             self._K.flags.writeable = False
         return self._K
 
-    def update(self, y: Any) -> None:
-        """Measurement update with ``y`` (m,); ``None`` (or NaN under "skip") skips it."""
-        y = self._measurement(y)
+    def update(self, z: Any, R: Any = None, hx_args: Any = (), *, hx: Callable | None = None,
+               **hx_kwargs: Any) -> None:
+        """Measurement update with ``z`` (m,) (a scalar if m = 1); ``None`` (or NaN under "skip") skips it.
+
+        ``R`` (this update's noise), ``hx``, ``hx_args``, ``hx_kwargs`` as for
+        :meth:`UKF.update <t2biped.estimation.ukf.UKF.update>`; an ``R`` override
+        goes into copies of the QR buffers, the filter's own R is untouched.
+        """
+        y = self._measurement(z)
         if y is None:
             self._skip_update()
             return
+        caller = self._h_caller(hx, hx_args, hx_kwargs)
+        sqrtR = None if R is None else self._update_R(R)[1]
         x, S = self._x, self._cov
         Dx = self._E @ S.T                                   # X - x^- = gamma [0, S, -S]^T, exactly
         X = Dx + x                                           # sigma points, redrawn from (x^-, S^-)
-        Y = self._eval_h(X, check_finite=False)
+        Y = self._eval_h(X, check_finite=False, caller=caller)
         try:
+            y_hat = ut_mean(Y, self.weights.Wm, self.z_mean_fn)
+            Dy = deviations(Y, y_hat, self.residual_z)
+            r = self._residual_z1(y, y_hat)                  # innovation y = z - z^ (filterpy's)
             if self._fold_w0:
-                x_new, S_new, K_factors, rec = self._correct_joint(x, Dx, Y, y)
+                x_new, S_new, K_factors, rec, Ly = self._correct_joint(x, Dx, Dy, r, sqrtR)
                 K = None
             else:
-                x_new, S_new, K, rec = self._correct(x, S, Y, y)
+                x_new, S_new, K, rec, Ly = self._correct(x, S, Dy, r, sqrtR)
                 K_factors = None
         except CholeskyUpdateError:
             self._diagnose("update", Y, "h(X)")
@@ -259,10 +312,12 @@ class SRUKF(Estimator):
         self._check_result("update", x_new, S_new, Y, "h(X)")
         self.n_recoveries += rec
         self._K, self._K_factors = K, K_factors
+        self._set_innovation(r, Ly)
         self._commit_post(x_new, S_new)
 
-    def _correct_joint(self, x: np.ndarray, Dx: np.ndarray, Y: np.ndarray,
-                       y: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], int]:
+    def _correct_joint(self, x: np.ndarray, Dx: np.ndarray, Dy: np.ndarray, r: np.ndarray,
+                       sqrtR: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], int, np.ndarray]:
         r"""Measurement update (eq. 22-27) as one QR of the joint pre-array (W0c >= 0).
 
         With all weights non-negative the columns sqrt(Wc_i) [Y_i - y^; X_i - x^-]
@@ -277,25 +332,31 @@ class SRUKF(Estimator):
 
         i.e. eq. 24-27 of van der Merwe and Wan (Sy, U = K Sy and the downdated
         S) in one factorization, with no downdate that could fail.
-        x = x^- + K (y - y^) = x^- + Kb (Sy^-1 (y - y^)): one triangular solve.
-        Returns (x, S, (Sy^T, Kb^T) for the lazy K, recoveries = 0).
+        x = x^- + K r = x^- + Kb (Sy^-1 r), r = y - y^: one triangular solve.
+        ``Dy`` are the (residual) deviations Y_i - y^, ``sqrtR`` an override of
+        the filter's root of R for this update (a copy of the buffer is used).
+        Returns (x, S, (Sy^T, Kb^T) for the lazy K, recoveries = 0, Sy).
         """
         m, rows = self._m, self._rows
-        y_hat = unscented_mean(Y, self.weights.Wm)
         A = self._A_j
-        np.multiply(Y - y_hat, self._qr_scale, out=A[:rows, :m])
+        if sqrtR is not None:
+            A = A.copy()
+            A[rows:, :m] = sqrtR.T
+        np.multiply(Dy, self._qr_scale, out=A[:rows, :m])
         np.multiply(Dx, self._qr_scale, out=A[:rows, m:])
         Rt = qr_upper(A)                                     # upper (m + n, m + n) = [[Sy^T, Kb^T], [0, S^T]]
         Sy_t, Kb_t = Rt[:m, :m], Rt[:m, m:]
-        x_new = x + solve_upper(Sy_t, y - y_hat, trans=True) @ Kb_t   # Kb (Sy^-1 (y - y^))
-        return x_new, Rt[m:, m:].T, (Sy_t, Kb_t), 0
+        x_new = self._state_add1(x, solve_upper(Sy_t, r, trans=True) @ Kb_t)   # x + Kb (Sy^-1 r)
+        return x_new, Rt[m:, m:].T, (Sy_t, Kb_t), 0, Sy_t.T
 
-    def _correct(self, x: np.ndarray, S: np.ndarray, Y: np.ndarray,
-                 y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """Measurement-update arithmetic (eq. 22-27) with the literal downdate; returns (x, S, K, recoveries)."""
-        y_hat = unscented_mean(Y, self.weights.Wm)
-        Dy = Y - y_hat
-        Sy, rec_y = self._sqrt_cov(Dy, self._A_y)
+    def _correct(self, x: np.ndarray, S: np.ndarray, Dy: np.ndarray, r: np.ndarray,
+                 sqrtR: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
+        """Measurement-update arithmetic (eq. 22-27) with the literal downdate; returns (x, S, K, recoveries, Sy)."""
+        A = self._A_y
+        if sqrtR is not None:
+            A = A.copy()
+            A[self._rows:] = sqrtR.T
+        Sy, rec_y = self._sqrt_cov(Dy, A)
         # Pxy = sum_i Wc_i (X_i - x)(Y_i - y^)^T = S Z, since X_i - x = (E S^T)_i exactly.
         Z = self._M_xy @ Dy
         # K = (Pxy / Sy^T) / Sy: two triangular solves; the first gives U = K Sy = Pxy Sy^-T.
@@ -304,8 +365,8 @@ class SRUKF(Estimator):
         Vt = solve_lower(Sy, Z.T)                            # V^T = Sy^-1 Z^T
         Ut = Vt @ S.T                                        # U^T = Sy^-1 Pxy^T
         K = solve_lower(Sy, Ut, trans=True).T                # K^T = Sy^-T U^T
-        x_new = x + K @ (y - y_hat)
+        x_new = self._state_add1(x, K @ r)
         S_new, rec = cholupdate_or_refactor(S, Ut.T, -1.0, V=Vt.T)   # S S^T - U U^T
         K = np.ascontiguousarray(K)
         K.flags.writeable = False
-        return x_new, np.ascontiguousarray(S_new), K, rec_y + int(rec)
+        return x_new, np.ascontiguousarray(S_new), K, rec_y + int(rec), Sy

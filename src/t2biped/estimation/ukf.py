@@ -34,15 +34,15 @@ and Pxy = S (E^T diag(Wc) (Y - y^-)), since X_i - x = (E S^T)_i exactly.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Callable, Literal
 
 import numpy as np
 
 from ._linalg import chol_lower, solve_lower
 from ..errors import ParameterError
-from .base import Estimator, MeasurementFunction, ProcessModel, psd_sqrt
+from .base import Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, psd_sqrt
 from .cholupdate import nearest_pd_cholesky
-from .sigma_points import merwe_weights, sigma_offsets, unscented_mean
+from .sigma_points import deviations, merwe_weights, sigma_offsets, ut_mean
 
 __all__ = ["UKF"]
 
@@ -54,26 +54,50 @@ class UKF(Estimator):
     ----------
     f, h : callables
         Batched process model ``f(X, u)`` (N, n) -> (N, n) and measurement
-        model ``h(X)`` (N, n) -> (N, m).
+        model ``h(X)`` (N, n) -> (N, m); with ``dt`` given, ``f(X, dt)``
+        (filterpy's ``fx``); with ``vectorize=False``, per-state ``f(x, ...)``
+        and ``h(x)`` (wrapped, one call per sigma point).
     Q, R : (n, n), (m, m) arrays
         Process and measurement noise covariances: Q symmetric positive semi-definite
         (singular allowed, e.g. ``filterpy.common.Q_discrete_white_noise``), R positive definite.
+        A scalar means ``s I`` (a scalar R: a 1-D measurement).
     x0 : (n,) array
         Initial mean.
     P0 : (n, n) array, optional
-        Initial covariance. Give either ``P0`` or ``S0`` (``P0 = S0 S0^T``).
+        Initial covariance (positive semi-definite). Give either ``P0`` or ``S0`` (``P0 = S0 S0^T``).
     alpha, beta, kappa : float
         Scaled-UT parameters (paper: 1, 2, 0; see :mod:`.sigma_points`).
     nonfinite_measurement : {"raise", "skip"}
         What :meth:`update` does with a NaN/inf measurement.
+    dt : float, optional
+        Time step: ``f`` is then called ``f(X, dt, **fx_args)`` as filterpy's ``fx``.
+    vectorize : bool
+        ``False`` wraps per-state ``f``, ``h``, ``residual_x``, ``residual_z``
+        and ``state_add`` (filterpy's functions, unchanged) into batched ones.
+    residual_x, residual_z : callables ``residual(A, b)``, optional
+        Batched residuals of rows ``A`` (N, d) from ``b`` (d,), default ``A - b``
+        (e.g. wrap an angle difference to [-pi, pi)). ``residual_x`` is used on
+        the propagated sigma points (predict, smoother); the redrawn ones are
+        x + E S^T, whose deviations E S^T are used as they are.
+    x_mean_fn, z_mean_fn : callables ``mean_fn(Y, Wm)``, optional
+        Weighted means of the rows of Y (e.g. a circular mean), default
+        :func:`.unscented_mean`.
+    state_add : callable ``state_add(X, dX)``, optional
+        Batched x + dx used for x = x^- + K y (default ``+``).
     """
 
     name = "UKF"
 
     def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
                  P0: Any = None, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0, *,
-                 S0: Any = None, nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
-        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
+                 S0: Any = None, nonfinite_measurement: Literal["raise", "skip"] = "raise",
+                 dt: float | None = None, vectorize: bool = True,
+                 residual_x: Residual | None = None, residual_z: Residual | None = None,
+                 x_mean_fn: MeanFunction | None = None, z_mean_fn: MeanFunction | None = None,
+                 state_add: Callable | None = None) -> None:
+        super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement,
+                         dt=dt, vectorize=vectorize, residual_z=residual_z, state_add=state_add)
+        self._init_unscented_hooks(residual_x, x_mean_fn, z_mean_fn)
         self.weights = merwe_weights(self._n, alpha, beta, kappa)
         self._Wc_col = np.ascontiguousarray(self.weights.Wc[:, None])
         self._E = sigma_offsets(self._n, self.weights.gamma)
@@ -102,35 +126,55 @@ class UKF(Estimator):
         except ParameterError:
             return nearest_pd_cholesky(P), 1
 
-    def predict(self, u: Any = None) -> None:
-        """Time update (module doc); sets ``x_prior``, ``P_prior`` (and ``x``, ``P``)."""
-        S, rec = self._sqrt(self._cov)
-        X = self._E @ S.T                                    # sigma points (2n+1, n) ...
-        X += self._x                                         # ... x + gamma [0, S, -S]^T
-        Xf = self._eval_f(X, u, check_finite=False)          # one batched model call
-        x = unscented_mean(Xf, self.weights.Wm)
-        D = Xf - x
-        P = D.T @ (self._Wc_col * D) + self._Q
-        P = 0.5 * (P + P.T)
-        self._check_result("predict", x, P, Xf, "f(X, u)")
+    def _propagate(self, x: np.ndarray, P: np.ndarray, u: Any = None,
+                   caller: Callable[[np.ndarray], np.ndarray] | None = None,
+                   Q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """Unscented transform of (x, P) through f: (x^-, P^-, sigma deviations E S^T, f deviations, rec)."""
+        S, rec = self._sqrt(P)
+        Dx = self._E @ S.T                                   # X - x = gamma [0, S, -S]^T, exactly
+        X = Dx + x                                           # sigma points (2n+1, n)
+        Xf = self._eval_f(X, u, check_finite=False, caller=caller)   # one batched model call
+        xf = ut_mean(Xf, self.weights.Wm, self.x_mean_fn)
+        D = deviations(Xf, xf, self.residual_x)
+        Pf = D.T @ (self._Wc_col * D) + (self._Q if Q is None else Q)
+        Pf = 0.5 * (Pf + Pf.T)
+        self._check_result("predict", xf, Pf, Xf, "f(X, u)")
+        return xf, Pf, Dx, D, rec
+
+    def predict(self, u: Any = None, dt: float | None = None, fx: Callable | None = None,
+                **fx_args: Any) -> None:
+        """Time update (module doc); sets ``x_prior``, ``P_prior`` (and ``x``, ``P``).
+
+        ``fx`` replaces ``f`` for this call; ``dt`` (filters built with ``dt``)
+        this step's time step; ``fx_args`` go to the model as keywords.
+        """
+        caller = self._f_caller(u, dt, fx, fx_args)
+        x, P, _, _, rec = self._propagate(self._x, self._cov, u, caller)
         self.n_recoveries += rec
         self._commit_prior(x, P)
 
-    def update(self, y: Any) -> None:
-        """Measurement update with ``y`` (m,); ``None`` (or NaN under "skip") skips it."""
-        y = self._measurement(y)
+    def update(self, z: Any, R: Any = None, hx_args: Any = (), *, hx: Callable | None = None,
+               **hx_kwargs: Any) -> None:
+        """Measurement update with ``z`` (m,) (a scalar if m = 1); ``None`` (or NaN under "skip") skips it.
+
+        ``R`` overrides the measurement noise for this update (a scalar: ``s I``);
+        ``hx`` replaces ``h``, called ``h(X, *hx_args, **hx_kwargs)``.
+        """
+        y = self._measurement(z)
         if y is None:
             self._skip_update()
             return
+        caller = self._h_caller(hx, hx_args, hx_kwargs)
+        R_k = self._R if R is None else self._update_R(R)[0]
         x, P = self._x, self._cov
         S, rec = self._sqrt(P)
         X = self._E @ S.T                                    # sigma points, redrawn from (x^-, P^-)
         X += x
-        Y = self._eval_h(X, check_finite=False)
-        y_hat = unscented_mean(Y, self.weights.Wm)
-        Dy = Y - y_hat
+        Y = self._eval_h(X, check_finite=False, caller=caller)
+        y_hat = ut_mean(Y, self.weights.Wm, self.z_mean_fn)
+        Dy = deviations(Y, y_hat, self.residual_z)
         WDy = self._Wc_col * Dy
-        Pyy = Dy.T @ WDy + self._R
+        Pyy = Dy.T @ WDy + R_k
         Pxy = S @ (self._E.T @ WDy)                          # X_i - x = (E S^T)_i exactly
         Ly, info = chol_lower(Pyy)
         rec_y = 0
@@ -140,10 +184,12 @@ class UKF(Estimator):
         # K = Pxy Pyy^-1:  K^T = Ly^-T (Ly^-1 Pxy^T)
         Ut = solve_lower(Ly, Pxy.T)
         K = solve_lower(Ly, Ut, trans=True).T
-        x_new = x + K @ (y - y_hat)
+        r = self._residual_z1(y, y_hat)                      # y = z - z^ (filterpy's residual)
+        x_new = self._state_add1(x, K @ r)
         P_new = P - Ut.T @ Ut                                # P - K Pyy K^T
         P_new = 0.5 * (P_new + P_new.T)
         self._check_result("update", x_new, P_new, Y, "h(X)")
         self.n_recoveries += rec + rec_y
         self.K = K
+        self._set_innovation(r, Ly)
         self._commit_post(x_new, P_new)
