@@ -57,7 +57,7 @@ from __future__ import annotations
 import abc
 import math
 import sys
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Iterator, Literal
 
 import numpy as np
 
@@ -332,6 +332,75 @@ class Estimator(abc.ABC):
         self._x_post = self._x
         self._cov_post = self._cov
         self.n_skipped_updates += 1
+
+    # --- whole sequences -------------------------------------------------------
+    def batch_filter(self, zs: Any, us: Any = None, Rs: Any = None,
+                     dts: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """Filter a whole sequence: for each k, ``predict`` then ``update(zs[k])``.
+
+        ``zs``: N measurements (``None`` for a missing one: the prior is kept,
+        as ``update(None)`` does). ``us``, ``Rs``, ``dts``: optional sequences
+        of N inputs, measurement covariances and time steps (``dts`` only for
+        filters built with ``dt``), each used in step k. Returns
+        ``(xs, Ps)``, shapes (N, n) and (N, n, n): the estimate after step k.
+        The filter is left at the last step, as after the loop by hand.
+        """
+        xs, Ps = [], []
+        for _ in self._iter_batch(zs, us, Rs, dts):
+            xs.append(self.x)
+            Ps.append(self.P)
+        return np.array(xs).reshape(-1, self._n), np.array(Ps).reshape(-1, self._n, self._n)
+
+    def _iter_batch(self, zs: Any, us: Any, Rs: Any, dts: Any) -> Iterator[int]:
+        """Run predict/update over a sequence, yielding k after step k (see :meth:`batch_filter`)."""
+        try:
+            zs = list(zs)
+        except TypeError as exc:
+            raise ParameterError(f"{self.name}.batch_filter: zs must be a sequence of measurements") from exc
+        N = len(zs)
+        seqs = []
+        for v, name in ((us, "us"), (Rs, "Rs"), (dts, "dts")):
+            v = [None] * N if v is None else ([v] * N if np.isscalar(v) else list(v))
+            if len(v) != N:
+                raise ShapeError(f"{self.name}.batch_filter: {name} has {len(v)} entries, zs has {N}")
+            seqs.append(v)
+        us_, Rs_, dts_ = seqs
+        for k in range(N):
+            kw: dict[str, Any] = {} if dts_[k] is None else {"dt": dts_[k]}
+            if us_[k] is not None:
+                kw["u"] = us_[k]
+            self.predict(**kw)
+            if Rs_[k] is None:
+                self.update(zs[k])
+            else:
+                self.update(zs[k], R=Rs_[k])  # type: ignore[call-arg]
+            yield k
+
+    def _smoother_inputs(self, xs: Any, Ps: Any, Qs: Any, dts: Any, us: Any, square: str = "Ps"
+                         ) -> tuple[np.ndarray, np.ndarray, list[Any], list[Any], list[Any]]:
+        """Validated (xs, Ps, Qs, dts, us) of an RTS smoother; the k-th entries describe step k-1 -> k."""
+        xs = np.array(xs, dtype=float)
+        Ps = np.array(Ps, dtype=float)
+        if xs.ndim != 2 or xs.shape[1] != self._n or xs.shape[0] < 1:
+            raise ShapeError(f"{self.name}.rts_smoother: xs must have shape (N, {self._n}), got {xs.shape}")
+        N = xs.shape[0]
+        if Ps.shape != (N, self._n, self._n):
+            raise ShapeError(f"{self.name}.rts_smoother: {square} must have shape ({N}, {self._n}, {self._n}), "
+                             f"got {Ps.shape}")
+        if not (np.isfinite(xs).all() and np.isfinite(Ps).all()):
+            raise ParameterError(f"{self.name}.rts_smoother: xs or {square} contain NaN or inf")
+
+        def seq(v: Any, name: str) -> list[Any]:
+            if v is None:
+                return [None] * N
+            if np.isscalar(v):
+                return [v] * N
+            v = list(v)
+            if len(v) != N:
+                raise ShapeError(f"{self.name}.rts_smoother: {name} has {len(v)} entries, xs has {N}")
+            return v
+
+        return xs, Ps, seq(Qs, "Qs"), seq(dts, "dts"), seq(us, "us")
 
     # --- a known deterministic map of the state ------------------------------
     def relabel(self, g: Callable[[np.ndarray], np.ndarray], jacobian: Any) -> None:

@@ -82,7 +82,9 @@ from typing import Any, Callable, Literal
 import numpy as np
 
 from ._linalg import qr_upper, solve_lower, solve_upper, tril_sign_normalized
-from .base import Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, _read_only
+from ..errors import ShapeError
+from .base import (Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, _read_only,
+                   as_covariance, as_sqrt)
 from .cholupdate import CholeskyUpdateError, cholupdate_or_refactor
 from .sigma_points import deviations, merwe_weights, sigma_offsets, ut_mean
 
@@ -370,3 +372,97 @@ class SRUKF(Estimator):
         K = np.ascontiguousarray(K)
         K.flags.writeable = False
         return x_new, np.ascontiguousarray(S_new), K, rec_y + int(rec), Sy
+
+    # --- whole sequences ---------------------------------------------------------
+    def batch_filter(self, zs: Any, us: Any = None, Rs: Any = None, dts: Any = None,
+                     return_sqrt: bool = False):
+        """:meth:`Estimator.batch_filter`; with ``return_sqrt``, also the lower roots
+        (N, n, n) of the Ps, for :meth:`rts_smoother_sqrt`: ``(xs, Ps, sqrtPs)``."""
+        if not return_sqrt:
+            return super().batch_filter(zs, us, Rs, dts)
+        xs, Ps, roots = [], [], []
+        for _ in self._iter_batch(zs, us, Rs, dts):
+            xs.append(self.x)
+            Ps.append(self.P)
+            roots.append(self.sqrtP)
+        return np.array(xs), np.array(Ps), np.array(roots)
+
+    def rts_smoother(self, xs: Any, Ps: Any, Qs: Any = None, dts: Any = None,
+                     us: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The unscented RTS smoother in square-root form, on covariances.
+
+        Each ``Ps[k]`` is factored (Cholesky; :func:`.psd_sqrt` if singular),
+        then :meth:`rts_smoother_sqrt` runs; returns ``(xs, Ps, Ks)`` as
+        :meth:`UKF.rts_smoother <t2biped.estimation.ukf.UKF.rts_smoother>`
+        (equal to it to rounding). Pass the roots to :meth:`rts_smoother_sqrt`
+        directly (``batch_filter(..., return_sqrt=True)``) to never form a P.
+        """
+        xs, Ps, _, _, _ = self._smoother_inputs(xs, Ps, Qs, dts, us)
+        roots = np.array([as_covariance(P, self._n, f"Ps[{k}]")[1] for k, P in enumerate(Ps)])
+        xs_s, S_s, Ks = self.rts_smoother_sqrt(xs, roots, Qs, dts, us)
+        return xs_s, S_s @ np.swapaxes(S_s, 1, 2), Ks
+
+    def rts_smoother_sqrt(self, xs: Any, sqrtPs: Any, Qs: Any = None, dts: Any = None,
+                          us: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""Square-root unscented RTS smoother (Sarkka 2008, in the QR form of van der Merwe and Wan 2001).
+
+        Works on lower roots S_k (P_k = S_k S_k^T) and returns smoothed lower
+        roots: no covariance is formed or subtracted, so the smoothed
+        covariances are positive semi-definite by construction, however
+        ill-conditioned. Backwards for k = N-2 .. 0, with the sigma
+        deviations :math:`D_i = (E S_k^T)_i = X_i - x_k` (D_0 = 0) and
+        :math:`F_i = \mathrm{res}_x(f(X_i), x^-)`::
+
+            x^-   = sum_i Wm_i f(X_i)
+            S^-   = qr{ [sqrt(Wi) F_{1:2n}, sqrt(Q)] },  cholupdate{S^-, F_0, W0c}     (eq. 19-20)
+            C     = sum_i Wc_i D_i F_i^T = S_k (E^T diag(Wc) F)
+            G     = C (S^- S^-T)^-1                                  (two triangular solves)
+            xs_k  = x_k + G res_x(xs_{k+1}, x^-)
+            Ss_k  = qr{ [sqrt(Wi) (D_i - G F_i)_{1:2n},  G sqrt(Q),  G Ss_{k+1}] },
+                    cholupdate{Ss_k, -G F_0, W0c}
+
+        The last line is Ps_k = P_k + G (Ps_{k+1} - P^-) G^T: the pre-array's
+        Gram matrix is P_k - G C^T - C G^T + G (P^- - Q) G^T + G Q G^T
+        + G Ps_{k+1} G^T, and G P^- G^T = C G^T = G C^T. With W0c >= 0 (and
+        ``w0_in_qr``) the centre term is one more QR row; a negative W0c is
+        the cholupdate downdate (a failure is re-factored and counted in
+        ``n_recoveries``). Returns ``(xs, sqrtPs, Ks)``.
+        """
+        xs, S_in, Qs, dts, us = self._smoother_inputs(xs, sqrtPs, Qs, dts, us, square="sqrtPs")
+        N, n = xs.shape
+        S_in = np.array([as_sqrt(S, n, f"sqrtPs[{k}]") for k, S in enumerate(S_in)])
+        xs_s, S_s, Ks = xs.copy(), S_in.copy(), np.zeros((N, n, n))
+        rows, w = self._rows, self.weights
+        for k in range(N - 2, -1, -1):
+            sqrtQ = self._sqrtQ if Qs[k + 1] is None else as_covariance(Qs[k + 1], n, f"Qs[{k + 1}]")[1]
+            Sk = S_in[k]
+            D = self._E @ Sk.T                                   # X_i - x_k, exactly
+            caller = self._f_caller(us[k + 1], dts[k + 1])
+            Xf = self._eval_f(D + xs[k], us[k + 1], caller=caller)
+            xf = ut_mean(Xf, w.Wm, self.x_mean_fn)
+            Fd = deviations(Xf, xf, self.residual_x)
+            A = np.empty((rows + n, n))
+            A[rows:] = sqrtQ.T
+            Sp, rec = self._sqrt_cov(Fd, A)                      # root of P^- (eq. 19-20)
+            C = Sk @ (self._M_xy @ Fd)                           # sum_i Wc_i D_i F_i^T
+            Gt = solve_lower(Sp, solve_lower(Sp, np.ascontiguousarray(C.T)), trans=True)   # G^T = P^-^-1 C^T
+            G = Gt.T
+            dx = deviations(xs_s[k + 1][None, :], xf, self.residual_x)[0]
+            xs_s[k] = self._state_add1(xs[k], G @ dx)
+            B = D - Fd @ Gt                                      # rows D_i - G F_i
+            pre = np.empty((rows + 2 * n, n))
+            pre[rows:rows + n] = sqrtQ.T @ Gt                    # (G sqrt(Q))^T
+            pre[rows + n:] = S_s[k + 1].T @ Gt                   # (G Ss_{k+1})^T
+            if self._fold_w0:
+                np.multiply(B, self._qr_scale, out=pre[:rows])
+                Ss = qr_upper(pre).T
+            else:
+                np.multiply(B[1:], self._qr_scale, out=pre[:rows])
+                Ss = qr_upper(pre).T
+                Ss, rec2 = cholupdate_or_refactor(np.ascontiguousarray(Ss), B[0], self._Wc0)
+                rec += int(rec2)
+            self._check_result("rts_smoother", xs_s[k], Ss)
+            self.n_recoveries += rec
+            S_s[k] = tril_sign_normalized(Ss)
+            Ks[k] = G
+        return xs_s, S_s, Ks

@@ -40,7 +40,8 @@ import numpy as np
 
 from ._linalg import chol_lower, solve_lower
 from ..errors import ParameterError
-from .base import Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, psd_sqrt
+from .base import (Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, as_covariance,
+                   psd_sqrt)
 from .cholupdate import nearest_pd_cholesky
 from .sigma_points import deviations, merwe_weights, sigma_offsets, ut_mean
 
@@ -193,3 +194,42 @@ class UKF(Estimator):
         self.K = K
         self._set_innovation(r, Ly)
         self._commit_post(x_new, P_new)
+
+    def rts_smoother(self, xs: Any, Ps: Any, Qs: Any = None, dts: Any = None,
+                     us: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""Unscented Rauch-Tung-Striebel smoother (Sarkka 2008, eq. 14-16, additive noise).
+
+        From the filtered ``xs`` (N, n), ``Ps`` (N, n, n) (e.g. of
+        :meth:`batch_filter`), backwards for k = N-2 .. 0: sigma points of
+        (x_k, P_k), :math:`\mathcal X_i = x_k + (E S_k^T)_i`, through f::
+
+            x^-   = sum_i Wm_i f(X_i),   P^- = sum_i Wc_i (f(X_i) - x^-)(.)^T + Q_{k+1}
+            C     = sum_i Wc_i (X_i - x_k)(f(X_i) - x^-)^T
+            G     = C (P^-)^-1                                   (Cholesky solve)
+            xs_k  = x_k + G (xs_{k+1} - x^-),   Ps_k = P_k + G (Ps_{k+1} - P^-) G^T
+
+        Step k -> k+1 uses ``Qs[k+1]``, ``dts[k+1]``, ``us[k+1]`` (each
+        default: the filter's Q, dt, None), the same indexing as
+        :meth:`batch_filter` and filterpy's linear ``rts_smoother``. (filterpy's
+        UKF smoother uses ``dts[k]`` and ignores ``Qs``: equal for a constant
+        dt and Q.) Hooks ``residual_x``, ``x_mean_fn`` and ``state_add`` apply.
+        Returns ``(xs, Ps, Ks)`` as filterpy (Ks: the gains G, zero at N-1).
+        """
+        xs, Ps, Qs, dts, us = self._smoother_inputs(xs, Ps, Qs, dts, us)
+        N, n = xs.shape
+        xs_s, Ps_s, Ks = xs.copy(), Ps.copy(), np.zeros((N, n, n))
+        for k in range(N - 2, -1, -1):
+            Qk = None if Qs[k + 1] is None else as_covariance(Qs[k + 1], n, "Qs[k]")[0]
+            caller = self._f_caller(us[k + 1], dts[k + 1])
+            xf, Pf, Dx, Df, _ = self._propagate(xs[k], Ps[k], us[k + 1], caller, Qk)
+            C = Dx.T @ (self._Wc_col * Df)                   # cross covariance of x_k and x_{k+1}
+            Lf, info = chol_lower(Pf)
+            if info != 0 or not np.diagonal(Lf).min() > 0.0:
+                Lf = nearest_pd_cholesky(Pf)
+            G = solve_lower(Lf, solve_lower(Lf, np.ascontiguousarray(C.T)), trans=True).T   # C Pf^-1
+            dx = deviations(xs_s[k + 1][None, :], xf, self.residual_x)[0]
+            xs_s[k] = self._state_add1(xs[k], G @ dx)
+            Pk = Ps[k] + G @ (Ps_s[k + 1] - Pf) @ G.T
+            Ps_s[k] = 0.5 * (Pk + Pk.T)
+            Ks[k] = G
+        return xs_s, Ps_s, Ks
