@@ -178,3 +178,26 @@ def test_assigned_q_reaches_the_srukf_root():
         flt.update([1.0])
         assert flt.x[0] == pytest.approx(0.5, rel=1e-14)
         assert flt.P[0, 0] == pytest.approx(0.5, rel=1e-14)
+
+
+# --- the particle filter's BLAS threads ----------------------------------------------------
+
+def test_particle_filter_limits_blas_threads_during_its_steps():
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    seen = []
+
+    def f(X, u):
+        seen.append(max((i["num_threads"] for i in threadpoolctl.threadpool_info()
+                         if i["user_api"] == "blas"), default=1))
+        return X
+
+    args = (f, lambda X: X, np.eye(2), np.eye(2), np.zeros(2), np.eye(2))
+    limited = ParticleFilter(*args, n_particles=300, seed=4, blas_threads=1)
+    free = ParticleFilter(*args, n_particles=300, seed=4)
+    for flt in (limited, free):
+        flt.predict()
+        flt.update([0.1, -0.2])
+    assert seen[0] == 1                                       # inside the limited filter's step
+    np.testing.assert_allclose(limited.x, free.x, rtol=1e-13)  # same draws, same arithmetic
+    with pytest.raises(ParameterError, match="blas_threads"):
+        ParticleFilter(*args, blas_threads=0)

@@ -29,11 +29,21 @@ from a :class:`numpy.random.Generator` (``seed``: an int, a Generator, or
 ``None`` for fresh entropy); the same seed gives the same numbers.
 Weights are kept as logarithms so that they never underflow to an
 all-zero set.
+
+BLAS threads. A step is a few large products over the particles; on a small
+shared machine OpenBLAS's default threads can make them much slower from
+about 2,000 particles on (measured on 2 cores: 0.21 ms a step at 1,000
+particles, 7.5 ms at 2,000; with one thread 0.27 ms at 2,000, 0.61 ms at
+8,000). ``blas_threads=1`` runs each ``predict`` and ``update`` under
+``threadpoolctl``'s limit (about 20 us a call); or set
+``OPENBLAS_NUM_THREADS=1`` before Python starts.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import contextlib
+import warnings
+from typing import Any, ContextManager, Literal
 
 import numpy as np
 
@@ -94,6 +104,9 @@ class ParticleFilter(Estimator):
     H : (m, n) array, optional
         Measurement matrix, required by ``proposal="optimal"``; ``h`` must
         equal ``X @ H.T`` (checked on the initial particles).
+    blas_threads : int, optional
+        Limit BLAS to this many threads during each step (threadpoolctl;
+        see the module doc). ``None`` (default) leaves BLAS as it is.
 
     Attributes
     ----------
@@ -113,7 +126,8 @@ class ParticleFilter(Estimator):
                  P0: Any = None, n_particles: int = 200, seed: int | np.random.Generator | None = None, *,
                  S0: Any = None, resample_threshold: float = 0.5,
                  proposal: Literal["bootstrap", "optimal"] = "bootstrap", H: Any = None,
-                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise",
+                 blas_threads: int | None = None) -> None:
         if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
             raise ParameterError(f"n_particles must be an integer >= 2, got {n_particles!r}")
         if not (0.0 <= float(resample_threshold) <= 1.0):
@@ -128,6 +142,11 @@ class ParticleFilter(Estimator):
         if proposal == "optimal" and H is None:
             raise ParameterError("proposal='optimal' needs the linear measurement matrix H")
         self.proposal = proposal
+        if blas_threads is not None and (isinstance(blas_threads, bool) or not isinstance(blas_threads, (int, np.integer))
+                                         or blas_threads < 1):
+            raise ParameterError(f"blas_threads must be None or an integer >= 1, got {blas_threads!r}")
+        self.blas_threads = None if blas_threads is None else int(blas_threads)
+        self._pool: Any = None
         super().__init__(f, h, Q, R, x0, P0, S0=S0, nonfinite_measurement=nonfinite_measurement)
         self._Xf: np.ndarray | None = None
         if proposal == "optimal":
@@ -171,6 +190,22 @@ class ParticleFilter(Estimator):
         self._x = self._x_prior = self._x_post = x
         self._cov = self._cov_prior = self._cov_post = P
 
+    def _blas_limit(self) -> ContextManager[Any]:
+        """threadpoolctl's BLAS limit for one step, or a no-op (``blas_threads=None``)."""
+        if self.blas_threads is None:
+            return contextlib.nullcontext()
+        if self._pool is None:
+            try:
+                from threadpoolctl import ThreadpoolController
+            except ImportError:
+                warnings.warn("ParticleFilter(blas_threads=...): threadpoolctl is not installed, BLAS threads "
+                              "are not limited (pip install threadpoolctl, or set OPENBLAS_NUM_THREADS)",
+                              RuntimeWarning, stacklevel=3)
+                self.blas_threads = None
+                return contextlib.nullcontext()
+            self._pool = ThreadpoolController()    # after numpy/scipy loaded their BLAS
+        return self._pool.limit(limits=self.blas_threads, user_api="blas")
+
     def _set_x(self, x: np.ndarray) -> None:
         raise ParameterError("ParticleFilter: x is the particles' weighted mean and cannot be set; "
                              "build a new filter from (x0, P0)")
@@ -199,6 +234,10 @@ class ParticleFilter(Estimator):
 
     def predict(self, u: Any = None) -> None:
         """Propagate every particle through f and add process noise N(0, Q)."""
+        with self._blas_limit():
+            self._predict(u)
+
+    def _predict(self, u: Any) -> None:
         Xf = self._eval_f(self._particles, u)
         X = Xf + self.rng.standard_normal(Xf.shape) @ self._sqrtQ.T
         x, P = self._moments(X, self.weights)
@@ -224,6 +263,10 @@ class ParticleFilter(Estimator):
 
     def update(self, y: Any) -> None:
         """Reweight by the Gaussian likelihood of ``y``; resample on low ESS."""
+        with self._blas_limit():
+            self._update(y)
+
+    def _update(self, y: Any) -> None:
         y = self._measurement(y)
         if y is None:
             self._skip_update()
