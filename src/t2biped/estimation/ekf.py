@@ -123,7 +123,8 @@ class EKF(Estimator):
         ``fx``, ``dt``, ``fx_args`` as for :meth:`UKF.predict <t2biped.estimation.ukf.UKF.predict>`
         (a given ``F_jac`` is called with the same arguments as ``f``).
         """
-        caller = self._f_caller(u, dt, fx, fx_args)
+        caller = None if (dt is None and fx is None and not fx_args and self.dt is None) \
+            else self._f_caller(u, dt, fx, fx_args)
         if self.F_jac is None:
             jac = None
         elif self.dt is None:
@@ -150,7 +151,8 @@ class EKF(Estimator):
         if y is None:
             self._skip_update()
             return
-        caller = self._h_caller(hx, hx_args, hx_kwargs)
+        caller = None if (hx is None and not hx_kwargs and type(hx_args) is tuple and not hx_args) \
+            else self._h_caller(hx, hx_args, hx_kwargs)
         R_k, sqrtR = (self._R, self._sqrtR) if R is None else self._update_R(R)
         x, P = self._x, self._cov
         H_jac = self.H_jac
@@ -167,7 +169,7 @@ class EKF(Estimator):
         Kt = solve_lower(Ly, solve_lower(Ly, np.ascontiguousarray(PHt.T)), trans=True)
         K = Kt.T
         r = self._residual_z1(y, y_hat)
-        x_new = self._state_add1(x, K @ r)
+        x_new = x + K @ r if self.state_add is None else self._state_add1(x, K @ r)
         A = self._I - K @ H
         KSr = K @ sqrtR
         P_new = A @ P @ A.T + KSr @ KSr.T

@@ -86,7 +86,7 @@ from ..errors import ShapeError
 from .base import (Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, _read_only,
                    as_covariance, as_sqrt)
 from .cholupdate import CholeskyUpdateError, cholupdate_or_refactor
-from .sigma_points import deviations, merwe_weights, sigma_offsets, ut_mean
+from .sigma_points import deviations, merwe_weights, sigma_offsets, unscented_mean, ut_mean
 
 __all__ = ["SRUKF"]
 
@@ -255,13 +255,16 @@ class SRUKF(Estimator):
 
         ``fx``, ``dt`` and ``fx_args`` as for :meth:`UKF.predict <t2biped.estimation.ukf.UKF.predict>`.
         """
-        caller = self._f_caller(u, dt, fx, fx_args)
+        caller = None if (dt is None and fx is None and not fx_args and self.dt is None) \
+            else self._f_caller(u, dt, fx, fx_args)
         X = self._E @ self._cov.T                            # sigma points (2n+1, n) ...
         X += self._x                                         # ... x + gamma [0, S, -S]^T
         Xf = self._eval_f(X, u, check_finite=False, caller=caller)   # one batched model call
         try:
-            x = ut_mean(Xf, self.weights.Wm, self.x_mean_fn)
-            S, rec = self._sqrt_cov(deviations(Xf, x, self.residual_x), self._A_x)
+            x = unscented_mean(Xf, self.weights.Wm) if self.x_mean_fn is None \
+                else ut_mean(Xf, self.weights.Wm, self.x_mean_fn)
+            D = Xf - x if self.residual_x is None else deviations(Xf, x, self.residual_x)
+            S, rec = self._sqrt_cov(D, self._A_x)
         except CholeskyUpdateError:
             self._diagnose("predict", Xf, "f(X, u)")         # NaN from the model: say so
             raise
@@ -292,16 +295,20 @@ class SRUKF(Estimator):
         if y is None:
             self._skip_update()
             return
-        caller = self._h_caller(hx, hx_args, hx_kwargs)
+        caller = None if (hx is None and not hx_kwargs and type(hx_args) is tuple and not hx_args) \
+            else self._h_caller(hx, hx_args, hx_kwargs)
         sqrtR = None if R is None else self._update_R(R)[1]
         x, S = self._x, self._cov
         Dx = self._E @ S.T                                   # X - x^- = gamma [0, S, -S]^T, exactly
         X = Dx + x                                           # sigma points, redrawn from (x^-, S^-)
         Y = self._eval_h(X, check_finite=False, caller=caller)
         try:
-            y_hat = ut_mean(Y, self.weights.Wm, self.z_mean_fn)
-            Dy = deviations(Y, y_hat, self.residual_z)
-            r = self._residual_z1(y, y_hat)                  # innovation y = z - z^ (filterpy's)
+            if self.z_mean_fn is None and self.residual_z is None:   # the plain path
+                y_hat = unscented_mean(Y, self.weights.Wm)
+                Dy, r = Y - y_hat, y - y_hat                 # innovation r = z - z^ (filterpy's y)
+            else:
+                y_hat = ut_mean(Y, self.weights.Wm, self.z_mean_fn)
+                Dy, r = deviations(Y, y_hat, self.residual_z), self._residual_z1(y, y_hat)
             if self._fold_w0:
                 x_new, S_new, K_factors, rec, Ly = self._correct_joint(x, Dx, Dy, r, sqrtR)
                 K = None
@@ -348,7 +355,8 @@ class SRUKF(Estimator):
         np.multiply(Dx, self._qr_scale, out=A[:rows, m:])
         Rt = qr_upper(A)                                     # upper (m + n, m + n) = [[Sy^T, Kb^T], [0, S^T]]
         Sy_t, Kb_t = Rt[:m, :m], Rt[:m, m:]
-        x_new = self._state_add1(x, solve_upper(Sy_t, r, trans=True) @ Kb_t)   # x + Kb (Sy^-1 r)
+        x_new = self._state_add1(x, solve_upper(Sy_t, r, trans=True) @ Kb_t) if self.state_add is not None \
+            else x + solve_upper(Sy_t, r, trans=True) @ Kb_t   # x + Kb (Sy^-1 r)
         return x_new, Rt[m:, m:].T, (Sy_t, Kb_t), 0, Sy_t.T
 
     def _correct(self, x: np.ndarray, S: np.ndarray, Dy: np.ndarray, r: np.ndarray,
@@ -367,7 +375,7 @@ class SRUKF(Estimator):
         Vt = solve_lower(Sy, Z.T)                            # V^T = Sy^-1 Z^T
         Ut = Vt @ S.T                                        # U^T = Sy^-1 Pxy^T
         K = solve_lower(Sy, Ut, trans=True).T                # K^T = Sy^-T U^T
-        x_new = self._state_add1(x, K @ r)
+        x_new = x + K @ r if self.state_add is None else self._state_add1(x, K @ r)
         S_new, rec = cholupdate_or_refactor(S, Ut.T, -1.0, V=Vt.T)   # S S^T - U U^T
         K = np.ascontiguousarray(K)
         K.flags.writeable = False

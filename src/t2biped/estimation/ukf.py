@@ -149,7 +149,8 @@ class UKF(Estimator):
         ``fx`` replaces ``f`` for this call; ``dt`` (filters built with ``dt``)
         this step's time step; ``fx_args`` go to the model as keywords.
         """
-        caller = self._f_caller(u, dt, fx, fx_args)
+        caller = None if (dt is None and fx is None and not fx_args and self.dt is None) \
+            else self._f_caller(u, dt, fx, fx_args)
         x, P, _, _, rec = self._propagate(self._x, self._cov, u, caller)
         self.n_recoveries += rec
         self._commit_prior(x, P)
@@ -165,7 +166,8 @@ class UKF(Estimator):
         if y is None:
             self._skip_update()
             return
-        caller = self._h_caller(hx, hx_args, hx_kwargs)
+        caller = None if (hx is None and not hx_kwargs and type(hx_args) is tuple and not hx_args) \
+            else self._h_caller(hx, hx_args, hx_kwargs)
         R_k = self._R if R is None else self._update_R(R)[0]
         x, P = self._x, self._cov
         S, rec = self._sqrt(P)
@@ -186,7 +188,7 @@ class UKF(Estimator):
         Ut = solve_lower(Ly, Pxy.T)
         K = solve_lower(Ly, Ut, trans=True).T
         r = self._residual_z1(y, y_hat)                      # y = z - z^ (filterpy's residual)
-        x_new = self._state_add1(x, K @ r)
+        x_new = x + K @ r if self.state_add is None else self._state_add1(x, K @ r)
         P_new = P - Ut.T @ Ut                                # P - K Pyy K^T
         P_new = 0.5 * (P_new + P_new.T)
         self._check_result("update", x_new, P_new, Y, "h(X)")
