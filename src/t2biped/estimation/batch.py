@@ -139,6 +139,11 @@ class BatchSRUKF(_BatchSigmaPoints):
         return self._normalized(self._cov)
 
     @property
+    def sqrtP(self) -> np.ndarray:
+        """Same as :attr:`S`, under the single-run :class:`~t2biped.estimation.SRUKF`'s name."""
+        return self._normalized(self._cov)
+
+    @property
     def S_prior(self) -> np.ndarray:
         """Lower roots of :attr:`P_prior`."""
         return self._normalized(self._cov_prior)
