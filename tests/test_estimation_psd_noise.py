@@ -201,3 +201,26 @@ def test_particle_filter_limits_blas_threads_during_its_steps():
     np.testing.assert_allclose(limited.x, free.x, rtol=1e-13)  # same draws, same arithmetic
     with pytest.raises(ParameterError, match="blas_threads"):
         ParticleFilter(*args, blas_threads=0)
+
+
+def test_optimal_proposal_particle_filter_accepts_singular_q():
+    """Sigma = Q - K H Q is singular with Q (here exactly: noise on the velocities only,
+    positions measured, so Sigma = Q and Cholesky fails): drawn from its PSD root.
+    With many particles the posterior mean approaches the exact Kalman filter's."""
+    Qv = np.diag([0.0, 0.02, 0.0, 0.02])
+    R = 0.09 * np.eye(2)
+    P0 = np.diag([1.0, 0.5, 1.0, 0.5])
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(Qv)
+    pf = ParticleFilter(f_cv, h_cv, Qv, R, np.zeros(4), P0, n_particles=4000, seed=2, proposal="optimal", H=H_CV)
+    zs = _zs(5)
+    x, P = np.zeros(4), P0
+    for z in zs:
+        pf.predict()
+        pf.update(z)
+        x, P = F_CV @ x, F_CV @ P @ F_CV.T + Qv
+        S = H_CV @ P @ H_CV.T + R
+        K = np.linalg.solve(S, H_CV @ P).T
+        x, P = x + K @ (z - H_CV @ x), P - K @ S @ K.T
+    # Monte Carlo error of a weighted mean: a few sqrt(diag(P) / ESS)
+    assert np.all(np.abs(pf.x - x) < 5 * np.sqrt(np.diag(P) / max(pf.ess, 1.0)))

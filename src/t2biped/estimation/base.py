@@ -229,7 +229,7 @@ class Estimator(abc.ABC):
     """Base class: construction checks, read-outs, counters, model-call checks.
 
     Subclasses implement :meth:`predict` and :meth:`update` and store the
-    covariance in their own representation (``P`` or its root ``S``);
+    covariance in their own representation (``P``, or the SRUKF's root ``sqrtP``);
     :meth:`_to_P` converts it for the read-outs.
 
     Attributes

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..errors import ParameterError, ShapeError
 from ._linalg import solve_lower
-from .base import Estimator, MeasurementFunction, ProcessModel
+from .base import Estimator, MeasurementFunction, NumericalError, ProcessModel, psd_tolerance
 
 __all__ = ["ParticleFilter", "systematic_resample"]
 
@@ -248,6 +248,24 @@ class ParticleFilter(Estimator):
         self._Xf = Xf if self.proposal == "optimal" else None
         self._commit_prior(x, P)
 
+    @staticmethod
+    def _sigma_root(Sigma: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """A root of the optimal proposal's covariance Sigma = Q - K H Q (PSD; singular with a singular Q).
+
+        Cholesky when it succeeds (unchanged path); else eigenvalues within
+        the rounding of the subtraction, 10 n eps |Q|_2, of zero are zeroed.
+        """
+        try:
+            return np.linalg.cholesky(Sigma)
+        except np.linalg.LinAlgError:
+            pass
+        lam, V = np.linalg.eigh(Sigma)
+        tol = psd_tolerance(np.linalg.eigvalsh(Q))
+        if lam.min() < -tol:
+            raise NumericalError(f"ParticleFilter: the optimal proposal's covariance is indefinite "
+                                 f"(eigenvalue {lam.min():.3g} below -{tol:.3g}); filter state left unchanged")
+        return V * np.sqrt(np.clip(lam, 0.0, None))
+
     def _optimal_draw(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Particles from p(x_k | x_{k-1}, y_k) and their log-weight increments."""
         H, Q, R = self._H, self.Q, self.R
@@ -255,7 +273,7 @@ class ParticleFilter(Estimator):
         L_S = np.linalg.cholesky(S)
         K = np.linalg.solve(S, H @ Q).T  # Q H^T S^-1 (S, Q symmetric)
         Sigma = Q - K @ H @ Q
-        L_Sigma = np.linalg.cholesky(0.5 * (Sigma + Sigma.T))
+        L_Sigma = self._sigma_root(0.5 * (Sigma + Sigma.T), Q)
         residual = y - self._Xf @ H.T  # (N, m)
         X = self._Xf + residual @ K.T + self.rng.standard_normal(self._Xf.shape) @ L_Sigma.T
         z = solve_lower(L_S, np.ascontiguousarray(residual.T))
