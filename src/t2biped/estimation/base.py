@@ -643,7 +643,8 @@ class Estimator(abc.ABC):
             return lambda X: fn(X, u, **kw)
         if u is not None:
             raise ParameterError(f"{self.name}.predict: this filter calls f(X, dt, **fx_args) (constructed with "
-                                 "dt); pass inputs as keyword arguments")
+                                 f"dt): give a time step as predict(dt=...), inputs as keyword arguments "
+                                 f"(got a positional u = {u!r:.40})")
         step = self.dt if dt is None else float(dt)
         return lambda X: fn(X, step, **kw)
 
