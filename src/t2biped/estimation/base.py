@@ -18,6 +18,20 @@ Life cycle and read-outs (the same for all filters)::
     flt.update(y)    # x_post,  P_post  <- a posteriori estimate of x(k+1 | k+1)
     flt.x, flt.P     # the latest of the two (like filterpy)
 
+filterpy's surface (``docs/from-filterpy.md``). ``x`` and ``P`` are
+settable (validated; the SRUKF re-factors its root); ``Q`` and ``R`` are
+read-only arrays with validating setters (a scalar means ``s I``).
+``predict(u=None, dt=None, fx=None, **fx_args)`` and
+``update(z, R=None, hx_args=(), hx=None, **hx_kwargs)``; with ``dt`` given
+at construction, ``f`` is called ``f(X, dt, **fx_args)`` like filterpy's
+``fx``, and ``vectorize=False`` wraps per-state ``f(x, ...)``, ``h(x)``
+and hooks. After an update: ``y`` (residual), ``S`` (innovation covariance
+Pyy), ``SI``, ``log_likelihood``, ``likelihood``, ``mahalanobis``
+(computed on first access from the Cholesky factor of ``S``). Hooks by
+filterpy's names, batched over rows: ``residual_x(X, x)``,
+``residual_z(Y, y)``, ``x_mean_fn(X, Wm)``, ``z_mean_fn(Y, Wm)``,
+``state_add(X, dX)``.
+
 ``predict`` and ``update`` each compute everything into locals and
 commit only at the end: if any step raises (bad input, a model returning
 NaN, a covariance that cannot be factored), the filter is left exactly as
@@ -31,8 +45,9 @@ containing NaN or inf raises ``ValueError`` by default
 it is treated like ``None`` (the whole update is skipped and counted,
 no partial update with the finite components).
 
-Bad construction input (wrong shapes, non-symmetric or non-positive-
-definite ``Q``, ``R``, ``P0``, a singular ``S0``, NaN anywhere) raises
+Bad construction input (wrong shapes, non-symmetric or indefinite ``Q`` or ``P0``
+(an eigenvalue below minus the rounding tolerance of :func:`psd_tolerance`; a singular
+PSD one is accepted), a non-positive-definite ``R``, NaN anywhere) raises
 :class:`~t2biped.errors.ShapeError` or :class:`~t2biped.errors.ParameterError`,
 both ``ValueError``.
 """
@@ -41,12 +56,13 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import Any, Callable, Literal
+import sys
+from typing import Any, Callable, Iterator, Literal
 
 import numpy as np
 
 from ..errors import ParameterError, ShapeError, T2BipedError
-from ._linalg import _add_reduce, all_finite, chol_lower, qr_upper
+from ._linalg import _add_reduce, all_finite, chol_lower, qr_upper, solve_lower
 
 __all__ = ["Estimator", "NumericalError", "ProcessModel", "MeasurementFunction", "as_state",
            "as_covariance", "as_sqrt"]
@@ -77,17 +93,62 @@ def as_state(x: Any, name: str = "x0", n: int | None = None) -> np.ndarray:
     return arr
 
 
-def as_covariance(M: Any, n: int | None, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a covariance matrix; return (symmetrized copy, lower Cholesky factor).
+#: PSD tolerance factor: an eigenvalue above ``-_PSD_RTOL * n * eps * |M|_2`` is rounding.
+_PSD_RTOL = 10.0
 
-    Requires shape (n, n) (any n >= 1 if ``n`` is None), finite entries,
-    symmetry to a relative 1e-10, and positive definiteness (the Cholesky
-    factorization must succeed).
+
+def psd_tolerance(lam: np.ndarray) -> float:
+    r"""Rounding tolerance of the eigenvalues ``lam`` of a symmetric n x n matrix M.
+
+    A PSD matrix assembled in floating point (e.g. ``G G^T var`` as in
+    ``filterpy.common.Q_discrete_white_noise``) carries entry errors of a few
+    eps |M|, and a backward-stable eigensolver adds O(n eps |M|_2) (Golub
+    and Van Loan, sec. 8.1): an eigenvalue of magnitude below
+    :math:`\tau = 10\, n\, \epsilon\, \|M\|_2` is zero to working precision.
+    """
+    return _PSD_RTOL * lam.shape[0] * np.finfo(float).eps * float(np.abs(lam).max(initial=0.0))
+
+
+def psd_sqrt(M: np.ndarray, name: str = "M") -> np.ndarray:
+    r"""Lower-triangular root ``L`` of a symmetric positive *semi*-definite ``M`` (L L^T = M).
+
+    Without jitter: :math:`M = V \Lambda V^T` (``eigh``), eigenvalues in
+    :math:`[-\tau, \tau]` (:func:`psd_tolerance`) set to zero (the directions
+    with no uncertainty are dropped), then :math:`B = V \Lambda^{1/2}` is made
+    lower-triangular by one QR of :math:`B^T` (:math:`B B^T = R^T R`, so
+    ``L = R^T`` up to column signs, normalized to a non-negative diagonal).
+    The zero directions show as zeros on the diagonal of ``L``. An eigenvalue
+    below :math:`-\tau` raises :class:`ParameterError` naming it.
+    """
+    lam, V = np.linalg.eigh(M)
+    tol = psd_tolerance(lam)
+    if lam.min() < -tol:
+        raise ParameterError(f"{name} is not positive semi-definite (smallest eigenvalue {lam.min():.3g}, "
+                             f"below the rounding tolerance -{tol:.3g} = -10 n eps |{name}|)")
+    B = V * np.sqrt(np.where(lam > tol, lam, 0.0))
+    R = qr_upper(np.ascontiguousarray(B.T))
+    L = R.T
+    return np.ascontiguousarray(L * np.where(np.diagonal(L) < 0.0, -1.0, 1.0))
+
+
+def as_covariance(M: Any, n: int | None, name: str, *,
+                  definite: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a covariance matrix; return (symmetrized copy, lower square root).
+
+    Requires shape (n, n) (any n >= 1 if ``n`` is None; a scalar ``s`` means
+    ``s I``, 1 x 1 when ``n`` is None), finite entries, symmetry to a
+    relative 1e-10, and positive semi-definiteness to rounding
+    (:func:`psd_sqrt`); with ``definite=True``, positive definiteness (the
+    Cholesky factorization must succeed). The root is the Cholesky factor
+    whenever that succeeds (the positive-definite path is unchanged), else
+    :func:`psd_sqrt`'s.
     """
     try:
         arr = np.array(M, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{name} must be a matrix of numbers: {exc}") from exc
+    if arr.ndim == 0:
+        arr = arr * np.eye(1 if n is None else n)
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] == 0 or (
             n is not None and arr.shape != (n, n)):
         want = f"({n}, {n})" if n is not None else "(m, m) with m >= 1"
@@ -101,8 +162,10 @@ def as_covariance(M: Any, n: int | None, name: str) -> tuple[np.ndarray, np.ndar
     arr = 0.5 * (arr + arr.T)
     L, info = chol_lower(arr)
     if info != 0 or not np.diagonal(L).min() > 0.0:
-        lam = float(np.linalg.eigvalsh(arr).min())
-        raise ParameterError(f"{name} is not positive definite (smallest eigenvalue {lam:.3g})")
+        if definite:
+            lam = float(np.linalg.eigvalsh(arr).min())
+            raise ParameterError(f"{name} is not positive definite (smallest eigenvalue {lam:.3g})")
+        L = psd_sqrt(arr, name)
     return arr, np.ascontiguousarray(L)
 
 
@@ -110,7 +173,8 @@ def as_sqrt(S: Any, n: int, name: str = "S0") -> np.ndarray:
     """Validate a covariance square root (P = S S^T); return it lower-triangular.
 
     A square ``S`` that is not lower-triangular is re-triangularized by a
-    QR factorization of ``S^T`` (``S S^T = R^T R``). It must be nonsingular.
+    QR factorization of ``S^T`` (``S S^T = R^T R``). A singular ``S``
+    (a positive semi-definite P) is accepted.
     """
     try:
         arr = np.array(S, dtype=float)
@@ -122,17 +186,50 @@ def as_sqrt(S: Any, n: int, name: str = "S0") -> np.ndarray:
         raise ParameterError(f"{name} contains NaN or inf")
     if np.any(np.triu(arr, 1)):
         arr = np.ascontiguousarray(qr_upper(arr.T).T)
-    d = np.abs(np.diagonal(arr))
-    if not d.min() > n * np.finfo(float).eps * max(float(d.max()), 1e-300):
-        raise ParameterError(f"{name} is singular: P0 = {name} {name}^T must be positive definite")
     return np.ascontiguousarray(arr)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+def per_state(fn: Callable[..., Any]) -> Callable[..., np.ndarray]:
+    """Batch a per-state function: ``fn(x, *args)`` on each row of ``X``, stacked (N, k).
+
+    What ``vectorize=False`` does to filterpy-style ``fx(x, dt)``, ``hx(x)``
+    and residual hooks (a scalar result is a 1-vector). One Python call per
+    row: convenient, not fast -- write batched models where speed matters.
+    """
+    def batched(X: np.ndarray, *args: Any, **kwargs: Any) -> np.ndarray:
+        rows = [np.ravel(np.asarray(fn(x, *args, **kwargs), dtype=float)) for x in X]
+        return np.array(rows, dtype=float).reshape(X.shape[0], -1)
+
+    batched.__wrapped__ = fn  # type: ignore[attr-defined]
+    return batched
+
+
+def per_state_pair(fn: Callable[..., Any]) -> Callable[..., np.ndarray]:
+    """Batch a per-state ``fn(x, dx)`` (filterpy's ``state_add``) over paired rows of X and dX."""
+    def batched(X: np.ndarray, D: np.ndarray) -> np.ndarray:
+        rows = [np.ravel(np.asarray(fn(x, d), dtype=float)) for x, d in zip(X, D)]
+        return np.array(rows, dtype=float).reshape(X.shape[0], -1)
+
+    batched.__wrapped__ = fn  # type: ignore[attr-defined]
+    return batched
+
+
+#: ``residual(A, b) -> A - b``: batched residual hook, rows of A (N, d) against b (d,).
+Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: ``mean_fn(Y, Wm) -> (d,)``: weighted mean of the rows of Y (N, d).
+MeanFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 class Estimator(abc.ABC):
     """Base class: construction checks, read-outs, counters, model-call checks.
 
     Subclasses implement :meth:`predict` and :meth:`update` and store the
-    covariance in their own representation (``P`` or its root ``S``);
+    covariance in their own representation (``P``, or the SRUKF's root ``sqrtP``);
     :meth:`_to_P` converts it for the read-outs.
 
     Attributes
@@ -153,7 +250,9 @@ class Estimator(abc.ABC):
 
     def __init__(self, f: ProcessModel, h: MeasurementFunction, Q: Any, R: Any, x0: Any,
                  P0: Any = None, *, S0: Any = None,
-                 nonfinite_measurement: Literal["raise", "skip"] = "raise") -> None:
+                 nonfinite_measurement: Literal["raise", "skip"] = "raise",
+                 dt: float | None = None, vectorize: bool = True,
+                 residual_z: Residual | None = None, state_add: Callable | None = None) -> None:
         if not callable(f):
             raise ParameterError(f"{self.name}: f must be callable f(X, u) -> (N, n), got {type(f).__name__}")
         if not callable(h):
@@ -161,13 +260,27 @@ class Estimator(abc.ABC):
         if nonfinite_measurement not in ("raise", "skip"):
             raise ParameterError(
                 f"nonfinite_measurement must be 'raise' or 'skip', got {nonfinite_measurement!r}")
-        self.f = f
-        self.h = h
+        for hook_name, hook in (("residual_z", residual_z), ("state_add", state_add)):
+            if hook is not None and not callable(hook):
+                raise ParameterError(f"{self.name}: {hook_name} must be callable or None")
+        if dt is not None and not (isinstance(dt, (int, float, np.floating, np.integer))
+                                   and math.isfinite(dt) and dt > 0):
+            raise ParameterError(f"{self.name}: dt must be a finite number > 0 or None, got {dt!r}")
+        self.vectorize = bool(vectorize)
+        wrap = (lambda fn: fn) if self.vectorize else (lambda fn: None if fn is None else per_state(fn))
+        self.f = wrap(f)
+        self.h = wrap(h)
+        self.dt = None if dt is None else float(dt)
+        self.residual_z = wrap(residual_z)
+        self.state_add = state_add if self.vectorize or state_add is None else per_state_pair(state_add)
         self.nonfinite_measurement = nonfinite_measurement
+        self._wrap = wrap
+        self._innovation: tuple[np.ndarray, np.ndarray] | None = None
+        self._innov_cache: dict[str, Any] = {}
         x0 = as_state(x0, "x0")
         self._n = n = x0.shape[0]
-        self._Q, self._sqrtQ = as_covariance(Q, n, "Q")
-        self._R, self._sqrtR = as_covariance(R, None, "R")
+        self._set_Q(Q)
+        self._set_R(R, None)
         self._m = self._R.shape[0]
         if (P0 is None) == (S0 is None):
             raise ParameterError(f"{self.name}: give exactly one of P0 (covariance) and S0 (its square root)")
@@ -220,6 +333,75 @@ class Estimator(abc.ABC):
         self._cov_post = self._cov
         self.n_skipped_updates += 1
 
+    # --- whole sequences -------------------------------------------------------
+    def batch_filter(self, zs: Any, us: Any = None, Rs: Any = None,
+                     dts: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """Filter a whole sequence: for each k, ``predict`` then ``update(zs[k])``.
+
+        ``zs``: N measurements (``None`` for a missing one: the prior is kept,
+        as ``update(None)`` does). ``us``, ``Rs``, ``dts``: optional sequences
+        of N inputs, measurement covariances and time steps (``dts`` only for
+        filters built with ``dt``), each used in step k. Returns
+        ``(xs, Ps)``, shapes (N, n) and (N, n, n): the estimate after step k.
+        The filter is left at the last step, as after the loop by hand.
+        """
+        xs, Ps = [], []
+        for _ in self._iter_batch(zs, us, Rs, dts):
+            xs.append(self.x)
+            Ps.append(self.P)
+        return np.array(xs).reshape(-1, self._n), np.array(Ps).reshape(-1, self._n, self._n)
+
+    def _iter_batch(self, zs: Any, us: Any, Rs: Any, dts: Any) -> Iterator[int]:
+        """Run predict/update over a sequence, yielding k after step k (see :meth:`batch_filter`)."""
+        try:
+            zs = list(zs)
+        except TypeError as exc:
+            raise ParameterError(f"{self.name}.batch_filter: zs must be a sequence of measurements") from exc
+        N = len(zs)
+        seqs = []
+        for v, name in ((us, "us"), (Rs, "Rs"), (dts, "dts")):
+            v = [None] * N if v is None else ([v] * N if np.isscalar(v) else list(v))
+            if len(v) != N:
+                raise ShapeError(f"{self.name}.batch_filter: {name} has {len(v)} entries, zs has {N}")
+            seqs.append(v)
+        us_, Rs_, dts_ = seqs
+        for k in range(N):
+            kw: dict[str, Any] = {} if dts_[k] is None else {"dt": dts_[k]}
+            if us_[k] is not None:
+                kw["u"] = us_[k]
+            self.predict(**kw)
+            if Rs_[k] is None:
+                self.update(zs[k])
+            else:
+                self.update(zs[k], R=Rs_[k])  # type: ignore[call-arg]
+            yield k
+
+    def _smoother_inputs(self, xs: Any, Ps: Any, Qs: Any, dts: Any, us: Any, square: str = "Ps"
+                         ) -> tuple[np.ndarray, np.ndarray, list[Any], list[Any], list[Any]]:
+        """Validated (xs, Ps, Qs, dts, us) of an RTS smoother; the k-th entries describe step k-1 -> k."""
+        xs = np.array(xs, dtype=float)
+        Ps = np.array(Ps, dtype=float)
+        if xs.ndim != 2 or xs.shape[1] != self._n or xs.shape[0] < 1:
+            raise ShapeError(f"{self.name}.rts_smoother: xs must have shape (N, {self._n}), got {xs.shape}")
+        N = xs.shape[0]
+        if Ps.shape != (N, self._n, self._n):
+            raise ShapeError(f"{self.name}.rts_smoother: {square} must have shape ({N}, {self._n}, {self._n}), "
+                             f"got {Ps.shape}")
+        if not (np.isfinite(xs).all() and np.isfinite(Ps).all()):
+            raise ParameterError(f"{self.name}.rts_smoother: xs or {square} contain NaN or inf")
+
+        def seq(v: Any, name: str) -> list[Any]:
+            if v is None:
+                return [None] * N
+            if np.isscalar(v):
+                return [v] * N
+            v = list(v)
+            if len(v) != N:
+                raise ShapeError(f"{self.name}.rts_smoother: {name} has {len(v)} entries, xs has {N}")
+            return v
+
+        return xs, Ps, seq(Qs, "Qs"), seq(dts, "dts"), seq(us, "us")
+
     # --- a known deterministic map of the state ------------------------------
     def relabel(self, g: Callable[[np.ndarray], np.ndarray], jacobian: Any) -> None:
         r"""Carry the current estimate across a known map :math:`x \mapsto g(x)`.
@@ -266,13 +448,116 @@ class Estimator(abc.ABC):
 
     @property
     def x(self) -> np.ndarray:
-        """Latest state estimate (a posteriori after update, a priori after predict)."""
+        """Latest state estimate (a posteriori after update, a priori after predict), read-only.
+
+        Settable: ``flt.x = v`` validates ``v`` (shape (n,), finite) and makes
+        it the estimate the next :meth:`predict` or :meth:`update` starts
+        from (``x_prior`` and ``x_post`` keep the values of the last steps).
+        """
         return self._x
+
+    @x.setter
+    def x(self, value: Any) -> None:
+        self._set_x(_read_only(as_state(value, "x", self._n)))
 
     @property
     def P(self) -> np.ndarray:
-        """Covariance of :attr:`x`."""
-        return self._to_P(self._cov)
+        """Covariance of :attr:`x`, read-only.
+
+        Settable: ``flt.P = M`` validates ``M`` (symmetric positive
+        semi-definite; a scalar means ``s I``); the SRUKF recomputes its root.
+        In-place arithmetic (``flt.P *= 100``) raises ``ValueError``
+        (read-only); write ``flt.P = flt.P * 100``.
+        """
+        P = self._to_P(self._cov)
+        return P if P is self._cov else _read_only(P)
+
+    @P.setter
+    def P(self, value: Any) -> None:
+        P, L = as_covariance(value, self._n, "P")
+        self._set_cov(P, L)
+
+    def _set_x(self, x: np.ndarray) -> None:
+        self._x = x
+
+    def _set_cov(self, P: np.ndarray, L: np.ndarray) -> None:
+        """Store a validated covariance (P, a lower root L) in this filter's representation."""
+        self._cov = _read_only(P)
+
+    def _init_unscented_hooks(self, residual_x: Residual | None, x_mean_fn: MeanFunction | None,
+                              z_mean_fn: MeanFunction | None) -> None:
+        """Store the unscented filters' hooks (``residual_x`` wrapped per state if not vectorized)."""
+        for hook_name, hook in (("residual_x", residual_x), ("x_mean_fn", x_mean_fn), ("z_mean_fn", z_mean_fn)):
+            if hook is not None and not callable(hook):
+                raise ParameterError(f"{self.name}: {hook_name} must be callable or None")
+        self.residual_x = self._wrap(residual_x)
+        self.x_mean_fn = x_mean_fn
+        self.z_mean_fn = z_mean_fn
+
+    # --- filterpy's innovation read-outs ------------------------------------
+    def _set_innovation(self, r: np.ndarray, Ly: np.ndarray) -> None:
+        """Keep the last update's residual r = z - z^ and a lower root Ly of its covariance."""
+        self._innovation = (r, Ly)
+        self._innov_cache = {}
+
+    def _innov(self, key: str, make: Callable[[np.ndarray, np.ndarray], Any], before: Any) -> Any:
+        if self._innovation is None:
+            return before
+        if key not in self._innov_cache:
+            val = make(*self._innovation)
+            if isinstance(val, np.ndarray):
+                val.flags.writeable = False
+            self._innov_cache[key] = val
+        return self._innov_cache[key]
+
+    @property
+    def y(self) -> np.ndarray:
+        """Residual (innovation) of the last update, z - h(x^-) (zeros before any), as filterpy's ``y``."""
+        return self._innov("y", lambda r, L: r.copy(), np.zeros(self._m))
+
+    @property
+    def S(self) -> np.ndarray:
+        """Innovation covariance Pyy = cov(z - z^) of the last update (m, m), as filterpy's ``S``.
+
+        (The SRUKF's root of P, formerly ``S``, is :attr:`SRUKF.sqrtP`.)
+        """
+        return self._innov("S", lambda r, L: L @ L.T, np.zeros((self._m, self._m)))
+
+    @property
+    def SI(self) -> np.ndarray:
+        """Inverse of :attr:`S`, from its Cholesky factor (two triangular solves)."""
+        def make(r: np.ndarray, L: np.ndarray) -> np.ndarray:
+            Li = solve_lower(L, np.eye(self._m))
+            return Li.T @ Li
+        return self._innov("SI", make, np.zeros((self._m, self._m)))
+
+    def _whitened(self, r: np.ndarray, L: np.ndarray) -> np.ndarray:
+        return solve_lower(L, r)
+
+    @property
+    def mahalanobis(self) -> float:
+        r"""Mahalanobis distance of the last residual, :math:`\sqrt{y^T S^{-1} y} = |L^{-1} y|` (S = L L^T)."""
+        return self._innov("mahalanobis", lambda r, L: float(np.linalg.norm(self._whitened(r, L))), 0.0)
+
+    @property
+    def log_likelihood(self) -> float:
+        r"""Log-likelihood of the last measurement, :math:`\log N(y; 0, S)`.
+
+        :math:`-\tfrac12 (m \log 2\pi + 2 \sum_i \log L_{ii} + |L^{-1} y|^2)` with
+        S = L L^T (before any update: log of the smallest float, as filterpy).
+        """
+        def make(r: np.ndarray, L: np.ndarray) -> float:
+            w = self._whitened(r, L)
+            return float(-0.5 * (self._m * math.log(2 * math.pi) + 2.0 * np.log(np.abs(np.diagonal(L))).sum()
+                                 + w @ w))
+        return self._innov("log_likelihood", make, math.log(sys.float_info.min))
+
+    @property
+    def likelihood(self) -> float:
+        """exp(:attr:`log_likelihood`), floored at the smallest float (filterpy's convention)."""
+        if self._innovation is None:
+            return sys.float_info.min
+        return max(math.exp(self.log_likelihood), sys.float_info.min)
 
     @property
     def x_prior(self) -> np.ndarray:
@@ -296,40 +581,123 @@ class Estimator(abc.ABC):
 
     @property
     def Q(self) -> np.ndarray:
-        """Process noise covariance (n, n). Settable (validated, re-factored)."""
+        """Process noise covariance (n, n), read-only; assign to change it.
+
+        ``flt.Q = M`` validates M (symmetric positive semi-definite; a scalar
+        means ``s I``) and refreshes its square root (the SRUKF's QR input).
+        An item edit ``flt.Q[0, 0] = 0`` raises ``ValueError`` (read-only)
+        instead of being silently ignored by the cached root: write
+        ``Q = flt.Q.copy(); Q[0, 0] = 0; flt.Q = Q``.
+        """
         return self._Q
 
     @Q.setter
     def Q(self, value: Any) -> None:
-        self._Q, self._sqrtQ = as_covariance(value, self._n, "Q")
+        self._set_Q(value)
         self._noise_changed()
 
     @property
     def R(self) -> np.ndarray:
-        """Measurement noise covariance (m, m). Settable (same m; validated)."""
+        """Measurement noise covariance (m, m), read-only; assign to change it.
+
+        ``flt.R = M`` validates M (same m, symmetric positive definite; a
+        scalar ``s`` means ``s I``) and refreshes its root, as for :attr:`Q`.
+        """
         return self._R
 
     @R.setter
     def R(self, value: Any) -> None:
-        self._R, self._sqrtR = as_covariance(value, self._m, "R")
+        self._set_R(value, self._m)
         self._noise_changed()
+
+    def _set_Q(self, value: Any) -> None:
+        Q, sqrtQ = as_covariance(value, self._n, "Q")
+        self._Q, self._sqrtQ = _read_only(Q), _read_only(sqrtQ)
+
+    def _set_R(self, value: Any, m: int | None) -> None:
+        R, sqrtR = as_covariance(value, m, "R", definite=True)
+        self._R, self._sqrtR = _read_only(R), _read_only(sqrtR)
 
     def _noise_changed(self) -> None:
         """Hook: Q or R (and their roots) were replaced; subclasses refresh caches."""
 
     # --- model calls and input checks -----------------------------------------
-    def _eval_f(self, X: np.ndarray, u: Any, check_finite: bool = True) -> np.ndarray:
-        """f(X, u) with its shape checked (and finiteness, unless the caller checks its result)."""
-        Y = np.asarray(self.f(X, u), dtype=float)
+    def _f_caller(self, u: Any = None, dt: float | None = None, fx: Callable | None = None,
+                  fx_args: dict[str, Any] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The process-model call of one predict, ``X -> f(X, ...)``; None for plain ``f(X, u)``.
+
+        Without ``dt`` at construction: ``f(X, u, **fx_args)``. With it
+        (filterpy's convention): ``f(X, dt, **fx_args)``, ``dt`` this call's or
+        the constructor's; an input ``u`` then goes in ``fx_args``.
+        """
+        if dt is None and fx is None and not fx_args and self.dt is None:
+            return None
+        fn = self.f if fx is None else self._wrap(fx)
+        if not callable(fn):
+            raise ParameterError(f"{self.name}.predict: fx must be callable, got {type(fx).__name__}")
+        kw = fx_args or {}
+        if self.dt is None:
+            if dt is not None:
+                raise ParameterError(f"{self.name}.predict: dt given, but f is f(X, u); construct the filter "
+                                     "with dt=... to call f(X, dt) as filterpy does")
+            return lambda X: fn(X, u, **kw)
+        if u is not None:
+            raise ParameterError(f"{self.name}.predict: this filter calls f(X, dt, **fx_args) (constructed with "
+                                 f"dt): give a time step as predict(dt=...), inputs as keyword arguments "
+                                 f"(got a positional u = {u!r:.40})")
+        step = self.dt if dt is None else float(dt)
+        return lambda X: fn(X, step, **kw)
+
+    def _h_caller(self, hx: Callable | None = None, hx_args: Any = (),
+                  hx_kwargs: dict[str, Any] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The measurement-model call of one update, ``X -> h(X, *hx_args, **hx_kwargs)``; None for h(X)."""
+        if hx is None and not hx_kwargs and (hx_args is None or (isinstance(hx_args, tuple) and not hx_args)):
+            return None
+        fn = self.h if hx is None else self._wrap(hx)
+        if not callable(fn):
+            raise ParameterError(f"{self.name}.update: hx must be callable, got {type(hx).__name__}")
+        args = hx_args if isinstance(hx_args, tuple) else (hx_args,)
+        kw = hx_kwargs or {}
+        return lambda X: fn(X, *args, **kw)
+
+    def _residual_z1(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        """Innovation z - z^ (m,), through ``residual_z`` (called on a batch of one) if given."""
+        if self.residual_z is None:
+            return z - z_hat
+        r = np.asarray(self.residual_z(z[None, :], z_hat), dtype=float)
+        if r.shape != (1, self._m):
+            raise ShapeError(f"{self.name}.update: residual_z returned shape {r.shape}, expected (1, {self._m})")
+        return r[0]
+
+    def _state_add1(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """x + dx (n,), through ``state_add`` (called on a batch of one) if given."""
+        if self.state_add is None:
+            return x + dx
+        out = np.asarray(self.state_add(x[None, :], dx[None, :]), dtype=float)
+        if out.shape != (1, self._n):
+            raise ShapeError(f"{self.name}.update: state_add returned shape {out.shape}, expected (1, {self._n})")
+        return out[0]
+
+    def _update_R(self, R: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(R, its lower root) for one update: the filter's, or a validated override (scalar: s I)."""
+        if R is None:
+            return self._R, self._sqrtR
+        return as_covariance(R, self._m, "R", definite=True)
+
+    def _eval_f(self, X: np.ndarray, u: Any, check_finite: bool = True,
+                caller: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """f(X, u) (or ``caller(X)``) with its shape checked (and finiteness, unless the caller checks)."""
+        Y = np.asarray(self.f(X, u) if caller is None else caller(X), dtype=float)
         if Y.shape != X.shape:
             raise ShapeError(f"{self.name}.predict: f(X, u) returned shape {Y.shape}, expected {X.shape}")
         if check_finite:
             self._diagnose("predict", Y, "f(X, u)")
         return Y
 
-    def _eval_h(self, X: np.ndarray, check_finite: bool = True) -> np.ndarray:
-        """h(X) with its shape checked (and finiteness, unless the caller checks its result)."""
-        Y = np.asarray(self.h(X), dtype=float)
+    def _eval_h(self, X: np.ndarray, check_finite: bool = True,
+                caller: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """h(X) (or ``caller(X)``) with its shape checked (and finiteness, unless the caller checks)."""
+        Y = np.asarray(self.h(X) if caller is None else caller(X), dtype=float)
         if Y.shape != (X.shape[0], self._m):
             raise ShapeError(f"{self.name}.update: h(X) returned shape {Y.shape}, "
                              f"expected ({X.shape[0]}, {self._m})")
@@ -366,7 +734,10 @@ class Estimator(abc.ABC):
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{self.name}.update: measurement is not numeric: {exc}") from exc
         if arr.shape != (self._m,):
-            raise ShapeError(f"{self.name}.update: measurement must have shape ({self._m},), got {arr.shape}")
+            if arr.size == self._m == 1:           # a scalar z for a 1-D measurement
+                arr = arr.reshape(1)
+            else:
+                raise ShapeError(f"{self.name}.update: measurement must have shape ({self._m},), got {arr.shape}")
         if not all_finite(arr):
             if self.nonfinite_measurement == "skip":
                 return None
