@@ -13,6 +13,10 @@ import _loop_reference as ref
 from t2biped.io import load_run, record_differences
 from t2biped.sim import simulate
 
+#: Arrays the records gained after the base commit (new quantities, new names): the
+#: support interval the margin is taken against (issue 19). The rest stays bit for bit.
+ADDED_SINCE = ("support",)
+
 SAME_MACHINE = json.loads((ref.DATA / "reference_fingerprint.json").read_text())["fingerprint"] == ref.fingerprint()
 
 
@@ -28,7 +32,12 @@ def test_loop_record_equals_the_base_commit(estimator: str) -> None:
     saved = load_run(ref.DATA / f"loop_reference_{estimator}.npz")
     now = simulate(ref.loop_config(estimator), seed=ref.LOOP_SEED)
     if SAME_MACHINE:
-        assert record_differences(now, saved) == []
+        added = sorted(set(now.names) - set(saved.names))
+        assert set(added) <= set(ADDED_SINCE), added
+        for name in added:  # no foot measures its support on the welded plant: the stance sole
+            assert (now[name] == [now.meta["heel_x"], now.meta["toe_x"]]).all(), name
+        diffs = [d for d in record_differences(now, saved) if not d.startswith("array names differ")]
+        assert diffs == [] and set(saved.names) <= set(now.names)
     else:
         for name in ("x_true", "x_est", "tau", "zmp_true", "margin"):
             _assert_same(getattr(now, name), getattr(saved, name), name)

@@ -706,10 +706,10 @@ class Estimator(abc.ABC):
         return Y
 
     def _diagnose(self, step: str, Y: np.ndarray, what: str) -> None:
-        """Raise ValueError naming the model if its output ``Y`` has NaN/inf."""
+        """Raise :class:`NumericalError` naming the model if its output ``Y`` has NaN/inf."""
         if not all_finite(Y):
             bad = int((~np.isfinite(Y)).any(axis=1).sum())
-            raise ValueError(f"{self.name}.{step}: {what} returned NaN or inf for {bad} of "
+            raise NumericalError(f"{self.name}.{step}: {what} returned NaN or inf for {bad} of "
                              f"{Y.shape[0]} states; filter state left unchanged")
 
     def _check_result(self, step: str, x: np.ndarray, cov: np.ndarray,
@@ -717,7 +717,7 @@ class Estimator(abc.ABC):
         """One cheap finiteness check of a step's result before it is committed.
 
         On failure, blames the model output if that is where NaN/inf came
-        from (ValueError), else raises :class:`NumericalError`.
+        from, else the step itself; :class:`NumericalError` either way.
         """
         if math.isfinite(_add_reduce(x) + _add_reduce(cov, axis=None)):
             return

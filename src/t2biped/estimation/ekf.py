@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import ParameterError, ShapeError
 from ._linalg import chol_lower, solve_lower
-from .base import Estimator, MeasurementFunction, ProcessModel
+from .base import NumericalError, Estimator, MeasurementFunction, ProcessModel
 from .cholupdate import nearest_pd_cholesky
 
 __all__ = ["EKF", "FD_REL_STEP"]
@@ -113,7 +113,7 @@ class EKF(Estimator):
         if J.shape != (rows, n):
             raise ShapeError(f"EKF: {what} returned shape {J.shape}, expected ({rows}, {n})")
         if not np.isfinite(J).all():
-            raise ValueError(f"EKF: {what} returned NaN or inf; filter state left unchanged")
+            raise NumericalError(f"EKF: {what} returned NaN or inf; filter state left unchanged")
         return value, J
 
     def predict(self, u: Any = None, dt: float | None = None, fx: Callable | None = None,

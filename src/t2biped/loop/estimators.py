@@ -14,9 +14,9 @@ alone). Two banks implement it:
   come from per-run generators), or none (``estimator="none"``: the loop
   reads the measurement).
 
-Numerical failures only are caught (``ValueError`` from a filter's own
-checks of NaN or a lost positive definiteness, ``LinAlgError``); anything
-else is a bug and propagates.
+Numerical failures only are caught (:class:`~t2biped.estimation.base.NumericalError`
+from a filter's own checks of NaN, ``LinAlgError`` from a lost positive
+definiteness); anything else is a bug and propagates.
 """
 
 from __future__ import annotations
@@ -25,12 +25,14 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..estimation.base import NumericalError
 from .state import BatchState
 
 __all__ = ["EstimatorBank", "BatchedBank", "PerRunBank", "batch_call", "NUMERICAL_FAILURES"]
 
-#: What a filter step raises when it diverges numerically.
-NUMERICAL_FAILURES = (ValueError, np.linalg.LinAlgError)
+#: What a filter step raises when it diverges numerically (a caller's mistake, a
+#: ParameterError or ShapeError, is a bug and propagates).
+NUMERICAL_FAILURES = (NumericalError, np.linalg.LinAlgError)
 
 
 def batch_call(call: Callable[[np.ndarray], None], mask: np.ndarray,
