@@ -1,0 +1,496 @@
+r"""A walk by ZMP preview control (Kajita et al. 2003) with finite double support.
+
+Why not the paper's hip trajectory: it moves the hip 0.1 m over a 0.1 m
+sole at constant speed, so at each touch-down the CoM is about 3 cm behind
+the new heel at 0.03 m/s and the robot cannot roll onto the new foot
+(``docs/walking.md``). Here the centre of mass follows the ZMP reference
+instead.
+
+The plan, step by step
+----------------------
+1. **Footholds and phases.** Both ankles start side by side at x = 0
+   (left foot = the stance-model's first stance foot). An initial standing
+   phase (both feet down), then ``steps`` steps, each a single support of
+   ``single_support`` s on the rear foot while the other swings to
+   ``step_length`` ahead of it, and a double support of ``double_support``
+   s; then a final standing phase. The first swing travels one step
+   length (from beside the stance foot), the others two.
+2. **ZMP reference** (x only: the model is sagittal): at ``zmp_offset``
+   ahead of the stance ankle (default the sole centre) in single support,
+   moved linearly from the rear to the front foot's point in double
+   support; in the last double support it moves to the midpoint of the two
+   feet and stays there. The planned load share of the front foot moves
+   the same way, 0 -> 1 (0 -> 1/2 in the last double support), so each
+   foot's own CoP stays at its sole centre.
+3. **Cart-table preview control** on a ``plan_dt`` grid: CoM state
+   :math:`(c, \dot c, \ddot c)`, input the jerk, output
+   :math:`p = c - (z_c / g)\,\ddot c`; the gains from the discrete
+   Riccati equation of the error-integral system (Qe, R) and the preview
+   gains over ``preview_time`` (:func:`preview_gains`, Katayama et al.
+   1985 as used by Kajita 2003).
+4. **Multibody CoM to hip.** Trunk upright (pitch ``trunk_pitch``), the
+   multibody centre of mass (Pinocchio, all seven links) held at the
+   cart's (x, ``com_height``): the hip solves the fixed point
+   hip <- hip + (c_des - c(hip)) with both legs by closed-form IK.
+5. **Swing foot**: x on the minimum-jerk quintic, z = ankle height +
+   ``swing_lift`` * 64 tau^3 (1 - tau)^3, pitch 0: it lands flat with zero
+   velocity and acceleration.
+6. **Joints** by the analytic two-link IK of :mod:`t2biped.gait` (knee
+   forward), rates and accelerations analytic from the hip's and ankle's
+   (the hip's correction to the cart's CoM is differentiated on the grid
+   by second-order differences).
+
+The plan is sampled every ``sample_time`` (the paper's T = 25 ms).
+Joint arrays are in the stance-model labels of the foot that carries the
+robot at that sample (the rear foot through double support: the support
+passes to the front foot at the end of double support, and that sample is
+the first in the new labels, like the paper's exchange).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg
+
+from ..errors import ParameterError
+from ..gait import joints_from_links, leg_ik, leg_ik_derivatives, timing_profile
+from ..params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
+
+__all__ = ["PreviewGaitParams", "PreviewPlan", "plan_preview_walk", "preview_gains", "preview_track",
+           "cart_table_zmp"]
+
+_GRID_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class PreviewGaitParams:
+    """Every setting of the preview-control walk (SI units), each named.
+
+    Defaults: the paper's step length (0.10 m) and single-support time
+    (1 s); a double support of 0.25 s (our choice, see ``double_support``).
+    """
+
+    steps: int = 20
+    """Number of steps (touch-downs) of the walk, >= 1."""
+    step_length: float = 0.10
+    """Distance between successive footholds (m). The paper's 0.10 m."""
+    single_support: float = 1.0
+    """Single-support time of each step (s). The paper's Tc = 1 s."""
+    double_support: float = 0.25
+    """Double-support time after each touch-down (s). Our choice: the ZMP has
+    to travel one step length (0.10 m) from sole centre to sole centre;
+    0.25 s (20 % of a 1.25 s step, about 1.5 LIPM time constants of the
+    0.26 m cart) lets it do so without a jerk at the sole edges, and keeps
+    the legs inside their reach. Without double support the CoP touches a
+    sole edge at every exchange (issue 21). A multiple of ``sample_time``."""
+    com_height: float = 0.26
+    """Height of the centre of mass, held constant (m); 0.22-0.27 m walks."""
+    swing_lift: float = 0.02
+    """Peak lift of the swing sole above the floor (m)."""
+    zmp_offset: float | None = None
+    """ZMP reference ahead of the ankle in single support (m); None = the
+    sole centre, (toe_length - heel_length) / 2 = 0.02 m."""
+    trunk_pitch: float = 0.0
+    """Absolute trunk pitch (rad); 0 = upright."""
+    preview_time: float = 1.6
+    """Preview horizon of the controller (s)."""
+    qe: float = 1.0
+    """Weight on the ZMP tracking error (Kajita 2003's Qe)."""
+    r: float = 1e-6
+    """Weight on the jerk input (Kajita 2003's R)."""
+    plan_dt: float = 0.005
+    """Planning grid of the preview controller (s); divides sample_time."""
+    sample_time: float = 0.025
+    """Output sampling, the paper's T (s)."""
+    initial_standing: float = 1.0
+    """Standing on both feet before the first lift-off (s)."""
+    final_standing: float = 1.5
+    """Standing on both feet after the last double support (s); the CoM
+    comes to rest over the midpoint of the feet."""
+    com_tolerance: float = 1e-10
+    """Convergence of the CoM-to-hip fixed point (m)."""
+    com_iterations: int = 60
+    """Iteration limit of the CoM-to-hip fixed point."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "zmp_offset" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(f"PreviewGaitParams.{f.name} must be a finite number, got {v!r}")
+        if not isinstance(self.steps, int) or self.steps < 1:
+            raise ParameterError(f"PreviewGaitParams.steps must be an integer >= 1, got {self.steps!r}")
+        if not isinstance(self.com_iterations, int) or self.com_iterations < 1:
+            raise ParameterError(f"PreviewGaitParams.com_iterations must be an integer >= 1, "
+                                 f"got {self.com_iterations!r}")
+        for name in ("step_length", "single_support", "com_height", "swing_lift", "preview_time", "qe", "r",
+                     "plan_dt", "sample_time", "com_tolerance"):
+            if getattr(self, name) <= 0:
+                raise ParameterError(f"PreviewGaitParams.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("double_support", "initial_standing", "final_standing"):
+            if getattr(self, name) < 0:
+                raise ParameterError(f"PreviewGaitParams.{name} must be >= 0, got {getattr(self, name)!r}")
+        self._whole("sample_time", self.sample_time / self.plan_dt)
+        for name in ("single_support", "double_support", "initial_standing", "final_standing"):
+            self._whole(name, getattr(self, name) / self.sample_time)
+
+    def _whole(self, name: str, ratio: float) -> None:
+        if abs(ratio - round(ratio)) > _GRID_TOL * max(1.0, ratio):
+            raise ParameterError(f"PreviewGaitParams.{name} must be a whole number of "
+                                 f"{'plan_dt' if name == 'sample_time' else 'sample_time'} intervals, "
+                                 f"ratio {ratio:.6g}")
+
+    @property
+    def step_time(self) -> float:
+        """Time per step, single plus double support (s)."""
+        return self.single_support + self.double_support
+
+    @property
+    def duration(self) -> float:
+        """Length of the whole walk (s)."""
+        return self.initial_standing + self.steps * self.step_time + self.final_standing
+
+    def zmp_point(self, params: BipedParams) -> float:
+        """ZMP reference ahead of the ankle in single support (m)."""
+        return (params.toe_length - params.heel_length) / 2 if self.zmp_offset is None else float(self.zmp_offset)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "PreviewGaitParams":
+        reject_unknown_fields(cls, values)
+        return cls(**values)
+
+    def replace(self, **changes: Any) -> "PreviewGaitParams":
+        return replace(self, **changes)
+
+
+# --- the cart-table preview controller ---------------------------------------
+
+def _cart_table(dt: float, zc: float, g: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    A = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    B = np.array([[dt ** 3 / 6], [dt * dt / 2], [dt]])
+    C = np.array([[1.0, 0.0, -zc / g]])
+    return A, B, C
+
+
+@lru_cache(maxsize=16)
+def preview_gains(dt: float, zc: float, g: float, qe: float, r: float, n_preview: int
+                  ) -> tuple[float, np.ndarray, np.ndarray]:
+    r"""(Gi, Gx, Gd) of the preview servo on the cart-table model.
+
+    Augmented state :math:`\tilde x = [e, \Delta x]` with :math:`e = Cx -
+    p_{ref}`: :math:`\tilde A = [[1, CA], [0, A]]`, :math:`\tilde B = [CB;
+    B]`, :math:`\tilde Q = \mathrm{diag}(Q_e, 0, 0, 0)`; P from
+    ``scipy.linalg.solve_discrete_are``. The law is
+
+    .. math:: u(k) = -G_i \sum_{i \le k} e(i) - G_x x(k) - \sum_{j=1}^{N_L} G_d(j)\, p_{ref}(k + j).
+    """
+    A, B, C = _cart_table(dt, zc, g)
+    At = np.block([[np.ones((1, 1)), C @ A], [np.zeros((3, 1)), A]])
+    Bt = np.vstack([C @ B, B])
+    Qt = np.diag([qe, 0.0, 0.0, 0.0])
+    R = np.array([[r]])
+    P = scipy.linalg.solve_discrete_are(At, Bt, Qt, R)
+    S = R + Bt.T @ P @ Bt
+    K = np.linalg.solve(S, Bt.T @ P @ At)
+    gi, gx = float(K[0, 0]), K[0, 1:].copy()
+    Ac = At - Bt @ K
+    X = -Ac.T @ P @ np.array([[1.0], [0.0], [0.0], [0.0]])
+    gd = np.empty(n_preview)
+    for j in range(n_preview):
+        gd[j] = float(np.linalg.solve(S, Bt.T @ X)[0, 0])
+        X = Ac.T @ X
+    return gi, gx, gd
+
+
+def preview_track(p_ref: np.ndarray, dt: float, zc: float, g: float = 9.81, qe: float = 1.0, r: float = 1e-6,
+                  preview_time: float = 1.6, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Run the preview servo along ``p_ref`` (K,) on the grid ``dt``.
+
+    Returns (state (K, 3) = [c, cd, cdd], zmp (K,) = the cart-table ZMP of
+    each state). The reference is held at its last value beyond its end
+    (the preview looks ``preview_time`` ahead). ``x0`` defaults to rest at
+    p_ref[0].
+    """
+    p_ref = np.asarray(p_ref, dtype=float)
+    n_prev = int(round(preview_time / dt))
+    gi, gx, gd = preview_gains(float(dt), float(zc), float(g), float(qe), float(r), n_prev)
+    A, B, C = _cart_table(dt, zc, g)
+    K = p_ref.shape[0]
+    padded = np.concatenate([p_ref, np.full(n_prev + 1, p_ref[-1])])
+    x = np.array([p_ref[0], 0.0, 0.0]) if x0 is None else np.asarray(x0, dtype=float).copy()
+    states = np.empty((K, 3))
+    zmp = np.empty(K)
+    err_sum = 0.0
+    for k in range(K):
+        states[k] = x
+        p = float(C[0] @ x)
+        zmp[k] = p
+        err_sum += p - p_ref[k]
+        u = -gi * err_sum - gx @ x - gd @ padded[k + 1:k + 1 + n_prev]
+        x = A @ x + B[:, 0] * u
+    return states, zmp
+
+
+def cart_table_zmp(c: np.ndarray, cdd: np.ndarray, zc: float, g: float = 9.81) -> np.ndarray:
+    """ZMP of the cart-table model, c - zc cdd / g (m)."""
+    return np.asarray(c) - zc / g * np.asarray(cdd)
+
+
+# --- the plan ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PreviewPlan:
+    """The preview walk sampled every ``gait.sample_time`` (N samples).
+
+    World frame: x forward, z up, origin on the floor under the first stance
+    (left) ankle. Joint arrays are in the stance-model labels of the foot
+    that carries the robot at that sample ([stance ankle, knee, hip, swing
+    hip, knee, ankle]); the *swing*-labelled foot may be on the floor
+    (double support): see ``contacts``. Foot index 0 is the left foot (the
+    first stance foot), 1 the right.
+    """
+
+    t: np.ndarray
+    """(N,) time (s)."""
+    q: np.ndarray
+    """(N, 6) joint angles (rad), stance-model labels of that sample."""
+    qd: np.ndarray
+    """(N, 6) joint rates (rad/s)."""
+    qdd: np.ndarray
+    """(N, 6) joint accelerations (rad/s^2)."""
+    base: np.ndarray
+    """(N, 3) stance sole frame (the sole point under the stance ankle) in the
+    world: (x, z, pitch) -- (ankle x, 0, 0): planned flat on the floor."""
+    base_d: np.ndarray
+    """(N, 3) its rates (zero: the stance foot does not move)."""
+    base_dd: np.ndarray
+    """(N, 3) its accelerations (zero)."""
+    trunk: np.ndarray
+    """(N, 3) trunk pose: hip axis (x, z) and absolute trunk pitch (m, rad)."""
+    trunk_d: np.ndarray
+    """(N, 3) its rates."""
+    trunk_dd: np.ndarray
+    """(N, 3) its accelerations."""
+    com: np.ndarray
+    """(N, 2) planned multibody CoM (x, z) (m)."""
+    com_d: np.ndarray
+    """(N, 2) CoM velocity (m/s)."""
+    com_dd: np.ndarray
+    """(N, 2) CoM acceleration (m/s^2)."""
+    zmp_ref: np.ndarray
+    """(N,) ZMP reference x (m)."""
+    zmp_cart: np.ndarray
+    """(N,) ZMP of the cart-table model the preview servo achieved (m)."""
+    stance_foot: np.ndarray
+    """(N,) int: the physical foot (0 left, 1 right) carrying the stance labels."""
+    ankles: np.ndarray
+    """(N, 2, 2) world ankle (x, z) of [stance-labelled, swing-labelled] foot."""
+    ankles_d: np.ndarray
+    """(N, 2, 2) ankle velocities."""
+    contacts: np.ndarray
+    """(N, 2) bool: [stance-labelled, swing-labelled] foot planned on the floor."""
+    load_share: np.ndarray
+    """(N,) planned fraction of the vertical ground force on the swing-labelled foot (0 in single support)."""
+    support: np.ndarray
+    """(N, 2) support polygon [x_min, x_max] (m): the stance sole, or the hull of both soles."""
+    step_index: np.ndarray
+    """(N,) int: the step in progress, 0 .. steps - 1 (-1 in the initial standing phase)."""
+    exchange: np.ndarray
+    """(N,) bool: the support passed to the front foot just before this sample
+    (the sample is the first in the new labels)."""
+    phase: np.ndarray
+    """(N,) str: "stand", "single" or "double"."""
+    gait: PreviewGaitParams
+    params: BipedParams
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def x(self) -> np.ndarray:
+        """(N, 12) planned joint state [q, qd]."""
+        return np.concatenate([self.q, self.qd], axis=1)
+
+    @property
+    def touchdowns(self) -> np.ndarray:
+        """Indices of the samples at which a swing foot lands (start of double support)."""
+        d = self.phase == "double"
+        return np.flatnonzero(d & ~np.concatenate([[False], d[:-1]]))
+
+
+def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[str, np.ndarray]:
+    """Footholds, phases, swing trajectory, ZMP reference and load share at times t."""
+    L, Tss, Tds = g.step_length, g.single_support, g.double_support
+    c = g.zmp_point(params)
+    h = params.ankle_height
+    n = t.shape[0]
+    eps = 1e-9
+    stance = np.zeros(n, int)
+    step = np.full(n, -1)
+    phase = np.full(n, "stand", dtype=object)
+    st_x = np.zeros(n)
+    sw = np.zeros((n, 2))
+    sw_d = np.zeros((n, 2))
+    sw_dd = np.zeros((n, 2))
+    share = np.zeros(n)
+    zref = np.full(n, c)
+    sw[:, 1] = h
+    # Step s (0-based): stance foot s % 2 at x = s L (0 for s = 0), the swing
+    # foot from (s - 1) L (0 for s = 0) to (s + 1) L ... except the first
+    # swing starts beside the stance foot.
+    foot_x = lambda s: max(s, 0) * L  # noqa: E731 - ankle x of the foot that stands in step s
+    t0 = g.initial_standing
+    for s in range(g.steps):
+        ts = t0 + s * g.step_time
+        in_ss = (t >= ts - eps) & (t < ts + Tss - eps)
+        in_ds = (t >= ts + Tss - eps) & (t < ts + g.step_time - eps)
+        if s == g.steps - 1:
+            in_ds = t >= ts + Tss - eps  # the last double support runs into the final stand
+        xs, x_from, x_to = foot_x(s), foot_x(s - 1), foot_x(s + 1)
+        m = in_ss | in_ds
+        stance[m], step[m], st_x[m] = s % 2, s, xs
+        tau = np.clip((t[in_ss] - ts) / Tss, 0.0, 1.0)
+        sx, sxd, sxdd = timing_profile(tau, "quintic")
+        b = 64 * tau ** 3 * (1 - tau) ** 3
+        bd = 64 * (3 * tau ** 2 * (1 - tau) ** 3 - 3 * tau ** 3 * (1 - tau) ** 2)
+        bdd = 64 * (6 * tau * (1 - tau) ** 3 - 18 * tau ** 2 * (1 - tau) ** 2 + 6 * tau ** 3 * (1 - tau))
+        sw[in_ss] = np.stack([x_from + (x_to - x_from) * sx, h + g.swing_lift * b], axis=1)
+        sw_d[in_ss] = np.stack([(x_to - x_from) * sxd / Tss, g.swing_lift * bd / Tss], axis=1)
+        sw_dd[in_ss] = np.stack([(x_to - x_from) * sxdd / Tss ** 2, g.swing_lift * bdd / Tss ** 2], axis=1)
+        phase[in_ss] = "single"
+        zref[in_ss] = xs + c
+        sw[in_ds] = (x_to, h)
+        phase[in_ds] = "double"
+        last = s == g.steps - 1
+        end_share = 0.5 if last else 1.0
+        lam = np.clip((t[in_ds] - ts - Tss) / Tds, 0.0, 1.0) if Tds > 0 else np.ones(int(in_ds.sum()))
+        if last:
+            phase[in_ds & (t >= ts + g.step_time - eps)] = "stand"
+        share[in_ds] = end_share * lam
+        zref[in_ds] = xs + c + (x_to - xs) * end_share * lam
+    before = t < t0 - eps
+    sw[before] = (0.0, h)
+    share[before] = 0.5
+    return {"stance": stance, "step": step, "phase": phase, "stance_x": st_x, "swing": sw, "swing_d": sw_d,
+            "swing_dd": sw_dd, "share": share, "zmp_ref": zref}
+
+
+@lru_cache(maxsize=4)
+def _stance(params: BipedParams) -> tuple[pin.Model, pin.Data]:
+    from ..model import stance_model
+
+    model = stance_model(params)
+    return model, model.createData()
+
+
+def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarray, theta: float,
+            hip_d: np.ndarray | None = None, hip_dd: np.ndarray | None = None, sw_d: np.ndarray | None = None,
+            sw_dd: np.ndarray | None = None):
+    L1, L2, h = params.thigh_length, params.shank_length, params.ankle_height
+    ds = np.stack([st_x - hip[:, 0], h - hip[:, 1]], axis=1)
+    dw = sw - hip
+    st1, st2 = leg_ik(ds[:, 0], ds[:, 1], L1, L2, "stance ankle")
+    sw1, sw2 = leg_ik(dw[:, 0], dw[:, 1], L1, L2, "swing ankle")
+    q = joints_from_links(np.stack([st1, st2], 1), np.stack([sw1, sw2], 1), theta)
+    if hip_d is None:
+        return q
+    std, stdd = leg_ik_derivatives(st1, st2, -hip_d, -hip_dd, L1, L2, "stance ankle")
+    swd, swdd = leg_ik_derivatives(sw1, sw2, sw_d - hip_d, sw_dd - hip_dd, L1, L2, "swing ankle")
+    qd = joints_from_links(std, swd, 0.0)
+    qdd = joints_from_links(stdd, swdd, 0.0)
+    return q, qd, qdd
+
+
+def _multibody_com(params: BipedParams, q: np.ndarray, st_x: np.ndarray) -> np.ndarray:
+    from ..model import total_com
+
+    model, data = _stance(params)
+    out = np.empty((q.shape[0], 2))
+    for i, qi in enumerate(q):
+        _, c = total_com(model, data, qi)
+        out[i] = (c[0] + st_x[i], c[2])
+    return out
+
+
+def hip_for_com(params: BipedParams, com: np.ndarray, st_x: np.ndarray, sw: np.ndarray, theta: float,
+                tol: float = 1e-10, iterations: int = 60) -> np.ndarray:
+    """Hip (x, z) per row putting the multibody CoM at ``com`` (K, 2), by fixed point.
+
+    ``st_x`` (K,): stance ankle x; ``sw`` (K, 2): swing ankle (x, z); trunk pitch theta.
+    """
+    hip = com - np.array([0.0, 0.014])
+    active = np.ones(com.shape[0], bool)
+    for _ in range(iterations):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        q = _joints(params, hip[idx], st_x[idx], sw[idx], theta)
+        err = com[idx] - _multibody_com(params, q, st_x[idx])
+        hip[idx] += err
+        active[idx[np.max(np.abs(err), axis=1) < tol]] = False
+    if np.any(active):
+        raise ParameterError(f"the CoM-to-hip fixed point did not converge at {int(active.sum())} grid points")
+    return hip
+
+
+def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams | None = None) -> PreviewPlan:
+    """Plan the preview-control walk (see the module docstring)."""
+    g = PreviewGaitParams() if gait is None else gait
+    p = DEFAULT_PARAMS if params is None else params
+    dt = g.plan_dt
+    K = int(round(g.duration / dt)) + 1
+    t = np.arange(K) * dt
+    tl = _timeline(g, p, t)
+    states, zmp = preview_track(tl["zmp_ref"], dt, g.com_height, p.gravity, g.qe, g.r, g.preview_time)
+    com = np.stack([states[:, 0], np.full(K, g.com_height)], axis=1)
+    com_d = np.stack([states[:, 1], np.zeros(K)], axis=1)
+    com_dd = np.stack([states[:, 2], np.zeros(K)], axis=1)
+    hip = hip_for_com(p, com, tl["stance_x"], tl["swing"], g.trunk_pitch, g.com_tolerance, g.com_iterations)
+    delta = hip - com
+    # The hip's offset from the CoM moves with the legs; differentiate it on the
+    # grid (second order), piecewise between support exchanges, where the
+    # stance label (hence the offset's meaning) stays the same.
+    delta_d, delta_dd = np.zeros_like(delta), np.zeros_like(delta)
+    cut = np.flatnonzero(np.diff(tl["stance"]) != 0) + 1
+    for seg in np.split(np.arange(K), cut):
+        if seg.size >= 3:
+            delta_d[seg] = np.gradient(delta[seg], dt, axis=0, edge_order=2)
+            delta_dd[seg] = np.gradient(delta_d[seg], dt, axis=0, edge_order=2)
+    hip_d, hip_dd = com_d + delta_d, com_dd + delta_dd
+    every = int(round(g.sample_time / dt))
+    pick = np.arange(0, K, every)
+    q, qd, qdd = _joints(p, hip[pick], tl["stance_x"][pick], tl["swing"][pick], g.trunk_pitch, hip_d[pick],
+                         hip_dd[pick], tl["swing_d"][pick], tl["swing_dd"][pick])
+    N = pick.size
+    stance = tl["stance"][pick]
+    phase = tl["phase"][pick].astype(str)
+    st_x = tl["stance_x"][pick]
+    sw = tl["swing"][pick]
+    on_floor = np.abs(sw[:, 1] - p.ankle_height) < 1e-12
+    contacts = np.stack([np.ones(N, bool), (phase != "single") & on_floor], axis=1)
+    lo = np.where(contacts[:, 1], np.minimum(st_x, sw[:, 0]), st_x) - p.heel_length
+    hi = np.where(contacts[:, 1], np.maximum(st_x, sw[:, 0]), st_x) + p.toe_length
+    exchange = np.concatenate([[False], np.diff(stance) != 0])
+    zeros3 = np.zeros((N, 3))
+    ankles = np.stack([np.stack([st_x, np.full(N, p.ankle_height)], 1), sw], axis=1)
+    ankles_d = np.stack([np.zeros((N, 2)), tl["swing_d"][pick]], axis=1)
+    theta = np.full(N, g.trunk_pitch)
+    return PreviewPlan(
+        t=t[pick], q=q, qd=qd, qdd=qdd,
+        base=np.stack([st_x, np.zeros(N), np.zeros(N)], 1), base_d=zeros3.copy(), base_dd=zeros3.copy(),
+        trunk=np.column_stack([hip[pick], theta]), trunk_d=np.column_stack([hip_d[pick], np.zeros(N)]),
+        trunk_dd=np.column_stack([hip_dd[pick], np.zeros(N)]),
+        com=com[pick], com_d=com_d[pick], com_dd=com_dd[pick], zmp_ref=tl["zmp_ref"][pick], zmp_cart=zmp[pick],
+        stance_foot=stance, ankles=ankles, ankles_d=ankles_d, contacts=contacts,
+        load_share=np.where(contacts[:, 1], tl["share"][pick], 0.0), support=np.stack([lo, hi], 1),
+        step_index=tl["step"][pick], exchange=exchange, phase=phase, gait=g, params=p)
