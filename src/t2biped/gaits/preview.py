@@ -21,7 +21,9 @@ The plan, step by step
    support; in the last double support it moves to the midpoint of the two
    feet and stays there. The planned load share of the front foot moves
    the same way, 0 -> 1 (0 -> 1/2 in the last double support), so each
-   foot's own CoP stays at its sole centre.
+   foot's own CoP stays at its sole centre. Standing side by side at the
+   start, the stance foot takes the swing foot's half of the load over the
+   last ``double_support`` of the initial stand (the ZMP stays put).
 3. **Cart-table preview control** on a ``plan_dt`` grid: CoM state
    :math:`(c, \dot c, \ddot c)`, input the jerk, output
    :math:`p = c - (z_c / g)\,\ddot c`; the gains from the discrete
@@ -328,6 +330,16 @@ class PreviewPlan:
         return np.flatnonzero(d & ~np.concatenate([[False], d[:-1]]))
 
 
+def _share_ramp(elapsed: np.ndarray, duration: float) -> np.ndarray:
+    """0 -> 1 linearly over a double support of ``duration`` (1 at its end, the
+    lift-off sample: the rear foot still carries one sample's worth of the ramp,
+    T / duration of the load, at the last double-support sample; unloading it
+    fully one sample early leaves a foot with ~0 N whose CoP is undefined)."""
+    if duration <= 0:
+        return np.where(elapsed >= 0, 1.0, 0.0)
+    return np.clip(elapsed / duration, 0.0, 1.0)
+
+
 def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[str, np.ndarray]:
     """Footholds, phases, swing trajectory, ZMP reference and load share at times t."""
     L, Tss, Tds = g.step_length, g.single_support, g.double_support
@@ -376,11 +388,14 @@ def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[
         lam = np.clip((t[in_ds] - ts - Tss) / Tds, 0.0, 1.0) if Tds > 0 else np.ones(int(in_ds.sum()))
         if last:
             phase[in_ds & (t >= ts + g.step_time - eps)] = "stand"
-        share[in_ds] = end_share * lam
+        share[in_ds] = end_share * _share_ramp(t[in_ds] - ts - Tss, Tds)
         zref[in_ds] = xs + c + (x_to - xs) * end_share * lam
     before = t < t0 - eps
     sw[before] = (0.0, h)
-    share[before] = 0.5
+    # standing side by side: half the load on each foot, handed to the stance
+    # foot over the last double_support of the stand (the ZMP does not move:
+    # both soles are at the same x)
+    share[before] = 0.5 * (1.0 - _share_ramp(t[before] - (t0 - Tds), Tds))
     return {"stance": stance, "step": step, "phase": phase, "stance_x": st_x, "swing": sw, "swing_d": sw_d,
             "swing_dd": sw_dd, "share": share, "zmp_ref": zref}
 

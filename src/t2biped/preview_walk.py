@@ -1,0 +1,250 @@
+r"""Drive the preview-control walk (:mod:`t2biped.gaits.preview`) on a plant.
+
+:func:`walk_preview` runs the plan at the paper's 25 ms zero-order hold
+with the whole-body computed torque (:mod:`t2biped.whole_body`), contacts
+switched on the plan's schedule, and returns a :class:`WalkResult`: the
+arrays keep the run records' names (``margin``, ``zmp_true``, ``cop``,
+``foot_pitch``, ``swing_clearance``, ``step_index``) and the summary keys
+(``steps_walked``, ``fell``, ``tipped``, ``fall_time``).
+
+* ``plant="mujoco"``: :class:`t2biped.plants.mujoco.MujocoPlant`, both
+  feet free on a floor. ZMP and margins come from the **measured** contact
+  forces (the CoP of each foot and of the total), never from accelerations.
+  The support passes to the front foot at the end of double support by the
+  plant's relabelling :meth:`~t2biped.plants.mujoco.MujocoPlant.exchange`.
+* ``plant="rigid"``: :class:`t2biped.plants.rigid_walk.RigidWalkPlant`,
+  the welded stance foot with the swing sole closed onto the floor by
+  ``pin.constraintDynamics`` in double support.
+
+The margin of sample k (start of the hold): in single support the
+distance of the stance foot's CoP to the nearer edge of its sole; in double
+support that of the total CoP to the hull of both soles; ``foot_margin``
+holds each foot's own CoP margin in its own sole (NaN when the foot is
+unloaded). A planned-flat foot whose pitch exceeds the plant's fall
+criterion, or a foot the plan has on the floor with a negative margin of
+its own CoP, is a tip.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
+from .params import BipedParams, DEFAULT_PARAMS
+from .whole_body import WholeBodyController, WholeBodyGains
+
+__all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk"]
+
+
+@dataclass
+class WalkResult:
+    """A preview walk on one plant: per-sample arrays (N = samples run) and a summary."""
+
+    plant: str
+    plan: PreviewPlan
+    arrays: dict[str, np.ndarray]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def _sole_margin(x: float, heel: float, toe: float) -> float:
+    return float(min(x - heel, toe - x))
+
+
+def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", params: BipedParams | None = None,
+                 gains: WholeBodyGains | None = None, contact=None, scuff_height: float = 1e-3,
+                 feedforward: str = "midpoint") -> WalkResult:
+    """Walk the preview plan on ``plant`` ("mujoco" or "rigid"), noise-free, true state fed back.
+
+    ``feedforward``: "sample" is eq. (33) as written, the computed torque
+    at the sample for the plan's sample k; "midpoint" evaluates it at the
+    state predicted for the middle of the hold, for the plan's middle (a
+    sampled-data correction, see ``docs/walking.md``).
+
+    ``scuff_height``: a swing sole planned at least this high (m) that
+    touches the floor (MuJoCo: a contact force; welded plant: its lowest
+    corner more than ``RigidWalkPlant.scuff_tolerance`` below the floor at
+    some substep) is a scuff. Lower, next to lift-off and touch-down, such a
+    touch is an early or late contact: counted as ``early_contacts``, with
+    the welded plant's deepest penetration in ``max_swing_depth`` (it cannot
+    stop a sole going through the floor).
+    """
+    p = DEFAULT_PARAMS if params is None else params
+    g = PreviewGaitParams() if gait is None else gait
+    plan = plan_preview_walk(g, p)
+    ctrl = WholeBodyController(p, gains)
+    if plant == "mujoco":
+        from .plants.mujoco_walk import MujocoWalkDriver as Driver
+    elif plant == "rigid":
+        from .plants.rigid_walk import RigidWalkPlant as Driver
+    else:
+        raise ValueError(f"plant must be 'mujoco' or 'rigid', got {plant!r}")
+    sim = Driver(p, dt=g.sample_time, contact=contact) if plant == "mujoco" else Driver(p, dt=g.sample_time)
+    N = len(plan)
+    out = {name: np.full(N, np.nan) for name in (
+        "margin", "foot_pitch", "swing_clearance", "hull_margin", "trunk_pitch", "ground_fz")}
+    out["zmp_true"] = np.full((N, 2), np.nan)
+    out["cop"] = np.full((N, 2), np.nan)
+    out["foot_cop"] = np.full((N, 2), np.nan)
+    out["foot_margin"] = np.full((N, 2), np.nan)
+    out["foot_fz"] = np.full((N, 2), np.nan)
+    out["foot_pitches"] = np.full((N, 2), np.nan)
+    out["tau"] = np.full((N, 6), np.nan)
+    out["q"] = np.full((N, 9), np.nan)
+    out["scuff"] = np.zeros(N, bool)
+    out["early_contact"] = np.zeros(N, bool)
+    out["swing_depth"] = np.zeros(N)
+    out["step_index"] = plan.step_index.copy()
+    out["t"] = plan.t.copy()
+    out["closure"] = np.full(N, np.nan)
+    exchanges: list[dict[str, float]] = []
+    touchdowns: list[dict[str, Any]] = []
+    touchdown_samples = set(int(i) for i in plan.touchdowns)
+    sim.reset(plan)
+    fell, tipped, fall_time, cause = False, False, math.nan, ""
+    k_done = 0
+    started = time.process_time()
+    for k in range(N):
+        if plan.exchange[k]:
+            exchanges.append(sim.exchange())
+        if k > 0 and plan.contacts[k - 1, 1] and not plan.contacts[k, 1] and not plan.exchange[k] \
+                and hasattr(sim, "lift_off"):
+            sim.lift_off()
+        if k in touchdown_samples and hasattr(sim, "touchdown"):
+            touchdowns.append(sim.touchdown())
+        q, v = sim.state()
+        q_ref = np.concatenate([plan.base[k], plan.q[k]])
+        v_ref = np.concatenate([plan.base_d[k], plan.qd[k]])
+        a_ref = np.concatenate([plan.base_dd[k], plan.qdd[k]])
+        contacts = plan.contacts[k]
+        tau = ctrl(q, v, q_ref, v_ref, a_ref, contacts, float(plan.load_share[k]))
+        if feedforward == "midpoint" and k + 1 < N and not plan.exchange[k + 1]:
+            # sampled-data correction: the torque held over [k, k+1) is the
+            # computed torque at the predicted middle of the hold, for the
+            # plan's middle (mean of samples k and k+1): M(q), h(q, v) and the
+            # plan change along the hold, which otherwise costs an O(T) error.
+            T = g.sample_time
+            a0 = ctrl.last_acceleration
+            qm, vm = q + v * T / 2 + a0 * T * T / 8, v + a0 * T / 2
+            nxt = [np.concatenate([plan.base[k + 1], plan.q[k + 1]]),
+                   np.concatenate([plan.base_d[k + 1], plan.qd[k + 1]]),
+                   np.concatenate([plan.base_dd[k + 1], plan.qdd[k + 1]])]
+            mid = [(a + b) / 2 for a, b in zip((q_ref, v_ref, a_ref), nxt)]
+            share = 0.5 * float(plan.load_share[k] + plan.load_share[k + 1]) if plan.contacts[k + 1, 1] \
+                else float(plan.load_share[k])
+            tau = ctrl(qm, vm, *mid, contacts, share)
+        rep = sim.step(tau, contacts, float(plan.load_share[k]))
+        k_done = k + 1
+        out["tau"][k], out["q"][k] = tau, q
+        heel_toe = rep["soles"]  # (2, 2) [heel x, toe x] of [stance, swing]
+        for i in (0, 1):
+            out["foot_fz"][k, i] = rep["fz"][i]
+            out["foot_cop"][k, i] = rep["cop"][i]
+            out["foot_pitches"][k, i] = rep["pitch"][i]
+            if rep["fz"][i] > 1e-6:
+                out["foot_margin"][k, i] = _sole_margin(rep["cop"][i], *heel_toe[i])
+        total = rep["total_cop"]
+        out["zmp_true"][k] = (total, 0.0)
+        out["cop"][k] = (total, 0.0)
+        out["ground_fz"][k] = rep["fz"].sum()
+        lo, hi = float(np.min(heel_toe[contacts, 0])), float(np.max(heel_toe[contacts, 1]))
+        out["hull_margin"][k] = _sole_margin(total, lo, hi)
+        out["margin"][k] = out["foot_margin"][k, 0] if not contacts[1] else out["hull_margin"][k]
+        flat = [i for i in (0, 1) if contacts[i]]
+        out["foot_pitch"][k] = max(abs(rep["pitch"][i]) for i in flat)
+        out["trunk_pitch"][k] = rep["trunk_pitch"]
+        out["closure"][k] = rep.get("closure", math.nan)
+        if not contacts[1]:
+            out["swing_clearance"][k] = rep["swing_clearance"]
+            planned = plan.ankles[k, 1, 1] - p.ankle_height
+            out["scuff"][k] = planned >= scuff_height and rep["swing_touch"]
+            out["early_contact"][k] = planned < scuff_height and rep["swing_touch"]
+            out["swing_depth"][k] = rep.get("swing_depth", 0.0)
+        bad_foot = [i for i in flat if (rep["fz"][i] < -1e-9) or (out["foot_margin"][k, i] < 0)]
+        if rep["fallen"] or (plant == "rigid" and bad_foot):
+            fell = True
+            tipped = bool(rep.get("tipped", True))
+            fall_time = float(plan.t[k] + rep.get("fall_offset", 0.0))
+            cause = rep.get("cause", "") or (f"foot {bad_foot} force < 0 or CoP outside its sole"
+                                             if bad_foot else "fall")
+            break
+    cpu = time.process_time() - started
+    for key, a in out.items():
+        out[key] = a[:k_done]
+    # A step counts once its swing foot has landed and the robot is still up
+    # at the end of that double support (the next exchange, or the plan's end).
+    survived = k_done - 1 if fell else N
+    ends = [int(e) for e in np.flatnonzero(plan.exchange)] + [N]
+    steps_walked = sum(1 for td in plan.touchdowns
+                       if survived >= min(e for e in ends if e > td))
+    ss = plan.phase[:k_done] == "single"
+    m = out["margin"]
+    summary = {
+        "plant": plant, "steps_planned": g.steps, "steps_walked": steps_walked,
+        "fell": fell, "tipped": tipped, "fall_time": fall_time, "fall_cause": cause,
+        "min_margin_single": float(np.nanmin(m[ss])) if ss.any() else math.nan,
+        "min_margin": float(np.nanmin(m)) if m.size else math.nan,
+        "mzsm": float(np.nanmean(m)) if m.size else math.nan,
+        "min_foot_margin_double": float(np.nanmin(out["foot_margin"][~ss])) if (~ss).any() else math.nan,
+        "max_flat_foot_pitch_deg": float(np.degrees(np.nanmax(out["foot_pitch"]))),
+        "min_swing_clearance": float(np.nanmin(out["swing_clearance"])) if np.isfinite(out["swing_clearance"]).any()
+        else math.nan,
+        "scuffs": int(out["scuff"].sum()),
+        "early_contacts": int(out["early_contact"].sum()),
+        "max_swing_depth": float(out["swing_depth"].max()) if k_done else 0.0,
+        "distance": float(plan.ankles[k_done - 1, :, 0].max()) if k_done else 0.0,
+        "max_closure": float(np.nanmax(out["closure"])) if np.isfinite(out["closure"]).any() else math.nan,
+        "cpu_seconds": cpu,
+        "exchanges": exchanges,
+        "touchdowns": touchdowns,
+    }
+    summary["speed"] = summary["distance"] / (g.steps * g.step_time) if not fell else math.nan
+    return WalkResult(plant, plan, out, summary)
+
+
+def format_walk(result: WalkResult) -> str:
+    """A few lines summarizing a walk."""
+    s = result.summary
+    lines = [f"plant {s['plant']}: walked {s['steps_walked']} of {s['steps_planned']} steps, "
+             f"fell {'yes' if s['fell'] else 'no'}" + (f" at {s['fall_time']:.3f} s ({s['fall_cause']})"
+                                                        if s["fell"] else ""),
+             f"  min single-support CoP margin {s['min_margin_single']:.4f} m, min margin {s['min_margin']:.4f} m, "
+             f"MZSM {s['mzsm']:.4f} m",
+             f"  min own-CoP margin of a foot in double support {s['min_foot_margin_double']:.4f} m",
+             f"  max pitch of a planned-flat foot {s['max_flat_foot_pitch_deg']:.3f} deg, "
+             f"min swing clearance {s['min_swing_clearance']:.2e} m, scuffs {s['scuffs']}, "
+             f"early/late swing contacts {s['early_contacts']} (deepest {s['max_swing_depth']:.1e} m)",
+             f"  distance {s['distance']:.3f} m, speed {s['speed']:.4f} m/s, CPU {s['cpu_seconds']:.1f} s"]
+    if math.isfinite(s.get("max_closure", math.nan)):
+        lines.append(f"  max closure error of the double-support chain {s['max_closure']:.2e} m")
+    ex = s.get("exchanges") or []
+    if ex and "com_jump" in ex[0]:
+        lines.append(f"  max world-CoM jump at an exchange {max(e['com_jump'] for e in ex):.2e} m")
+    if ex and "closure_fix" in ex[0]:
+        lines.append(f"  max closure correction at an exchange {max(e['closure_fix'] for e in ex):.2e} rad")
+    td = s.get("touchdowns") or []
+    if td:
+        lines.append(f"  touch-downs: landing height {min(e['landing_height'] for e in td):+.2e} .. "
+                     f"{max(e['landing_height'] for e in td):+.2e} m, pitch up to "
+                     f"{max(abs(e['landing_pitch']) for e in td):.2e} rad; energy lost "
+                     f"{min(e['energy_lost'] for e in td):.2e} .. {max(e['energy_lost'] for e in td):.2e} J; "
+                     f"landing-foot speed after <= {max(e['landing_speed_after'] for e in td):.1e} m/s; "
+                     f"pulling impulses {sum(not e['normal_impulses_ok'] for e in td)}")
+    return "\n".join(lines)
+
+
+def bench_walk(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
+    """The 20-step measurement on each plant (not a timed test): `python -m t2biped.preview_walk`."""
+    return "\n".join(format_walk(walk_preview(PreviewGaitParams(steps=steps), plant)) for plant in plants)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
+    which = tuple(sys.argv[2].split(",")) if len(sys.argv) > 2 else ("mujoco", "rigid")
+    print(bench_walk(n, which))
