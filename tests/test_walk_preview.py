@@ -91,3 +91,28 @@ def test_mujoco_walks_three_steps():
     fz = a["foot_fz"]
     cop = np.nansum(a["foot_cop"] * fz, axis=1) / fz.sum(axis=1)
     np.testing.assert_allclose(a["zmp_true"][:, 0], cop, atol=1e-12)
+
+
+def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
+    from t2biped.config import SimConfig
+    from t2biped.errors import ParameterError
+    from t2biped.gait import GaitParams
+    from t2biped.metrics import summarize
+    from t2biped.sim import simulate
+
+    assert "gait_name" not in SimConfig().to_dict() and "preview" not in SimConfig().to_dict()
+    with pytest.raises(ParameterError, match="ctc"):
+        SimConfig(gait_name="preview", process_noise=0, measurement_noise=0)
+    with pytest.raises(ParameterError, match="noise-free"):
+        SimConfig(gait_name="preview", controller="ctc", estimator="none")
+    with pytest.raises(ParameterError, match="gait_name"):
+        SimConfig(gait_name="kajita")
+    c = SimConfig(gait_name="preview", controller="ctc", estimator="none", process_noise=0, measurement_noise=0,
+                  plant="mujoco", gait=GaitParams(steps=2))
+    assert SimConfig.from_dict(c.to_dict()) == c
+    record = simulate(c)
+    s = summarize(record)
+    assert s["steps_walked"] == 2 and not s["fell"] and not s["tipped"] and s["fall_time"] == -1.0
+    for name in ("margin", "zmp_true", "cop", "foot_pitch", "swing_clearance", "step_index"):
+        assert name in record
+    assert record.meta["walk"]["min_margin_single"] >= 0.02

@@ -9,6 +9,10 @@ CONTROLLERS = ("pid", "ctc", "t1flc", "t2flc")
 FLC_CONTROLLERS = ("t1flc", "t2flc")
 ESTIMATORS = ("none", "srukf", "ukf", "ekf", "pf", "pf-optimal")
 PRESETS = ("paper", "calibrated")
+#: Gaits: ``paper`` (the paper's step, :mod:`t2biped.gait`, repeated by
+#: :mod:`t2biped.walk_plan`) or ``preview`` (ZMP preview control with double
+#: support, :mod:`t2biped.gaits.preview`).
+GAITS = ("paper", "preview")
 
 
 def is_preset_file(text: object) -> bool:

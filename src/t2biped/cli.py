@@ -87,7 +87,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
                        filter_process_noise=args.filter_q, model_error=args.model_error,
-                       gait=GaitParams(steps=args.steps))
+                       gait=GaitParams(steps=args.steps), gait_name=args.gait)
     record = simulate(config, args.seed)
     path = save_run(record, args.out)
     s = summarize(record)
@@ -111,6 +111,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"swing sole clearance      {1000 * s['min_swing_clearance']:+.2f} mm minimum "
           "(negative: through the floor; the welded model does not stop it)")
     print(f"estimation MSE            {s['mse']:.3e}  (mean over samples of the squared joint-angle error)")
+    if config.gait_name == "preview":
+        from .preview_walk import format_walk
+        print(format_walk(record.meta["walk"]))
     print(f"saved {path}")
     # A tip is reported (and counted as a fall by the experiments); the exit
     # status says whether the run itself could go on to the end of the step.
@@ -180,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)
+    p.add_argument("--gait", choices=("paper", "preview"), default="paper",
+                   help="paper (the paper's step) or preview (ZMP preview control with double support)")
     p.add_argument("--seed", type=int_at_least(0), default=0)
     p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")
     p.set_defaults(func=_cmd_run)

@@ -11,10 +11,11 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
+from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 from .control import ComputedTorqueGains, PIDGains
 from .errors import ParameterError
 from .gait import GaitParams
+from .gaits.preview import PreviewGaitParams
 from .params import BipedParams, reject_unknown_fields
 
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
@@ -118,6 +119,15 @@ class SimConfig:
     is 0, so that their square roots exist."""
     n_particles: int = 200
     gait: GaitParams = field(default_factory=GaitParams)
+    gait_name: str = "paper"
+    """Which gait: 'paper' (the paper's step, ``gait``) or 'preview' (ZMP preview
+    control with double support, ``preview``; :mod:`t2biped.preview_walk`).
+    The preview walk takes its number of steps from ``gait.steps`` (what
+    ``--steps`` sets for both gaits), runs noise-free with the whole-body
+    computed torque (controller 'ctc', estimator 'none'): the T2FLC and the
+    estimators on this walk are the next issue's."""
+    preview: PreviewGaitParams = field(default_factory=PreviewGaitParams)
+    """Settings of the preview walk (its ``steps`` is replaced by ``gait.steps``)."""
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
@@ -128,7 +138,7 @@ class SimConfig:
         preset_choices = (self.preset,) if is_preset_file(self.preset) else PRESETS
         for name, allowed in (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("preset", preset_choices),
                               ("process_noise_on", NOISE_READINGS), ("plant", PLANTS),
-                              ("impact_support", SUPPORTS)):
+                              ("impact_support", SUPPORTS), ("gait_name", GAITS)):
             if getattr(self, name) not in allowed:
                 raise ParameterError(f"SimConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("process_noise", "measurement_noise", "initial_std", "noise_floor", "kp", "kv", "payload",
@@ -164,7 +174,17 @@ class SimConfig:
         if self.n_particles < 2:
             raise ParameterError(f"SimConfig.n_particles must be >= 2 (a particle filter needs at least "
                                  f"two particles to resample), got {self.n_particles}")
-        for name, cls in (("pid", PIDGains), ("gait", GaitParams), ("biped", BipedParams)):
+        if self.gait_name == "preview":
+            if self.controller != "ctc" or self.estimator != "none":
+                raise ParameterError("SimConfig.gait_name='preview' runs with controller 'ctc' and estimator "
+                                     f"'none' (the whole-body computed torque on the true state), got controller "
+                                     f"{self.controller!r}, estimator {self.estimator!r}")
+            if self.process_noise or self.measurement_noise or self.model_error or self.payload:
+                raise ParameterError("SimConfig.gait_name='preview' runs noise-free on the nominal plant "
+                                     "(process_noise = measurement_noise = model_error = payload = 0; on the "
+                                     "command line: --noise none)")
+        for name, cls in (("pid", PIDGains), ("gait", GaitParams), ("biped", BipedParams),
+                          ("preview", PreviewGaitParams)):
             if not isinstance(getattr(self, name), cls):
                 raise ParameterError(f"SimConfig.{name} must be a {cls.__name__}, "
                                      f"got {type(getattr(self, name)).__name__}")
@@ -190,6 +210,11 @@ class SimConfig:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["pid"] = asdict(self.pid)
         out["gait"] = asdict(self.gait)
+        if self.gait_name == "paper":
+            # the paper's runs keep the records (and cache keys) they had before the preview gait
+            del out["gait_name"], out["preview"]
+        else:
+            out["preview"] = self.preview.to_dict()
         out["biped"] = self.biped.to_dict()
         return out
 
@@ -202,6 +227,8 @@ class SimConfig:
             kwargs["pid"] = PIDGains(**kwargs["pid"])
         if isinstance(kwargs.get("gait"), dict):
             kwargs["gait"] = GaitParams.from_dict(kwargs["gait"])
+        if isinstance(kwargs.get("preview"), dict):
+            kwargs["preview"] = PreviewGaitParams.from_dict(kwargs["preview"])
         if isinstance(kwargs.get("biped"), dict):
             kwargs["biped"] = BipedParams.from_dict(kwargs["biped"])
         return cls(**kwargs)

@@ -32,10 +32,19 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     angle and ``mse`` their mean over the six joints.
     """
     meta = {} if meta is None else meta
-    m = margin(arrays["zmp_true"][:, 0], heel, toe)
+    if meta.get("gait_name") == "preview":
+        # a walk with double support: the record's own margin in its support
+        # polygon (stance sole, or the hull of both soles), and a foot planned
+        # on the floor whose own CoP leaves its sole tips as well
+        m = np.asarray(arrays["margin"])
+        own = np.asarray(arrays["foot_margin"]) if "foot_margin" in arrays else np.zeros((len(m), 1))
+        m_tip = np.minimum(m, np.nanmin(np.where(np.isfinite(own), own, np.inf), axis=1))
+    else:
+        m = margin(arrays["zmp_true"][:, 0], heel, toe)
+        m_tip = m
     err2 = (arrays["x_true"][:, :6] - arrays["x_est"][:, :6]) ** 2
     per_joint = err2.mean(axis=0)
-    outside = np.flatnonzero(m < 0)
+    outside = np.flatnonzero(m_tip < 0)
     tipped = bool(outside.size)
     first_tip = int(outside[0]) if tipped else -1
     physical = bool(meta.get("physical_fall", False))

@@ -38,7 +38,11 @@ from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
 from .params import BipedParams, DEFAULT_PARAMS
 from .whole_body import WholeBodyController, WholeBodyGains
 
-__all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk"]
+__all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk", "preview_record", "measure_variants",
+           "PHASES", "VARIANTS"]
+
+#: Codes of the ``phase`` array of a preview-walk record.
+PHASES = ("stand", "single", "double")
 
 
 @dataclass
@@ -95,6 +99,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     out["foot_pitches"] = np.full((N, 2), np.nan)
     out["tau"] = np.full((N, 6), np.nan)
     out["q"] = np.full((N, 9), np.nan)
+    out["v"] = np.full((N, 9), np.nan)
     out["scuff"] = np.zeros(N, bool)
     out["early_contact"] = np.zeros(N, bool)
     out["swing_depth"] = np.zeros(N)
@@ -109,12 +114,14 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     k_done = 0
     started = time.process_time()
     for k in range(N):
+        if plan.exchange[k] and k in touchdown_samples and hasattr(sim, "touchdown"):
+            touchdowns.append(sim.touchdown())  # no double support: land, then pass the support at once
         if plan.exchange[k]:
             exchanges.append(sim.exchange())
         if k > 0 and plan.contacts[k - 1, 1] and not plan.contacts[k, 1] and not plan.exchange[k] \
                 and hasattr(sim, "lift_off"):
             sim.lift_off()
-        if k in touchdown_samples and hasattr(sim, "touchdown"):
+        if k in touchdown_samples and not plan.exchange[k] and hasattr(sim, "touchdown"):
             touchdowns.append(sim.touchdown())
         q, v = sim.state()
         q_ref = np.concatenate([plan.base[k], plan.q[k]])
@@ -139,7 +146,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             tau = ctrl(qm, vm, *mid, contacts, share)
         rep = sim.step(tau, contacts, float(plan.load_share[k]))
         k_done = k + 1
-        out["tau"][k], out["q"][k] = tau, q
+        out["tau"][k], out["q"][k], out["v"][k] = tau, q, v
         heel_toe = rep["soles"]  # (2, 2) [heel x, toe x] of [stance, swing]
         for i in (0, 1):
             out["foot_fz"][k, i] = rep["fz"][i]
@@ -158,8 +165,8 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         out["foot_pitch"][k] = max(abs(rep["pitch"][i]) for i in flat)
         out["trunk_pitch"][k] = rep["trunk_pitch"]
         out["closure"][k] = rep.get("closure", math.nan)
+        out["swing_clearance"][k] = rep["swing_clearance"]
         if not contacts[1]:
-            out["swing_clearance"][k] = rep["swing_clearance"]
             planned = plan.ankles[k, 1, 1] - p.ankle_height
             out["scuff"][k] = planned >= scuff_height and rep["swing_touch"]
             out["early_contact"][k] = planned < scuff_height and rep["swing_touch"]
@@ -180,7 +187,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     survived = k_done - 1 if fell else N
     ends = [int(e) for e in np.flatnonzero(plan.exchange)] + [N]
     steps_walked = sum(1 for td in plan.touchdowns
-                       if survived >= min(e for e in ends if e > td))
+                       if survived >= min(e for e in ends if e >= td + (0 if plan.exchange[td] else 1)))
     ss = plan.phase[:k_done] == "single"
     m = out["margin"]
     summary = {
@@ -191,8 +198,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         "mzsm": float(np.nanmean(m)) if m.size else math.nan,
         "min_foot_margin_double": float(np.nanmin(out["foot_margin"][~ss])) if (~ss).any() else math.nan,
         "max_flat_foot_pitch_deg": float(np.degrees(np.nanmax(out["foot_pitch"]))),
-        "min_swing_clearance": float(np.nanmin(out["swing_clearance"])) if np.isfinite(out["swing_clearance"]).any()
-        else math.nan,
+        "min_swing_clearance": float(np.nanmin(out["swing_clearance"][ss])) if ss.any() else math.nan,
         "scuffs": int(out["scuff"].sum()),
         "early_contacts": int(out["early_contact"].sum()),
         "max_swing_depth": float(out["swing_depth"].max()) if k_done else 0.0,
@@ -206,9 +212,81 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     return WalkResult(plant, plan, out, summary)
 
 
-def format_walk(result: WalkResult) -> str:
-    """A few lines summarizing a walk."""
-    s = result.summary
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, (np.integer, np.bool_)):
+        return obj.item()
+    return obj
+
+
+def preview_record(config, seed: int = 0):
+    """Run ``config`` (``gait_name='preview'``) and return a :class:`~t2biped.io.RunRecord`.
+
+    The record keeps the run records' names: ``x_true`` (stance-model state,
+    the labels of each sample), ``zmp_true`` and ``margin`` (the total CoP of
+    the measured ground forces relative to the stance ankle, and its margin
+    in the support polygon: the stance sole in single support, the hull of
+    both soles in double support), ``cop`` (total CoP, world), ``foot_pitch``
+    (the largest pitch of a foot planned flat, rad), ``swing_clearance``,
+    ``step_index``, ``stance_ankle_x``; noise-free with estimator 'none',
+    ``y_meas``, ``x_est``, ``x_prior`` are the true state and
+    ``zmp_believed`` the true ZMP. New arrays: ``foot_cop``, ``foot_fz``,
+    ``foot_margin`` (each foot's own CoP, force and margin, [stance,
+    swing]-labelled), ``hull_margin``, ``support`` (polygon relative to the
+    stance ankle), ``contacts``, ``load_share``, ``phase`` (codes of
+    :data:`PHASES`), ``zmp_ref``, ``closure``, ``scuff``, ``early_contact``,
+    ``swing_depth``, ``q_walker``, ``v_walker``. ``meta['walk']`` holds the
+    walk's summary (:func:`format_walk`).
+    """
+    from .io import RunRecord
+    from .metrics import run_metrics
+
+    g = config.preview.replace(steps=int(config.gait.steps))
+    r = walk_preview(g, config.plant, config.biped)
+    a, plan = r.arrays, r.plan
+    n = len(a["t"])
+    x_st = a["q"][:, 0]
+    x_true = np.concatenate([a["q"][:, 3:], a["v"][:, 3:]], axis=1)
+    x_ref = plan.x[:n]
+    zmp = np.stack([a["zmp_true"][:, 0] - x_st, np.zeros(n)], axis=1)
+    p = r.plan.params
+    lo = np.where(plan.contacts[:n, 1], np.minimum(0.0, plan.ankles[:n, 1, 0] - plan.base[:n, 0]), 0.0)
+    hi = np.where(plan.contacts[:n, 1], np.maximum(0.0, plan.ankles[:n, 1, 0] - plan.base[:n, 0]), 0.0)
+    phase = np.array([PHASES.index(ph) for ph in plan.phase[:n]])
+    arrays = {
+        "t": a["t"], "x_true": x_true, "y_meas": x_true, "x_est": x_true, "x_prior": x_true, "x_ref": x_ref,
+        "tau": a["tau"], "zmp_true": zmp, "zmp_believed": zmp, "margin": np.nan_to_num(a["margin"], nan=-1.0),
+        "cop": np.nan_to_num(a["cop"], nan=0.0), "foot_pitch": a["foot_pitch"],
+        "swing_clearance": np.nan_to_num(a["swing_clearance"], nan=0.0),
+        "step_index": np.maximum(a["step_index"], 0), "stance_ankle_x": x_st,
+        "foot_cop": a["foot_cop"], "foot_fz": a["foot_fz"], "foot_margin": a["foot_margin"],
+        "hull_margin": a["hull_margin"], "support": np.stack([lo - p.heel_length, hi + p.toe_length], 1),
+        "contacts": plan.contacts[:n], "load_share": plan.load_share[:n], "phase": phase,
+        "zmp_ref": plan.zmp_ref[:n] - plan.base[:n, 0], "closure": a["closure"], "scuff": a["scuff"],
+        "early_contact": a["early_contact"], "swing_depth": a["swing_depth"], "q_walker": a["q"],
+        "v_walker": a["v"], "trunk_pitch": a["trunk_pitch"],
+    }
+    s = r.summary
+    meta = {"heel_x": -p.heel_length, "toe_x": p.toe_length, "dt": g.sample_time, "plant": config.plant,
+            "process_noise_on": config.process_noise_on, "gait_name": "preview",
+            "physical_fall": bool(s["fell"]), "physical_fall_time": float(s["fall_time"]) if s["fell"] else -1.0,
+            "stopped_at_tip": False, "steps": int(g.steps),
+            "touchdown_samples": [int(k) for k in plan.touchdowns if k < n],
+            "impact_energy_loss": [float(e["energy_lost"]) for e in s["touchdowns"]],
+            "planned_samples": len(plan), "walk": _json_safe(s)}
+    meta.update(run_metrics(arrays, meta["heel_x"], meta["toe_x"], meta))
+    return RunRecord(arrays=arrays, config=config.to_dict(), seed=seed, meta=meta)
+
+
+def format_walk(result) -> str:
+    """A few lines summarizing a walk (a :class:`WalkResult` or the ``walk`` summary dict of a record)."""
+    s = result.summary if isinstance(result, WalkResult) else result
+    s = {k: (math.nan if v is None else v) for k, v in s.items()}
     lines = [f"plant {s['plant']}: walked {s['steps_walked']} of {s['steps_planned']} steps, "
              f"fell {'yes' if s['fell'] else 'no'}" + (f" at {s['fall_time']:.3f} s ({s['fall_cause']})"
                                                         if s["fell"] else ""),
@@ -242,9 +320,34 @@ def bench_walk(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -
     return "\n".join(format_walk(walk_preview(PreviewGaitParams(steps=steps), plant)) for plant in plants)
 
 
+#: The settings of the table in docs/walking.md: (step length, single support, double support, feed-forward).
+VARIANTS = ((0.10, 1.0, 0.25, "midpoint"), (0.10, 1.0, 0.25, "sample"), (0.06, 0.6, 0.2, "midpoint"),
+            (0.08, 0.6, 0.2, "midpoint"), (0.10, 0.6, 0.2, "midpoint"), (0.12, 1.0, 0.25, "midpoint"),
+            (0.10, 0.4, 0.2, "midpoint"), (0.10, 0.3, 0.1, "midpoint"), (0.14, 1.0, 0.25, "midpoint"))
+
+
+def measure_variants(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
+    """One line per setting of :data:`VARIANTS` and plant: `python -m t2biped.preview_walk --variants`."""
+    lines = ["step  single double ff        plant   walked  min SS margin  max flat-foot pitch  scuffs"]
+    for L, ss, ds, ff in VARIANTS:
+        for plant in plants:
+            try:
+                r = walk_preview(PreviewGaitParams(steps=steps, step_length=L, single_support=ss,
+                                                   double_support=ds), plant, feedforward=ff)
+            except ValueError as exc:
+                lines.append(f"{L:.2f}  {ss:.2f}   {ds:.2f}   {ff:<9} {plant:<7} cannot plan: {exc}")
+                continue
+            s = r.summary
+            lines.append(f"{L:.2f}  {ss:.2f}   {ds:.2f}   {ff:<9} {plant:<7} {s['steps_walked']:>2}/{steps}   "
+                         f"{s['min_margin_single']:.4f} m       {s['max_flat_foot_pitch_deg']:.3f} deg"
+                         f"            {s['scuffs']}")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
-    which = tuple(sys.argv[2].split(",")) if len(sys.argv) > 2 else ("mujoco", "rigid")
-    print(bench_walk(n, which))
+    args = [a for a in sys.argv[1:] if a != "--variants"]
+    n = int(args[0]) if args else 20
+    which = tuple(args[1].split(",")) if len(args) > 1 else ("mujoco", "rigid")
+    print(measure_variants(n, which) if "--variants" in sys.argv else bench_walk(n, which))

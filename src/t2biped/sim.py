@@ -508,4 +508,8 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
     :class:`~t2biped.errors.SimulationError`; a fall does not (see
     ``summarize(record)["fell"]``).
     """
+    if config is not None and config.gait_name == "preview":
+        from .preview_walk import preview_record
+
+        return preview_record(config, _check_seed(seed))
     return simulate_many(config, [_check_seed(seed)], compensator=compensator)[0]

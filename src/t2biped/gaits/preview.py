@@ -325,9 +325,12 @@ class PreviewPlan:
 
     @property
     def touchdowns(self) -> np.ndarray:
-        """Indices of the samples at which a swing foot lands (start of double support)."""
-        d = self.phase == "double"
-        return np.flatnonzero(d & ~np.concatenate([[False], d[:-1]]))
+        """Indices of the samples at which a swing foot lands: the first sample of
+        double support or, without double support, the exchange sample (the
+        landing foot takes the stance labels there)."""
+        on = self.contacts[:, 1]
+        before = np.concatenate([[True], on[:-1]])
+        return np.flatnonzero((on & ~before) | (self.exchange & ~before))
 
 
 def _share_ramp(elapsed: np.ndarray, duration: float) -> np.ndarray:

@@ -30,9 +30,12 @@ Events:
   of :mod:`t2biped.exchange`; the world CoM is compared before and after.
 
 Every sample checks both feet: normal force >= -``force_tolerance``, each
-foot's CoP inside its own sole, |F_x| <= ``friction`` F_z; a violation is a
-fall (reported like a tip). A swing sole below the floor in single support
-is a scuff (counted, and the minimum clearance recorded at every substep).
+foot's CoP inside its own sole, the tangential force at most ``friction``
+times the normal one; a violation is a fall (reported like a tip). The
+swing sole's lowest point is checked at every substep of single support:
+its depth below the floor is reported (``swing_depth``), and the walk driver
+counts it as a scuff or, next to lift-off and touch-down, an early contact
+(:func:`t2biped.preview_walk.walk_preview`).
 """
 
 from __future__ import annotations
