@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -116,3 +118,17 @@ def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
     for name in ("margin", "zmp_true", "cop", "foot_pitch", "swing_clearance", "step_index"):
         assert name in record
     assert record.meta["walk"]["min_margin_single"] >= 0.02
+
+
+def test_walk_sweep_command_writes_its_tables(tmp_path):
+    from t2biped.cli import main
+
+    out = tmp_path / "ws"
+    code = main(["walk-sweep", "--steps", "1", "--step-lengths", "0.06,0.3", "--double-support", "0.25",
+                 "--plants", "mujoco", "--out", str(out), "--no-progress"])
+    assert code == 0
+    text = (out / "gait_sweep.md").read_text()
+    assert "1/1" in text and "out of reach" in text
+    assert (out / "gait_sweep.png").stat().st_size > 0 and (out / "gait_sweep.csv").is_file()
+    with pytest.raises((SystemExit, argparse.ArgumentError)):  # argparse refuses it (status 2 from the script)
+        main(["walk-sweep", "--step-lengths", "abc", "--out", str(out)])

@@ -27,6 +27,7 @@ and the exit status is 130.
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -35,7 +36,7 @@ from typing import Any
 from ..argtypes import int_at_least, path_arg
 from ..choices import CONTROLLERS, ESTIMATORS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 
-from .output import output_set
+from .output import ensure_dir, output_set
 
 __all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_command", "cmd_table3",
            "cmd_filters", "cmd_sweep"]
@@ -322,6 +323,41 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return code
 
 
+def _floats(low: float, high: float, what: str):
+    """argparse type: a comma-separated list of numbers in [low, high]."""
+
+    def parse(text: str) -> list[float]:
+        try:
+            items = [float(t) for t in text.split(",") if t.strip()]
+        except ValueError:
+            items = []
+        if not items or not all(math.isfinite(v) and low <= v <= high for v in items):
+            raise argparse.ArgumentTypeError(f"give comma-separated {what} in [{low:g}, {high:g}], got {text!r}")
+        return items
+
+    return parse
+
+
+def cmd_walk_sweep(args: argparse.Namespace) -> int:
+    """The preview walk over a gait grid (issue 21, item 6)."""
+    from .gait_sweep import gait_sweep, write_gait_sweep
+
+    ensure_dir(args.out, "--out")
+
+    def progress(row: dict) -> None:
+        if not args.no_progress:
+            walked = f"{row['steps_walked']}/{row['steps']}" if row["reachable"] else "out of reach"
+            print(f"  {row['plant']:<6} step {row['step_length']:.2f} m, {row['step_time']:g} s/step, double "
+                  f"support {100 * row['double_support_fraction']:.0f}%, CoM {row['com_height']:g} m: {walked}",
+                  flush=True)
+
+    rows = gait_sweep(args.step_lengths, args.double_support, args.step_times, args.com_heights, args.plants,
+                      args.steps, progress)
+    for path in write_gait_sweep(rows, args.out):
+        print(f"wrote {path}")
+    return 0
+
+
 def _list_of(allowed: tuple[str, ...], what: str):
     """argparse type: a comma-separated list of distinct values of ``allowed``."""
 
@@ -353,7 +389,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
 
 def add_parsers(subparsers: Any) -> None:
-    """Register ``table3``, ``filters`` and ``sweep`` on ``subparsers``."""
+    """Register ``table3``, ``filters``, ``sweep`` and ``walk-sweep`` on ``subparsers``."""
     from .sweep import DEFAULT_SWEEP_CONFIGS
 
     p = subparsers.add_parser(
@@ -412,6 +448,30 @@ def add_parsers(subparsers: Any) -> None:
                         "(default 1e-3)")
     add_physics_arguments(p)
     p.set_defaults(func=cmd_sweep)
+
+    p = subparsers.add_parser(
+        "walk-sweep", help="the preview walk over step length x double support x time per step x CoM height",
+        description="Noise-free preview walks (t2biped.gaits.preview) on each plant over a gait grid. Writes "
+                    "gait_sweep.csv, gait_sweep.md and gait_sweep.png (heat maps of steps walked, with the "
+                    "minimum single-support CoP margin in each cell).")
+    p.add_argument("--steps", type=_positive_int, default=10, metavar="N", help="steps per walk (default 10)")
+    p.add_argument("--step-lengths", type=_floats(0.005, 0.3, "step lengths (m)"),
+                   default=[0.04, 0.06, 0.08, 0.10, 0.12, 0.14], metavar="LIST",
+                   help="step lengths in m (default 0.04,0.06,0.08,0.10,0.12,0.14)")
+    p.add_argument("--double-support", type=_floats(0.0, 0.9, "fractions of the step time"),
+                   default=[0.1, 0.2, 0.25, 0.3, 0.4], metavar="LIST",
+                   help="double-support fractions of the time per step, rounded to the 25 ms sample "
+                        "(default 0.1,0.2,0.25,0.3,0.4)")
+    p.add_argument("--step-times", type=_floats(0.1, 5.0, "times per step (s)"), default=[0.8], metavar="LIST",
+                   help="time per step, single plus double support, in s (default 0.8)")
+    p.add_argument("--com-heights", type=_floats(0.1, 0.3, "CoM heights (m)"), default=[0.26], metavar="LIST",
+                   help="CoM heights in m (default 0.26)")
+    p.add_argument("--plants", type=_list_of(("mujoco", "rigid"), "plants"), default=["mujoco", "rigid"],
+                   metavar="LIST", help="mujoco, rigid or both (default both)")
+    p.add_argument("--out", type=path_arg, default=Path("out/walk_sweep"), metavar="DIR",
+                   help="output folder (default out/walk_sweep)")
+    p.add_argument("--no-progress", action="store_true", help="no line per walk")
+    p.set_defaults(func=cmd_walk_sweep)
 
     p = subparsers.add_parser(
         "walk", help="walking experiment: steps walked before a fall, survival over many steps",
