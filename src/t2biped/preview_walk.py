@@ -41,6 +41,8 @@ from .whole_body import WholeBodyController, WholeBodyGains
 __all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk", "preview_record", "measure_variants",
            "PHASES", "VARIANTS"]
 
+#: Feed-forward choices of :func:`walk_preview`.
+FEEDFORWARDS = ("midpoint", "sample")
 #: Codes of the ``phase`` array of a preview-walk record.
 PHASES = ("stand", "single", "double")
 
@@ -67,7 +69,8 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     ``feedforward``: "sample" is eq. (33) as written, the computed torque
     at the sample for the plan's sample k; "midpoint" evaluates it at the
     state predicted for the middle of the hold, for the plan's middle (a
-    sampled-data correction, see ``docs/walking.md``).
+    sampled-data correction, see ``docs/walking.md``); the hold before an
+    exchange, whose next sample is in other labels, uses "sample".
 
     ``scuff_height``: a swing sole planned at least this high (m) that
     touches the floor (MuJoCo: a contact force; welded plant: its lowest
@@ -79,14 +82,18 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     """
     p = DEFAULT_PARAMS if params is None else params
     g = PreviewGaitParams() if gait is None else gait
+    if plant not in ("mujoco", "rigid"):
+        raise ValueError(f"plant must be 'mujoco' or 'rigid', got {plant!r}")
+    if feedforward not in FEEDFORWARDS:
+        raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
+    if not (isinstance(scuff_height, (int, float)) and math.isfinite(scuff_height) and scuff_height >= 0):
+        raise ValueError(f"scuff_height must be a finite number >= 0 (m), got {scuff_height!r}")
     plan = plan_preview_walk(g, p)
     ctrl = WholeBodyController(p, gains)
     if plant == "mujoco":
         from .plants.mujoco_walk import MujocoWalkDriver as Driver
-    elif plant == "rigid":
-        from .plants.rigid_walk import RigidWalkPlant as Driver
     else:
-        raise ValueError(f"plant must be 'mujoco' or 'rigid', got {plant!r}")
+        from .plants.rigid_walk import RigidWalkPlant as Driver
     sim = Driver(p, dt=g.sample_time, contact=contact) if plant == "mujoco" else Driver(p, dt=g.sample_time)
     N = len(plan)
     out = {name: np.full(N, np.nan) for name in (
