@@ -137,3 +137,20 @@ def test_bad_parameters_are_named():
         PreviewGaitParams(double_support=0.013)
     with pytest.raises(ParameterError, match="steps"):
         PreviewGaitParams(steps=0)
+
+
+@pytest.mark.parametrize("profile", ["sextic", "liftoff"])
+def test_lift_shapes_land_at_rest_and_their_derivatives_are_right(profile):
+    from t2biped.gaits.preview import lift_shape
+
+    t = np.linspace(0.0, 1.0, 2001)
+    b, bd, bdd = lift_shape(t, profile)
+    assert b.max() == pytest.approx(1.0, abs=1e-6) and b[0] == 0 and abs(b[-1]) < 1e-15
+    assert bd[0] == 0 and abs(bd[-1]) < 1e-12 and abs(bdd[-1]) < 1e-12   # lands at zero velocity and acceleration
+    h = 1e-6
+    inner = t[1:-1]
+    fd = (lift_shape(inner + h, profile)[0] - lift_shape(inner - h, profile)[0]) / (2 * h)
+    np.testing.assert_allclose(fd, bd[1:-1], atol=1e-6)
+    fd2 = (lift_shape(inner + h, profile)[1] - lift_shape(inner - h, profile)[1]) / (2 * h)
+    np.testing.assert_allclose(fd2, bdd[1:-1], atol=1e-5)
+    assert (bdd[0] == 0) == (profile == "sextic")

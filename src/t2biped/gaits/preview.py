@@ -68,6 +68,8 @@ __all__ = ["PreviewGaitParams", "PreviewPlan", "plan_preview_walk", "preview_gai
            "cart_table_zmp"]
 
 _GRID_TOL = 1e-9
+#: Shapes of the swing lift, see :func:`lift_shape`.
+LIFT_SHAPES = ("sextic", "liftoff")
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,10 @@ class PreviewGaitParams:
     """Height of the centre of mass, held constant (m); 0.22-0.27 m walks."""
     swing_lift: float = 0.02
     """Peak lift of the swing sole above the floor (m)."""
+    lift_profile: str = "sextic"
+    """Shape of the lift (:func:`lift_shape`): "sextic" (zero velocity and
+    acceleration at both ends) or "liftoff" (the same landing, but the foot
+    leaves the floor with an upward acceleration)."""
     zmp_offset: float | None = None
     """ZMP reference ahead of the ankle in single support (m); None = the
     sole centre, (toe_length - heel_length) / 2 = 0.02 m."""
@@ -124,6 +130,10 @@ class PreviewGaitParams:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name == "zmp_offset" and v is None:
+                continue
+            if f.name == "lift_profile":
+                if v not in LIFT_SHAPES:
+                    raise ParameterError(f"PreviewGaitParams.lift_profile must be one of {LIFT_SHAPES}, got {v!r}")
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"PreviewGaitParams.{f.name} must be a finite number, got {v!r}")
@@ -333,6 +343,29 @@ class PreviewPlan:
         return np.flatnonzero((on & ~before) | (self.exchange & ~before))
 
 
+def lift_shape(tau: np.ndarray, profile: str = "sextic") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(b, db/dtau, d2b/dtau2) of the swing lift, peak 1, zero at both ends.
+
+    ``sextic``: 64 tau^3 (1 - tau)^3, zero velocity and acceleration at both
+    ends. ``liftoff``: (3125 / 108) tau^2 (1 - tau)^3 (peak 1 at tau = 2/5):
+    zero velocity at both ends, zero acceleration at touch-down, and an
+    upward acceleration of 3125 / 54 lift / Tss^2 at lift-off (the unloaded
+    foot leaves the floor at once instead of grazing it for a sample).
+    """
+    tau = np.asarray(tau, dtype=float)
+    if profile == "sextic":
+        c, m = 64.0, 3
+    elif profile == "liftoff":
+        c, m = 3125.0 / 108.0, 2
+    else:
+        raise ParameterError(f"lift profile must be one of {LIFT_SHAPES}, got {profile!r}")
+    u = 1.0 - tau
+    b = c * tau ** m * u ** 3
+    bd = c * (m * tau ** (m - 1) * u ** 3 - 3 * tau ** m * u ** 2)
+    bdd = c * (m * (m - 1) * tau ** (m - 2) * u ** 3 - 6 * m * tau ** (m - 1) * u ** 2 + 6 * tau ** m * u)
+    return b, bd, bdd
+
+
 def _share_ramp(elapsed: np.ndarray, duration: float) -> np.ndarray:
     """0 -> 1 linearly over a double support of ``duration`` (1 at its end, the
     lift-off sample: the rear foot still carries one sample's worth of the ramp,
@@ -376,9 +409,7 @@ def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[
         stance[m], step[m], st_x[m] = s % 2, s, xs
         tau = np.clip((t[in_ss] - ts) / Tss, 0.0, 1.0)
         sx, sxd, sxdd = timing_profile(tau, "quintic")
-        b = 64 * tau ** 3 * (1 - tau) ** 3
-        bd = 64 * (3 * tau ** 2 * (1 - tau) ** 3 - 3 * tau ** 3 * (1 - tau) ** 2)
-        bdd = 64 * (6 * tau * (1 - tau) ** 3 - 18 * tau ** 2 * (1 - tau) ** 2 + 6 * tau ** 3 * (1 - tau))
+        b, bd, bdd = lift_shape(tau, g.lift_profile)
         sw[in_ss] = np.stack([x_from + (x_to - x_from) * sx, h + g.swing_lift * b], axis=1)
         sw_d[in_ss] = np.stack([(x_to - x_from) * sxd / Tss, g.swing_lift * bd / Tss], axis=1)
         sw_dd[in_ss] = np.stack([(x_to - x_from) * sxdd / Tss ** 2, g.swing_lift * bdd / Tss ** 2], axis=1)
