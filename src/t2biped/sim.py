@@ -198,6 +198,10 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     from .dynamics import BipedProcess
 
     config = SimConfig() if config is None else config
+    if config.gait_name == "preview":  # noise-free and deterministic: one walk per seed, same numbers
+        from .preview_walk import preview_record
+
+        return [preview_record(config, _check_seed(s)) for s in seeds]
     if errors not in ("raise", "return"):
         raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
     seeds = [_check_seed(s) for s in seeds]
@@ -508,8 +512,4 @@ def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None
     :class:`~t2biped.errors.SimulationError`; a fall does not (see
     ``summarize(record)["fell"]``).
     """
-    if config is not None and config.gait_name == "preview":
-        from .preview_walk import preview_record
-
-        return preview_record(config, _check_seed(seed))
     return simulate_many(config, [_check_seed(seed)], compensator=compensator)[0]
