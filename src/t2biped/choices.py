@@ -6,7 +6,7 @@ plant, estimator and controller names come from the one table of names,
 :mod:`t2biped.loop.registry`.
 """
 
-from .loop.registry import CONTROLLER_KINDS, ESTIMATOR_KINDS, PLANT_KINDS
+from .loop.registry import CONTROLLER_KINDS, ESTIMATOR_KINDS, GAIT_KINDS, PLANT_KINDS
 
 CONTROLLERS = tuple(CONTROLLER_KINDS)
 #: Controllers with fuzzy trunk compensation.
@@ -16,6 +16,10 @@ PRESETS = ("paper", "calibrated")
 #: Most steps of a walk (``GaitParams.steps``, the CLI's ``--steps``): 1000
 #: steps are 1000 s of the loop, 40,000 samples at the paper's timing.
 MAX_STEPS = 1000
+#: Gaits: ``paper`` (the paper's step, :mod:`t2biped.gait`, repeated by
+#: :mod:`t2biped.walk_plan`) or ``preview`` (ZMP preview control with double
+#: support, :mod:`t2biped.gaits.preview`).
+GAITS = tuple(GAIT_KINDS)
 
 
 def is_preset_file(text: object) -> bool:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .argtypes import float_in_range, int_at_least, int_in_range, path_arg, preset_arg
-from .choices import CONTROLLERS, ESTIMATORS
+from .choices import CONTROLLERS, ESTIMATORS, GAITS
 from .cliparser import Parser
 from .errors import SimulationError, T2BipedError
 
@@ -98,12 +98,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
                        filter_process_noise=args.filter_q, model_error=args.model_error,
-                       gait=GaitParams(steps=args.steps))
+                       gait=GaitParams(steps=args.steps), gait_name=args.gait)
     record = simulate(config, args.seed)
     path = save_run(record, args.out)
     s = summarize(record)
-    for line in run_report(record, config, s, args.seed, str(args.out)):
-        print(line)
+    if config.gait_name == "preview":  # the walk's own summary (t2biped.preview_walk)
+        from .preview_walk import format_walk
+
+        print(format_walk(record.meta["walk"]))
+    else:
+        for line in run_report(record, config, s, args.seed, str(args.out)):
+            print(line)
     print(f"saved {path}")
     # A tip is reported (and counted as a fall by the experiments); the exit
     # status says whether the run itself could go on to the end of the step.
@@ -172,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)
+    p.add_argument("--gait", choices=GAITS, default="paper",
+                   help="paper (the paper's step, repeated with --steps) or preview (ZMP preview control with "
+                        "double support; ctc, estimator none, --noise none)")
     p.add_argument("--seed", type=int_at_least(0), default=0,
                    help="seed of the run's noise draws; one run per call (table3 runs many seeds)")
     p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")

@@ -43,22 +43,30 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     angle and ``mse`` their mean over the six joints.
     """
     meta = {} if meta is None else meta
-    if "support" in arrays:  # per sample (a contact plant measures it); else the sole of sample 0
-        heel, toe = np.asarray(arrays["support"])[:, 0], np.asarray(arrays["support"])[:, 1]
-    m = margin(arrays["zmp_true"][:, 0], heel, toe)
+    rigid = plant_kind(meta.get("plant", "rigid")).tip_is_fall
+    if meta.get("gait_name") == "preview":
+        # a walk with double support: the record's own margin in its support
+        # polygon (stance sole, or the hull of both soles), and a foot planned
+        # on the floor whose own CoP leaves its sole tips as well
+        m = np.asarray(arrays["margin"])
+        own = np.asarray(arrays["foot_margin"]) if "foot_margin" in arrays else np.zeros((len(m), 1))
+        m_tip = np.minimum(m, np.nanmin(np.where(np.isfinite(own), own, np.inf), axis=1))
+        outside = tip_samples = np.flatnonzero(m_tip < 0)
+    else:
+        if "support" in arrays:  # per sample (a contact plant measures it); else the sole of sample 0
+            heel, toe = np.asarray(arrays["support"])[:, 0], np.asarray(arrays["support"])[:, 1]
+        m = margin(arrays["zmp_true"][:, 0], heel, toe)
+        if rigid:
+            outside = tip_samples = np.flatnonzero(m < 0)
+        else:
+            # Measured contacts: the CoP cannot leave the loaded soles, it reaches an edge and
+            # the foot turns about it. A CoP within CONTACT_EDGE_TOLERANCE of an edge is on it.
+            outside = np.flatnonzero(m < -CONTACT_EDGE_TOLERANCE)
+            flat = np.asarray(arrays["heel_contact"], bool) & np.asarray(arrays["toe_contact"], bool) \
+                if "heel_contact" in arrays else np.ones(len(m), bool)
+            tip_samples = np.flatnonzero(~flat)
     err2 = (arrays["x_true"][:, :6] - arrays["x_est"][:, :6]) ** 2
     per_joint = err2.mean(axis=0)
-    rigid = plant_kind(meta.get("plant", "rigid")).tip_is_fall
-    if rigid:
-        outside = np.flatnonzero(m < 0)
-        tip_samples = outside
-    else:
-        # Measured contacts: the CoP cannot leave the loaded soles, it reaches an edge and
-        # the foot turns about it. A CoP within CONTACT_EDGE_TOLERANCE of an edge is on it.
-        outside = np.flatnonzero(m < -CONTACT_EDGE_TOLERANCE)
-        flat = np.asarray(arrays["heel_contact"], bool) & np.asarray(arrays["toe_contact"], bool) \
-            if "heel_contact" in arrays else np.ones(len(m), bool)
-        tip_samples = np.flatnonzero(~flat)
     tipped = bool(tip_samples.size)
     first_tip = int(tip_samples[0]) if tipped else -1
     physical = bool(meta.get("physical_fall", False))

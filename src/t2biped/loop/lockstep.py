@@ -35,7 +35,7 @@ from ..walk_plan import plan_walk
 from . import stages as st
 from .estimators import BatchedBank, EstimatorBank, PerRunBank
 from .recorder import allocate_rows, finish_records
-from .registry import controller_kind, estimator_kind, plant_kind
+from .registry import controller_kind, estimator_kind, gait_kind, plant_kind, resolve
 from .state import BatchState, RunState
 
 __all__ = ["simulate_many", "simulate", "EstimatorWrapper", "Parts", "build_parts", "initial_state",
@@ -239,6 +239,9 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     every estimator built (a timer: :func:`t2biped.experiments.timing.estimator_timer`).
     """
     config = SimConfig() if config is None else config
+    runner = gait_kind(config.gait_name).runner
+    if runner is not None:  # a gait with its own walk (noise-free, deterministic): one per seed
+        return [resolve(runner)(config, check_seed(s)) for s in seeds]
     if errors not in ("raise", "return"):
         raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
     seeds = [check_seed(s) for s in seeds]

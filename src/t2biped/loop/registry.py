@@ -15,8 +15,9 @@ from typing import Any
 
 from ..errors import ParameterError
 
-__all__ = ["PlantKind", "EstimatorKind", "ControllerKind", "PLANT_KINDS", "ESTIMATOR_KINDS",
-           "CONTROLLER_KINDS", "plant_kind", "estimator_kind", "controller_kind", "resolve"]
+__all__ = ["PlantKind", "EstimatorKind", "ControllerKind", "GaitKind", "PLANT_KINDS", "ESTIMATOR_KINDS",
+           "CONTROLLER_KINDS", "GAIT_KINDS", "plant_kind", "estimator_kind", "controller_kind", "gait_kind",
+           "resolve"]
 
 
 def resolve(path: str) -> Any:
@@ -67,6 +68,21 @@ class ControllerKind:
     text: str
 
 
+@dataclass(frozen=True)
+class GaitKind:
+    name: str
+    runner: str | None
+    """``module:function`` ``(config, seed) -> RunRecord`` that runs this gait's walk by
+    itself, or None for the stage loop (:mod:`t2biped.loop.lockstep`)."""
+    text: str
+
+
+GAIT_KINDS: dict[str, GaitKind] = {
+    "paper": GaitKind("paper", runner=None, text="the paper's single-support step (repeated with --steps)"),
+    "preview": GaitKind("preview", runner="t2biped.preview_walk:preview_record",
+                        text="ZMP preview control with double support (Kajita 2003)"),
+}
+
 PLANT_KINDS: dict[str, PlantKind] = {
     "rigid": PlantKind("rigid", "t2biped.plants.rigid:RigidPlant", tip_is_fall=True, model_error=True,
                        text="the welded-foot plant (the paper's: the stance foot cannot tip or slide)"),
@@ -109,3 +125,7 @@ def estimator_kind(name: str) -> EstimatorKind:
 
 def controller_kind(name: str) -> ControllerKind:
     return _lookup(CONTROLLER_KINDS, name, "controller")
+
+
+def gait_kind(name: str) -> GaitKind:
+    return _lookup(GAIT_KINDS, name, "gait")
