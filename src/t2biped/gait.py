@@ -95,7 +95,10 @@ from typing import Any, Literal
 import numpy as np
 
 from .choices import MAX_STEPS
-from .errors import ParameterError, ShapeError
+from .errors import ParameterError
+from .ik_box import (DEFAULT_MAX_LEAN, planar_fk, set_trunk_pitch, trunk_com_height,  # noqa: F401
+                     trunk_com_x, trunk_reference)
+from .leg_ik import _du, _u, joints_from_links, leg_fk, leg_ik, leg_ik_derivatives  # noqa: F401
 from .params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 
 Profile = Literal["quintic", "cubic"]
@@ -104,8 +107,6 @@ LiftProfile = Literal["sextic", "quartic"]
 PROFILES: tuple[str, ...] = ("quintic", "cubic", "linear")
 LIFT_PROFILES: tuple[str, ...] = ("sextic", "quartic")
 
-#: Default saturation of the trunk lean (rad), see :attr:`GaitParams.max_lean`.
-DEFAULT_MAX_LEAN = 0.5
 
 #: Relative tolerance for step_time / dt to count as an integer.
 _SAMPLE_TOL = 1e-9
@@ -339,112 +340,6 @@ def lift_profile(tau: np.ndarray, profile: str = "sextic") -> tuple[np.ndarray, 
     return b, db, ddb
 
 
-# --- two-link inverse kinematics -------------------------------------------
-
-def _u(phi: np.ndarray) -> np.ndarray:
-    """Unit vector (x, z) along a hanging link of absolute pitch phi; shape (..., 2)."""
-    return np.stack([-np.sin(phi), -np.cos(phi)], axis=-1)
-
-
-def _du(phi: np.ndarray) -> np.ndarray:
-    """d u / d phi = (-cos phi, sin phi); shape (..., 2)."""
-    return np.stack([-np.cos(phi), np.sin(phi)], axis=-1)
-
-
-def leg_fk(phi1: np.ndarray, phi2: np.ndarray, L1: float, L2: float) -> np.ndarray:
-    """Ankle minus hip (x, z) in metres of a leg with absolute link pitches
-    phi1 (thigh) and phi2 (shank): L1 u(phi1) + L2 u(phi2); shape (..., 2)."""
-    return L1 * _u(np.asarray(phi1, dtype=float)) + L2 * _u(np.asarray(phi2, dtype=float))
-
-
-def leg_ik(dx: np.ndarray | float, dz: np.ndarray | float, L1: float, L2: float,
-           what: str = "target") -> tuple[np.ndarray, np.ndarray]:
-    """Absolute thigh and shank pitches (rad) putting the ankle at hip + (dx, dz), knee forward.
-
-    Vectorized over broadcastable ``dx``, ``dz`` (m). Returns (phi1, phi2)
-    with knee flexion phi2 - phi1 in [0, pi] (see the module docstring).
-    Raises ValueError naming the first point that lies outside the annulus
-    |L1 - L2| <= r <= L1 + L2 (``what`` says whose point it is).
-    """
-    if not (L1 > 0 and L2 > 0):
-        raise ValueError(f"link lengths must be > 0, got L1={L1!r}, L2={L2!r}")
-    dx, dz = np.broadcast_arrays(np.asarray(dx, dtype=float), np.asarray(dz, dtype=float))
-    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dz))):
-        raise ValueError(f"{what}: dx, dz contain NaN or inf")
-    r2 = dx * dx + dz * dz
-    r = np.sqrt(r2)
-    # A few ulps of slack so that a point computed at full stretch by FK is
-    # still accepted; beyond that the leg cannot reach.
-    slack = 1e-12 * (L1 + L2)
-    bad = (r > L1 + L2 + slack) | (r < abs(L1 - L2) - slack)
-    if np.any(bad):
-        i = np.unravel_index(int(np.flatnonzero(bad.ravel())[0]), bad.shape) if bad.ndim else ()
-        where = f" at index {tuple(int(k) for k in i)}" if bad.ndim else ""
-        raise ValueError(
-            f"{what}{where}: point (dx={float(dx[i]):.6g}, dz={float(dz[i]):.6g}) m is out of reach "
-            f"of a {L1:g} + {L2:g} m leg: distance {float(r[i]):.6g} m not in "
-            f"[{abs(L1 - L2):.6g}, {L1 + L2:.6g}]")
-    cos_k = np.clip((r2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2), -1.0, 1.0)
-    kappa = np.arccos(cos_k)
-    psi = np.arctan2(-dx, -dz)
-    alpha = np.arctan2(L2 * np.sin(kappa), L1 + L2 * cos_k)
-    phi1 = psi - alpha  # minus: knee ahead of the hip-ankle line
-    return phi1, phi1 + kappa
-
-
-def leg_ik_derivatives(phi1: np.ndarray, phi2: np.ndarray, vel: np.ndarray, acc: np.ndarray,
-                       L1: float, L2: float, what: str = "target",
-                       min_sin_knee: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-    """Link-pitch rates and accelerations from the ankle's velocity and
-    acceleration relative to the hip.
-
-    ``phi1``, ``phi2``: shape (...); ``vel``, ``acc``: (..., 2) in m/s and
-    m/s^2. Returns (phid, phidd), each (..., 2) = [thigh, shank] in rad/s,
-    rad/s^2: phid = J^-1 v and phidd = J^-1 (a + L1 u1 phid1^2 + L2 u2 phid2^2)
-    with J = [L1 u'(phi1), L2 u'(phi2)]. Raises ValueError near the
-    straight-knee singularity (|sin kappa| < min_sin_knee), where J^-1 blows up.
-    """
-    phi1, phi2 = np.asarray(phi1, dtype=float), np.asarray(phi2, dtype=float)
-    vel, acc = np.asarray(vel, dtype=float), np.asarray(acc, dtype=float)
-    if vel.shape[-1:] != (2,) or acc.shape[-1:] != (2,):
-        raise ShapeError(f"vel and acc need a last axis of 2 (x, z), got {vel.shape} and {acc.shape}")
-    c1, c2 = _du(phi1), _du(phi2)
-    a11, a21 = L1 * c1[..., 0], L1 * c1[..., 1]
-    a12, a22 = L2 * c2[..., 0], L2 * c2[..., 1]
-    det = a11 * a22 - a12 * a21  # = L1 L2 sin(phi1 - phi2) = -L1 L2 sin(kappa)
-    if np.any(np.abs(det) < min_sin_knee * L1 * L2):
-        raise ValueError(f"{what}: knee (nearly) straight, the leg Jacobian is singular")
-
-    def solve(b: np.ndarray) -> np.ndarray:
-        # 2x2 inverse in closed form, vectorized over the leading axes.
-        return np.stack([(a22 * b[..., 0] - a12 * b[..., 1]) / det,
-                         (-a21 * b[..., 0] + a11 * b[..., 1]) / det], axis=-1)
-
-    phid = solve(vel)
-    centripetal = (L1 * _u(phi1) * phid[..., 0:1] ** 2 + L2 * _u(phi2) * phid[..., 1:2] ** 2)
-    return phid, solve(acc + centripetal)
-
-
-def joints_from_links(stance: np.ndarray, swing: np.ndarray, trunk: np.ndarray | float) -> np.ndarray:
-    """Joint vector(s) q (..., 6) of the stance-rooted model from absolute pitches.
-
-    ``stance`` and ``swing``: (..., 2) = [thigh, shank] pitches in the
-    hanging-leg convention; ``trunk``: trunk pitch. The map is linear, so it
-    turns rates into rates and accelerations into accelerations as well.
-    The swing foot is kept at pitch 0 (flat).
-    """
-    stance, swing = np.asarray(stance, dtype=float), np.asarray(swing, dtype=float)
-    trunk = np.broadcast_to(np.asarray(trunk, dtype=float), stance.shape[:-1])
-    return np.stack([
-        stance[..., 1],                    # q0: stance shank pitch
-        stance[..., 0] - stance[..., 1],   # q1: stance knee (< 0 when bent)
-        trunk - stance[..., 0],            # q2: stance hip
-        swing[..., 0] - trunk,             # q3: swing hip
-        swing[..., 1] - swing[..., 0],     # q4: swing knee (> 0 when bent)
-        -swing[..., 1],                    # q5: swing ankle, foot flat
-    ], axis=-1)
-
-
 # --- the step plan -----------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -587,89 +482,3 @@ def plan_step(gait: GaitParams | None = None, params: BipedParams | None = None)
 # --- many steps --------------------------------------------------------------
 
 # --- trunk: the IK box of Figure 2 -----------------------------------------
-
-def trunk_com_height(params: BipedParams | None = None) -> float:
-    """l_c: distance from the hip axis to the trunk CoM along the trunk (m)."""
-    p = DEFAULT_PARAMS if params is None else params
-    return p.trunk_com_fraction * p.trunk_length
-
-
-def trunk_reference(x_trunk_com: np.ndarray | float, hip_x: np.ndarray | float,
-                    params: BipedParams | None = None,
-                    max_lean: float = DEFAULT_MAX_LEAN) -> np.ndarray:
-    """Absolute trunk pitch (rad) that puts the trunk CoM at x = x_trunk_com.
-
-    theta = asin((x_tc - x_hip) / l_c), l_c = trunk_com_fraction * trunk_length,
-    saturated to [-max_lean, max_lean]. The saturation keeps the reference
-    physical: a request farther than l_c from the hip has no solution at
-    all, and large leans (trunk toward the thighs) are not walking; inside
-    the band the inverse is exact. Broadcasts over its inputs (m).
-    """
-    p = DEFAULT_PARAMS if params is None else params
-    if not 0 < max_lean < math.pi / 2:
-        raise ParameterError(f"max_lean must lie in (0, pi/2), got {max_lean!r}")
-    x_tc, x_h = np.asarray(x_trunk_com, dtype=float), np.asarray(hip_x, dtype=float)
-    for name, v in (("x_trunk_com", x_tc), ("hip_x", x_h)):
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} contains NaN or inf")
-    l_c = trunk_com_height(p)
-    if l_c <= 0:
-        raise ParameterError("params.trunk_com_fraction is 0: the trunk CoM is on the hip axis and "
-                             "leaning cannot move it")
-    # Clipping the sine to +/- sin(max_lean) equals clipping the angle (asin
-    # is monotone) and never hands asin a value outside [-1, 1].
-    limit = math.sin(max_lean)
-    return np.arcsin(np.clip((x_tc - x_h) / l_c, -limit, limit))
-
-
-def set_trunk_pitch(q: np.ndarray, theta: np.ndarray | float) -> np.ndarray:
-    """Joint vector(s) with the trunk at absolute pitch theta and the legs unchanged.
-
-    q (..., 6); theta broadcasts over the leading axes. With the current
-    trunk pitch theta0 = q0 + q1 + q2 and delta = theta - theta0:
-    q2 += delta (stance hip) and q3 -= delta (swing hip), so the swing thigh
-    keeps its absolute pitch (for the plan, theta0 = 0 and q3 = q3_plan -
-    theta) and every other absolute link pitch is unchanged: hip, swing
-    ankle and swing foot stay on the plan, only the trunk leans. The map is
-    affine with unit linear part, so it applies equally to rates (pass qd
-    and theta_d) and accelerations (qdd and theta_dd).
-    """
-    q = np.array(q, dtype=float)  # a copy: the caller's array is left alone
-    if q.shape[-1:] != (6,):
-        raise ShapeError(f"q needs a last axis of 6, got {q.shape}")
-    delta = np.asarray(theta, dtype=float) - q[..., :3].sum(axis=-1)
-    q[..., 2] += delta
-    q[..., 3] -= delta
-    return q
-
-
-def planar_fk(q: np.ndarray, params: BipedParams | None = None) -> dict[str, np.ndarray]:
-    """Closed-form sagittal FK of the stance-rooted model (vectorized).
-
-    q (..., 6). Returns (x, z) arrays (..., 2) in metres: ``hip``,
-    ``swing_ankle``, ``trunk_com``; and ``trunk_pitch``, ``swing_foot_pitch``
-    (...,) in rad. With a_i the absolute pitches: knee = (0, h) + L2 (sin a0,
-    cos a0), hip = knee + L1 (sin a1, cos a1), trunk CoM = hip + l_c (sin a2,
-    cos a2), swing ankle = hip + L1 u(a3) + L2 u(a4).
-    """
-    p = DEFAULT_PARAMS if params is None else params
-    q = np.asarray(q, dtype=float)
-    if q.shape[-1:] != (6,):
-        raise ShapeError(f"q needs a last axis of 6, got {q.shape}")
-    a = np.cumsum(q, axis=-1)  # absolute pitches of shank, thigh, trunk, thigh, shank, foot
-    up = lambda phi: -_u(phi)  # noqa: E731 - a link pointing up has -u
-    hip = (np.array([0.0, p.ankle_height]) + p.shank_length * up(a[..., 0])
-           + p.thigh_length * up(a[..., 1]))
-    return {
-        "hip": hip,
-        "trunk_com": hip + trunk_com_height(p) * up(a[..., 2]),
-        "swing_ankle": hip + leg_fk(a[..., 3], a[..., 4], p.thigh_length, p.shank_length),
-        "trunk_pitch": a[..., 2],
-        "swing_foot_pitch": a[..., 5],
-    }
-
-
-def trunk_com_x(q: np.ndarray, params: BipedParams | None = None) -> np.ndarray:
-    """Trunk-CoM x (m) of joint vector(s) q (..., 6), closed form (the inverse
-    of :func:`trunk_reference` when the lean is not saturated)."""
-    return planar_fk(q, params)["trunk_com"][..., 0]
