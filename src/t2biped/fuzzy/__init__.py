@@ -32,7 +32,8 @@ from t2biped.fuzzy.preset import (
     write_preset,
 )
 from t2biped.fuzzy.sets import GaussianSet, IT2GaussianUncertMean
-from t2biped.fuzzy.system import T1FLC, T2FLC
+from t2biped.fuzzy.t1flc import T1FLC
+from t2biped.fuzzy.t2flc import T2FLC
 from t2biped.fuzzy.type_reduction import km_cos, weighted_average
 
 __all__ = [

@@ -34,7 +34,8 @@ from typing import Any, Callable
 import numpy as np
 
 from t2biped.fuzzy.preset import FuzzyPreset
-from t2biped.fuzzy.system import T1FLC, T2FLC
+from t2biped.fuzzy.t1flc import T1FLC
+from t2biped.fuzzy.t2flc import T2FLC
 from t2biped.fuzzy.type_reduction import km_cos
 
 __all__ = ["run_benchmark", "format_report", "TARGETS"]
