@@ -31,25 +31,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: A small Table 3: 6 configurations x 2 noise levels x 4 seeds = 48 specs,
 #: 30 runs (the noise-free cells are deterministic: one run each).
 TABLE3 = ["table3", "--seeds", "4", "--presets", "paper", "--readings", "model", "--no-progress"]
-TABLES = ("table3.csv", "table3.md", "table3_runs.csv")
-
-
-def _strip_csv(text: str) -> list[list[str]]:
-    rows = list(csv.reader(io.StringIO(text)))
-    keep = [i for i, name in enumerate(rows[0]) if not name.startswith("time_")]
-    return [[row[i] for i in keep] for row in rows]
-
-
-def comparable(folder: Path) -> dict[str, object]:
-    """The table files without their wall-clock parts."""
-    out: dict[str, object] = {}
-    for name in TABLES:
-        text = (folder / name).read_text()
-        if name.endswith(".csv"):
-            out[name] = _strip_csv(text)
-        else:
-            out[name] = [line for line in text.splitlines() if not line.startswith("- Run on ")]
-    return out
+from _tables import TABLES, comparable  # noqa: E402
 
 
 def store_rows(path: Path) -> int:

@@ -30,23 +30,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: 4 Table 3 configurations... x 2 noise levels x 2 seeds = 24 specs, 18 runs, ~1 s serially.
 TABLE3 = ["table3", "--seeds", "2", "--presets", "paper", "--readings", "model", "--no-progress",
           "--jobs", "1"]
-TABLES = ("table3.csv", "table3.md", "table3_runs.csv")
-
-
-def _strip_csv(text: str) -> list[list[str]]:
-    rows = list(csv.reader(io.StringIO(text)))
-    keep = [i for i, name in enumerate(rows[0]) if not name.startswith("time_")]
-    return [[row[i] for i in keep] for row in rows]
-
-
-def comparable(folder: Path) -> dict[str, object]:
-    """The table files without their wall-clock parts."""
-    out: dict[str, object] = {}
-    for name in TABLES:
-        text = (folder / name).read_text()
-        out[name] = (_strip_csv(text) if name.endswith(".csv")
-                     else [line for line in text.splitlines() if not line.startswith("- Run on ")])
-    return out
+from _tables import TABLES, comparable  # noqa: E402
 
 
 def store_rows(path: Path) -> int:
