@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -106,6 +107,13 @@ class Plant(abc.ABC):
     """Sample time T over which the torque is held [s]."""
     n_runs: int
     """Batch size B."""
+
+    @classmethod
+    def from_config(cls, config: Any, model: Any, n_runs: int, seeds: Any = None) -> "Plant":
+        """The plant of a :class:`~t2biped.config.SimConfig` for ``n_runs`` runs (``seeds``: the
+        runs' seeds, for a plant that draws a robot per run). How the loop builds a plant of the
+        registry (:data:`t2biped.loop.registry.PLANT_KINDS`); each plant implements it."""
+        raise NotImplementedError(f"{cls.__name__} does not implement from_config")
 
     @abc.abstractmethod
     def reset(self, x0: np.ndarray) -> None:
