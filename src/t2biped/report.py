@@ -57,8 +57,9 @@ def _verdict(s: dict[str, Any], record: RunRecord, rigid: bool) -> list[str]:
                      "the ZMP on the sole; one sample off it is enough to fall.")
         return _wrap(text)
     if s["physical_fall"]:
-        cause = ("the stance foot turned past the fall criterion's pitch, or the hip sank below half the leg "
-                 "length" if not rigid else "the ground would have to pull on the foot (vertical reaction <= 0)")
+        cause = record.meta.get("fall_cause") or (
+            "the plant's fall criterion" if not rigid else "the ground would have to pull on the foot (vertical "
+                                                            "reaction <= 0)")
         return _wrap(f"verdict: FELL at t = {s['fall_time']:.3f} s: {cause}. The record ends there.")
     if s["tipped"]:  # a contact plant: the foot started to turn, the run ended before it fell
         k = s["first_tip_sample"]

@@ -64,6 +64,7 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, heel
                 "estimator_recoveries": bank.n_recoveries(b),
                 "plant": config.plant, "process_noise_on": config.process_noise_on,
                 "physical_fall": bool(run.physical_fall), "physical_fall_time": float(run.fall_time),
+                **({"fall_cause": run.fall_cause} if run.fall_cause else {}),
                 "stopped_at_tip": bool(run.tip_stop), "steps": int(config.gait.steps),
                 "touchdown_samples": sorted(k for k in exchanges if k < n),
                 "impact_energy_loss": run.energy_lost, "impact_velocity_jump": run.qd_jump,

@@ -256,6 +256,7 @@ class PlantStep:
         if step.fallen[b]:
             run.physical_fall = True
             run.fall_time = float(self.t[k] + step.fall_offset[b])
+            run.fall_cause = str(step.fall_cause[b]) if step.fall_cause is not None else ""
             state.active[b] = False
         elif self.stop_at_tip and margin(rec["zmp_true"][b, k, 0], self.heel, self.toe) < 0:
             run.tip_stop = True

@@ -30,6 +30,8 @@ class RunState:
     physical_fall: bool = False
     tip_stop: bool = False
     fall_time: float = -1.0
+    fall_cause: str = ""
+    """Why the run fell physically, in words, where the plant says ("" otherwise)."""
     energy_lost: list = field(default_factory=list)
     qd_jump: list = field(default_factory=list)
     landing: list = field(default_factory=list)

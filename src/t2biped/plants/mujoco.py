@@ -310,16 +310,20 @@ class MujocoPlant(Plant):
             total_moment += moment
         return total, total_moment
 
-    def _fell(self, d: mujoco.MjData, i: int) -> bool:
+    def _fell(self, d: mujoco.MjData, i: int) -> str:
+        """Why run i fell during the last hold (:data:`FALL_CAUSES`), or "" if it did not."""
         if any(d.warning[w].number > 0 for w in _DIVERGED):
             self.diverged[i] = True
         if self.diverged[i] or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return True
+            return "diverged"
         mujoco.mj_kinematics(self.model, d)  # mj_step leaves xpos one substep behind qpos
         pitch = self._sole_pose(d)[2]
+        if abs(pitch) > self.fall.max_foot_pitch:
+            return f"the stance foot pitched {math.degrees(pitch):+.1f} deg (limit {math.degrees(self.fall.max_foot_pitch):.0f})"
         hip_z = d.xpos[self._trunk][2]
-        return bool(abs(pitch) > self.fall.max_foot_pitch
-                    or hip_z < self.fall.min_hip_fraction * self.params.leg_length)
+        if hip_z < self.fall.min_hip_fraction * self.params.leg_length:
+            return f"the hip sank to {hip_z:.3f} m (limit {self.fall.min_hip_fraction * self.params.leg_length:.3f})"
+        return ""
 
     def step(self, tau: np.ndarray, active: np.ndarray | None = None) -> PlantStep:
         B, m = self.n_runs, self.model
@@ -344,6 +348,8 @@ class MujocoPlant(Plant):
         self.swing_contact = FootContact.empty(B)
         stale = active & self.diverged
         fallen[stale] = True
+        cause = np.full(B, "", dtype=object)
+        cause[stale] = "diverged"
         # MuJoCo's default warning handler prints and appends to
         # ./MUJOCO_LOG.TXT; a divergence is reported through ``diverged``.
         previous = mujoco.get_mju_user_warning()
@@ -363,11 +369,12 @@ class MujocoPlant(Plant):
                     com = d.subtree_com[self._foot["stance"]]
                     zmp[i] = (com[0] - pose[i, 0], com[1])
                 mujoco.mj_step(m, d, self.nstep)
-                fallen[i] = self._fell(d, i)
+                cause[i] = self._fell(d, i)
+                fallen[i] = bool(cause[i])
         finally:
             mujoco.set_mju_user_warning(previous)
         return PlantStep(x=self.x, acceleration=acc, cop=self.stance_contact.cop.copy(), ground_force=force,
                          foot_pose=pose, heel_contact=self.stance_contact.heel.copy(),
                          toe_contact=self.stance_contact.toe.copy(), fallen=fallen,
                          fall_offset=np.where(fallen, np.where(stale, 0.0, self.dt), np.nan), zmp=zmp,
-                         support=support)
+                         support=support, fall_cause=cause)

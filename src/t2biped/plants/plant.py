@@ -65,6 +65,9 @@ class PlantStep:
     the stance ankle, where the plant computes it (the rigid plant: its CoP),
     NaN where F_z <= 0; None
     lets the loop compute it from the joint state with the nominal model."""
+    fall_cause: np.ndarray | None = None
+    """(B,) str: why a run fell during this hold, in words ("" where it did not), where
+    the plant knows; None: the plant's one criterion (see its docstring)."""
     support: np.ndarray | None = None
     """(B, 2) *start*: the support interval [back, front] along x relative to
     the stance ankle (m), where the plant measures it (a contact plant: the
