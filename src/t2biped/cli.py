@@ -140,6 +140,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from .plants import bench  # type: ignore[no-redef]
     elif args.what == "integrators":
         from . import integration as bench  # type: ignore[no-redef]
+    elif args.what == "floor":
+        from .loop import floor as bench  # type: ignore[no-redef]
     else:
         from .estimation import bench  # type: ignore[no-redef]
     result = bench.run_benchmark()
@@ -199,9 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
-    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants", "integrators"],
+    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants", "integrators", "floor"],
                    help="fuzzy (against pyit2fls), estimators (against filterpy), runner (lockstep grid), "
-                        "plants (MuJoCo against rigid) or integrators")
+                        "plants (MuJoCo against rigid), integrators or floor (loop CPU time over its ABA floor)")
     p.set_defaults(func=_cmd_bench)
 
     from .figures import add_figures_parser  # light: numpy only until it runs
