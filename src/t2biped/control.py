@@ -58,6 +58,26 @@ def computed_torque(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarr
     return mass_matrix(model, data, q) @ a_cmd + pin.rnea(model, data, q, v, np.zeros(n))
 
 
+def _triangles(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The masks np.triu uses for k = 0 and k = 1 (n x n)."""
+    rows, cols = np.indices((n, n))
+    return cols >= rows, cols >= rows + 1
+
+
+def _computed_torque_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                               q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, kp: float, kv: float,
+                               triangles: tuple[np.ndarray, np.ndarray], zeros: np.ndarray) -> np.ndarray:
+    """:func:`computed_torque` without the input checks, for the loop's hot path: the same
+    operations on finite float (nv,) arrays; ``triangles`` = :func:`_triangles` (nv) and ``zeros``
+    (nv,) made once by the caller. M is symmetrized as :func:`~t2biped.model.mass_matrix` does
+    (``np.triu`` is ``np.where`` on these masks)."""
+    a_cmd = a_d + kv * (v_d - v) + kp * (q_d - q)
+    M = pin.crba(model, data, q)
+    upper, strict = triangles
+    M = np.where(upper, M, 0.0) + np.where(strict, M, 0.0).T
+    return M @ a_cmd + pin.rnea(model, data, q, v, zeros)
+
+
 @dataclass(frozen=True)
 class PIDGains:
     """Independent-joint PID gains, set per joint from the robot's inertia.
@@ -124,9 +144,15 @@ class PID:
     def __call__(self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
                  tau_ff: np.ndarray | float = 0.0) -> np.ndarray:
         n = self.kp.shape[0]
-        error = as_vector(q_d, n, "q_d") - as_vector(q, n, "q")
+        return self._unchecked(as_vector(q, n, "q"), as_vector(v, n, "v"), as_vector(q_d, n, "q_d"),
+                               as_vector(v_d, n, "v_d"), tau_ff)
+
+    def _unchecked(self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
+                   tau_ff: np.ndarray | float = 0.0) -> np.ndarray:
+        """The PID step on finite float (n,) arrays, unchecked (the loop's hot path)."""
+        error = q_d - q
         self.integral += error * self.dt
-        rate_error = as_vector(v_d, n, "v_d") - as_vector(v, n, "v")
+        rate_error = v_d - v
         return tau_ff + self.kp * error + self.ki * self.integral + self.kd * rate_error
 
 

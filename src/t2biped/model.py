@@ -296,6 +296,15 @@ def total_com(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[float, n
     """
     q = as_vector(q, model.nq, "q")
     com = call_checked(pin.centerOfMass, model, data, q)
+    return _com_with_fixed(model, data, com)
+
+
+def _total_com_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[float, np.ndarray]:
+    """:func:`total_com` without the input checks (the loop's hot path)."""
+    return _com_with_fixed(model, data, pin.centerOfMass(model, data, q))
+
+
+def _com_with_fixed(model: pin.Model, data: pin.Data, com: np.ndarray) -> tuple[float, np.ndarray]:
     m_moving = data.mass[0]
     fixed = model.inertias[0]
     mass = m_moving + fixed.mass
@@ -320,20 +329,41 @@ def landmarks(model: pin.Model, data: pin.Data, q: np.ndarray) -> dict[str, np.n
     """
     q = as_vector(q, model.nq, "q")
     call_checked(pin.framesForwardKinematics, model, data, q)
+    return _read_landmarks(model, data, _landmark_ids(model))
 
-    def at(name: str) -> np.ndarray:
-        return data.oMf[model.getFrameId(name)].translation.copy()
 
-    trunk = model.getJointId("stance_hip")
-    return {
-        "hip": data.oMi[trunk].translation.copy(),
-        "swing_ankle": at("swing_ankle"),
-        "trunk_com": data.oMi[trunk].act(model.inertias[trunk].lever),
-        "heel": at("stance_heel"),
-        "toe": at("stance_toe"),
-        "swing_heel": at("swing_heel"),
-        "swing_toe": at("swing_toe"),
-    }
+#: Frame names of :func:`landmarks` (key -> frame), after ``hip`` and ``trunk_com`` (joint placements).
+_LANDMARK_FRAMES = (("swing_ankle", "swing_ankle"), ("heel", "stance_heel"), ("toe", "stance_toe"),
+                    ("swing_heel", "swing_heel"), ("swing_toe", "swing_toe"))
+#: id(model) -> (model, (trunk joint id, trunk CoM lever, frame ids)); the model is held so the id stays its own.
+_LANDMARK_IDS: dict[int, tuple] = {}
+
+
+def _landmark_ids(model: pin.Model) -> tuple:
+    entry = _LANDMARK_IDS.get(id(model))
+    if entry is None or entry[0] is not model:
+        trunk = model.getJointId("stance_hip")
+        ids = (trunk, tuple(model.getFrameId(frame) for _, frame in _LANDMARK_FRAMES))
+        entry = _LANDMARK_IDS[id(model)] = (model, ids)
+    return entry[1]
+
+
+def _read_landmarks(model: pin.Model, data: pin.Data, ids: tuple) -> dict[str, np.ndarray]:
+    trunk, frames = ids
+    oMf, placement = data.oMf, data.oMi[trunk]
+    marks = {"hip": placement.translation.copy()}
+    marks["swing_ankle"] = oMf[frames[0]].translation.copy()
+    marks["trunk_com"] = placement.act(model.inertias[trunk].lever)
+    for (key, _), fid in zip(_LANDMARK_FRAMES[1:], frames[1:]):
+        marks[key] = oMf[fid].translation.copy()
+    return marks
+
+
+def _landmarks_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`landmarks` without the input checks, for the loop's hot path: ``q`` a finite
+    float (nq,) array and ``data`` the model's own (checked once where the loop is built)."""
+    pin.framesForwardKinematics(model, data, q)
+    return _read_landmarks(model, data, _landmark_ids(model))
 
 
 def stance_to_floating(q: np.ndarray, v: np.ndarray | None = None,

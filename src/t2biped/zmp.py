@@ -67,12 +67,27 @@ def ground_wrench(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray
     from the centroidal momentum rate (all bodies, welded ones included)."""
     q, v, a = as_vector(q, model.nq, "q"), as_vector(v, model.nv, "v"), as_vector(a, model.nv, "a")
     dhg = call_checked(pin.computeCentroidalMomentumTimeVariation, model, data, q, v, a)
+    return _wrench_from(model, data, dhg, model.gravity.linear, _static_bodies(model))
+
+
+def _ground_wrench_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                             gravity: np.ndarray, static: tuple[np.ndarray, np.ndarray]
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ground_wrench` without the input checks, for the loop's hot path: q, v, a finite
+    float arrays, ``data`` the model's own, ``gravity`` = ``model.gravity.linear`` and ``static`` =
+    :func:`_static_bodies` of the model, both computed once by the caller."""
+    dhg = pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+    return _wrench_from(model, data, dhg, gravity, static)
+
+
+def _wrench_from(model: pin.Model, data: pin.Data, dhg, gravity: np.ndarray,
+                 static: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     mass = data.mass[0]
     com = data.com[0]
     dP = dhg.linear
-    force = dP - mass * model.gravity.linear
+    force = dP - mass * gravity
     moment = _cross(com, force) + dhg.angular
-    f0, m0 = _static_bodies(model)
+    f0, m0 = static
     return force + f0, moment + m0
 
 

@@ -30,16 +30,17 @@ another plant is a different argument, not a patched module.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 import pinocchio as pin
 
-from ..control import computed_torque
+from ..control import _computed_torque_unchecked, _triangles
 from ..gait import set_trunk_pitch, trunk_reference
-from ..model import landmarks, total_com
-from ..zmp import ground_point, ground_wrench, margin
+from ..model import _landmarks_unchecked, _total_com_unchecked, check_data, total_com
+from ..zmp import _ground_wrench_unchecked, _static_bodies, ground_point, ground_wrench, margin
 from .estimators import EstimatorBank
 from .state import BatchState
 
@@ -68,6 +69,23 @@ def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
     ground contact the record holds the believed CoM's ground projection and
     ``zmp_believed_valid`` is False for that sample."""
     return flat_foot_zmp(model, data, belief, acceleration)
+
+
+def _flat_foot_zmp_unchecked(model: pin.Model, data: pin.Data, state: np.ndarray, acceleration: np.ndarray,
+                             gravity: np.ndarray, static: tuple) -> tuple[np.ndarray, bool]:
+    """:func:`flat_foot_zmp` without the input checks (the stages check ``data`` once when built)."""
+    q, v = state[:6], state[6:]
+    point = ground_point(*_ground_wrench_unchecked(model, data, q, v, acceleration, gravity, static))
+    if point is not None:
+        return point, True
+    return _total_com_unchecked(model, data, q)[1][:2], False
+
+
+def _checked_once(model: pin.Model, data: pin.Data) -> tuple[np.ndarray, tuple]:
+    """Check ``data`` against ``model`` where a stage is built (its hot path does not), and the
+    model's gravity and static-body wrench, which its hot path reuses."""
+    check_data(model, data)
+    return np.array(model.gravity.linear), _static_bodies(model)
 
 
 @dataclass
@@ -152,12 +170,15 @@ class TrunkTarget:
     params: Any
     max_lean: float
 
+    def __post_init__(self) -> None:
+        _checked_once(self.model, self.data)
+
     def __call__(self, k: int, state: BatchState) -> None:
         idx = state.idx
         if not idx.size:
             return
         for b in idx:
-            marks = landmarks(self.model, self.data, state.source[b, :6])
+            marks = _landmarks_unchecked(self.model, self.data, state.source[b, :6])
             state.flc_inputs[b, k] = (marks["hip"][0], marks["swing_ankle"][0])
             # One scalar inference per run (~12 us), not one batched call: the
             # batched path's matrix products round differently with the batch
@@ -191,18 +212,26 @@ class JointControl:
     gains: Any
     tau_ff: np.ndarray
     pid_feedforward: bool
+    _consts: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _checked_once(self.model, self.data)
+        self._consts = (float(self.gains.kp), float(self.gains.kv), _triangles(self.model.nv),
+                        np.zeros(self.model.nv))
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx, belief, plan = state.idx, state.belief, self.plan
+        kp, kv, triangles, zeros = self._consts
         tau = np.zeros((state.n_runs, 6))
+        qd_k, qdd_k = plan.qd[k], plan.qdd[k]
         for b in idx:
             pid = state.runs[b].pid
             if pid is not None:
                 ff = self.tau_ff[k] if self.pid_feedforward else 0.0
-                tau[b] = pid(belief[b, :6], belief[b, 6:], state.q_ref[b], plan.qd[k], ff)
+                tau[b] = pid._unchecked(belief[b, :6], belief[b, 6:], state.q_ref[b], qd_k, ff)
             else:
-                tau[b] = computed_torque(self.model, self.data, belief[b, :6], belief[b, 6:], state.q_ref[b],
-                                         plan.qd[k], plan.qdd[k], self.gains)
+                tau[b] = _computed_torque_unchecked(self.model, self.data, belief[b, :6], belief[b, 6:],
+                                                    state.q_ref[b], qd_k, qdd_k, kp, kv, triangles, zeros)
         state.rec["tau"][idx, k] = tau[idx]
         state.tau = state.tau_prev = tau
 
@@ -227,6 +256,10 @@ class PlantStep:
     heel: float
     toe: float
     stop_at_tip: bool
+    _consts: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._consts = _checked_once(self.model, self.data)
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx, rec = state.idx, state.rec
@@ -241,25 +274,34 @@ class PlantStep:
 
     def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any) -> None:
         rec, run = state.rec, state.runs[b]
-        marks = landmarks(self.model, self.data, x[:6])
+        gravity, static = self._consts
+        marks = _landmarks_unchecked(self.model, self.data, x[:6])
         rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
         if step.support is not None and np.all(np.isfinite(step.support[b])):
             rec["support"][b, k] = step.support[b]  # measured by the plant (a contact plant)
         if step.zmp is not None and np.all(np.isfinite(step.zmp[b])):
             rec["zmp_true"][b, k] = step.zmp[b]  # the plant's own model (the true one under model error)
         else:  # computed here; where the foot is pulled off the ground, the CoM projection
-            rec["zmp_true"][b, k] = flat_foot_zmp(self.model, self.data, x, step.acceleration[b])[0]
+            rec["zmp_true"][b, k] = _flat_foot_zmp_unchecked(self.model, self.data, x, step.acceleration[b],
+                                                             gravity, static)[0]
         a_believed = pin.aba(self.model, self.data, state.belief[b, :6], state.belief[b, 6:], state.tau[b])
-        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = believed_zmp(
-            self.model, self.data, state.belief[b], a_believed)
+        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
+            self.model, self.data, state.belief[b], a_believed, gravity, static)
         run.n_samples = k + 1
         if step.fallen[b]:
             run.physical_fall = True
             run.fall_time = float(self.t[k] + step.fall_offset[b])
             state.active[b] = False
-        elif self.stop_at_tip and margin(rec["zmp_true"][b, k, 0], self.heel, self.toe) < 0:
+        elif self.stop_at_tip and self._tipped(rec["zmp_true"][b, k, 0]):
             run.tip_stop = True
             state.active[b] = False
+
+    def _tipped(self, x_zmp: float) -> bool:
+        """margin(x_zmp) < 0 (eq. 3), without :func:`~t2biped.zmp.margin`'s checks for a finite ZMP;
+        a NaN or inf goes through it and raises as before."""
+        if not math.isfinite(x_zmp):
+            return bool(margin(x_zmp, self.heel, self.toe) < 0)
+        return min(self.toe - x_zmp, x_zmp - self.heel) < 0
 
 
 @dataclass

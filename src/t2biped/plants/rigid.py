@@ -30,7 +30,7 @@ import pinocchio as pin
 from ..dynamics import BipedProcess
 from ..errors import ParameterError, ShapeError
 from ..params import BipedParams
-from ..zmp import ground_point, ground_wrench
+from ..zmp import _ground_wrench_unchecked, _static_bodies, ground_point
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["RigidPlant"]
@@ -138,8 +138,11 @@ class RigidPlant(Plant):
                 continue
             acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
                                             tau[run])
+            # the plant's own model and data, made together: checked once, not per run and sample
+            gravity, static = np.array(model.gravity.linear), _static_bodies(model)
             for i in run:
-                force[i], moment = ground_wrench(model, data, x[i, :6], x[i, 6:], acc[i])
+                force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], gravity,
+                                                            static)
                 point = ground_point(force[i], moment)
                 if point is None:
                     fallen[i] = True
