@@ -70,14 +70,30 @@ def ground_wrench(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray
     return _wrench_from(model, data, dhg, model.gravity.linear, _static_bodies(model))
 
 
+def _wrench_constants(model: pin.Model) -> tuple[float, ...]:
+    """``model.gravity.linear`` and :func:`_static_bodies` of the model as nine Python floats,
+    for :func:`_ground_wrench_unchecked` (computed once by its caller)."""
+    f0, m0 = _static_bodies(model)
+    return (*np.asarray(model.gravity.linear, dtype=float).tolist(), *f0.tolist(), *m0.tolist())
+
+
 def _ground_wrench_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray,
-                             gravity: np.ndarray, static: tuple[np.ndarray, np.ndarray]
-                             ) -> tuple[np.ndarray, np.ndarray]:
+                             constants: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
     """:func:`ground_wrench` without the input checks, for the loop's hot path: q, v, a finite
-    float arrays, ``data`` the model's own, ``gravity`` = ``model.gravity.linear`` and ``static`` =
-    :func:`_static_bodies` of the model, both computed once by the caller."""
+    float arrays, ``data`` the model's own, ``constants`` = :func:`_wrench_constants` of the model.
+
+    The operations of :func:`_wrench_from`, one component at a time on Python floats (IEEE
+    doubles, as NumPy's): the same numbers, without a dozen small-array calls.
+    """
     dhg = pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
-    return _wrench_from(model, data, dhg, gravity, static)
+    mass = data.mass[0]
+    c0, c1, c2 = data.com[0].tolist()
+    l0, l1, l2 = dhg.linear.tolist()
+    a0, a1, a2 = dhg.angular.tolist()
+    g0, g1, g2, f0, f1, f2, m0, m1, m2 = constants
+    x, y, z = l0 - mass * g0, l1 - mass * g1, l2 - mass * g2
+    n0, n1, n2 = (c1 * z - c2 * y) + a0, (c2 * x - c0 * z) + a1, (c0 * y - c1 * x) + a2
+    return np.array([x + f0, y + f1, z + f2]), np.array([n0 + m0, n1 + m1, n2 + m2])
 
 
 def _wrench_from(model: pin.Model, data: pin.Data, dhg, gravity: np.ndarray,

@@ -39,8 +39,8 @@ import pinocchio as pin
 
 from ..control import _computed_torque_unchecked, _triangles
 from ..gait import set_trunk_pitch, trunk_reference
-from ..model import _landmarks_unchecked, _total_com_unchecked, check_data, total_com
-from ..zmp import _ground_wrench_unchecked, _static_bodies, ground_point, ground_wrench, margin
+from ..model import _total_com_unchecked, check_data, total_com
+from ..zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
 from .estimators import EstimatorBank
 from .state import BatchState
 
@@ -72,20 +72,20 @@ def believed_zmp(model: pin.Model, data: pin.Data, belief: np.ndarray,
 
 
 def _flat_foot_zmp_unchecked(model: pin.Model, data: pin.Data, state: np.ndarray, acceleration: np.ndarray,
-                             gravity: np.ndarray, static: tuple) -> tuple[np.ndarray, bool]:
+                             constants: tuple[float, ...]) -> tuple[np.ndarray, bool]:
     """:func:`flat_foot_zmp` without the input checks (the stages check ``data`` once when built)."""
     q, v = state[:6], state[6:]
-    point = ground_point(*_ground_wrench_unchecked(model, data, q, v, acceleration, gravity, static))
+    point = ground_point(*_ground_wrench_unchecked(model, data, q, v, acceleration, constants))
     if point is not None:
         return point, True
     return _total_com_unchecked(model, data, q)[1][:2], False
 
 
-def _checked_once(model: pin.Model, data: pin.Data) -> tuple[np.ndarray, tuple]:
-    """Check ``data`` against ``model`` where a stage is built (its hot path does not), and the
-    model's gravity and static-body wrench, which its hot path reuses."""
+def _checked_once(model: pin.Model, data: pin.Data) -> tuple[float, ...]:
+    """Check ``data`` against ``model`` where a stage is built (its hot path does not); returns
+    the model's gravity and static-body wrench (:func:`~t2biped.zmp._wrench_constants`)."""
     check_data(model, data)
-    return np.array(model.gravity.linear), _static_bodies(model)
+    return _wrench_constants(model)
 
 
 @dataclass
@@ -140,12 +140,10 @@ class LookAhead:
             source = state.belief.copy()
             source[idx] = self.process(state.belief[idx], state.tau_prev[idx])
             if k + 1 in self.exchanges:  # the sample predicted starts a new step: predict across it
-                for b in idx:
-                    if np.all(np.isfinite(source[b])):
-                        source[b] = self.impact(source[b])
-            for b in idx:
-                if not np.all(np.isfinite(source[b])):
-                    state.fail(b, f"sample {k}: the estimator's prediction diverged (NaN or inf)")
+                for b in idx[np.isfinite(source[idx]).all(axis=1)]:
+                    source[b] = self.impact(source[b])
+            for b in idx[~np.isfinite(source[idx]).all(axis=1)]:
+                state.fail(b, f"sample {k}: the estimator's prediction diverged (NaN or inf)")
             idx = state.refresh()
             state.source, state.target_sample = source, min(k + 1, self.n_samples - 1)
         else:
@@ -170,16 +168,24 @@ class TrunkTarget:
     params: Any
     max_lean: float
 
+    _ids: tuple = field(init=False, repr=False)
+
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
+        self._ids = (self.model.getJointId("stance_hip"), self.model.getFrameId("swing_ankle"))
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx = state.idx
         if not idx.size:
             return
+        model, data = self.model, self.data
+        hip, ankle = self._ids
         for b in idx:
-            marks = _landmarks_unchecked(self.model, self.data, state.source[b, :6])
-            state.flc_inputs[b, k] = (marks["hip"][0], marks["swing_ankle"][0])
+            # the two landmarks the FLC reads (t2biped.model.landmarks "hip" and "swing_ankle"):
+            # the joint placements and the one frame, the same numbers as all frames' FK
+            pin.forwardKinematics(model, data, state.source[b, :6])
+            pin.updateFramePlacement(model, data, ankle)
+            state.flc_inputs[b, k] = (data.oMi[hip].translation[0], data.oMf[ankle].translation[0])
             # One scalar inference per run (~12 us), not one batched call: the
             # batched path's matrix products round differently with the batch
             # size (1e-17), and the closed loop would carry that into a run's
@@ -213,27 +219,53 @@ class JointControl:
     tau_ff: np.ndarray
     pid_feedforward: bool
     _consts: tuple = field(init=False, repr=False)
+    _pool: Any = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
         self._consts = (float(self.gains.kp), float(self.gains.kv), _triangles(self.model.nv),
                         np.zeros(self.model.nv))
+        self._pool = pin.ModelPool(self.model, 1) if hasattr(pin, "rneaInParallel") else None
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx, belief, plan = state.idx, state.belief, self.plan
         kp, kv, triangles, zeros = self._consts
         tau = np.zeros((state.n_runs, 6))
         qd_k, qdd_k = plan.qd[k], plan.qdd[k]
+        ctc = []
         for b in idx:
             pid = state.runs[b].pid
             if pid is not None:
                 ff = self.tau_ff[k] if self.pid_feedforward else 0.0
                 tau[b] = pid._unchecked(belief[b, :6], belief[b, 6:], state.q_ref[b], qd_k, ff)
             else:
+                ctc.append(b)
+        if ctc and self._pool is not None:
+            self._computed_torque(np.array(ctc), belief, state.q_ref, qd_k, qdd_k, tau)
+        else:
+            for b in ctc:
                 tau[b] = _computed_torque_unchecked(self.model, self.data, belief[b, :6], belief[b, 6:],
                                                     state.q_ref[b], qd_k, qdd_k, kp, kv, triangles, zeros)
         state.rec["tau"][idx, k] = tau[idx]
         state.tau = state.tau_prev = tau
+
+    def _computed_torque(self, runs: np.ndarray, belief: np.ndarray, q_ref: np.ndarray, qd_k: np.ndarray,
+                         qdd_k: np.ndarray, tau: np.ndarray) -> None:
+        """Eq. (33) for the computed-torque runs at once, the same numbers as one run at a time:
+        the commanded accelerations elementwise over the batch, h = RNEA(q, qd, 0) by one
+        ``pin.rneaInParallel`` (equal to ``pin.rnea`` per state, bit for bit), M by CRBA and
+        M a_cmd per run (a matrix product's rounding may depend on the batch shape)."""
+        kp, kv, triangles, _ = self._consts
+        q, v = np.ascontiguousarray(belief[runs, :6]), np.ascontiguousarray(belief[runs, 6:])
+        a_cmd = qdd_k + kv * (qd_k - v) + kp * (q_ref[runs] - q)
+        h = np.empty((runs.size, 6))
+        pin.rneaInParallel(1, self._pool, q.T, v.T, np.zeros((6, runs.size)), h.T)
+        upper, strict = triangles
+        model, data = self.model, self.data
+        for i, b in enumerate(runs):
+            M = pin.crba(model, data, q[i])
+            M = np.where(upper, M, 0.0) + np.where(strict, M, 0.0).T
+            tau[b] = M @ a_cmd[i] + h[i]
 
 
 @dataclass
@@ -259,7 +291,8 @@ class PlantStep:
     _consts: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._consts = _checked_once(self.model, self.data)
+        self._consts = (_checked_once(self.model, self.data),
+                        self.model.getFrameId("swing_heel"), self.model.getFrameId("swing_toe"))
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx, rec = state.idx, state.rec
@@ -268,25 +301,32 @@ class PlantStep:
                             ("ground_force", step.ground_force), ("foot_pose", step.foot_pose),
                             ("heel_contact", step.heel_contact), ("toe_contact", step.toe_contact)):
             rec[name][idx, k] = value[idx]
+        support_ok = None if step.support is None else np.isfinite(step.support).all(axis=1)
+        zmp_ok = None if step.zmp is None else np.isfinite(step.zmp).all(axis=1)
         for b in idx:
-            self._one_run(k, state, b, state.X[b], step)
+            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok)
         state.refresh()
 
-    def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any) -> None:
+    def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any,
+                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None) -> None:
         rec, run = state.rec, state.runs[b]
-        gravity, static = self._consts
-        marks = _landmarks_unchecked(self.model, self.data, x[:6])
-        rec["swing_clearance"][b, k] = min(marks["swing_heel"][2], marks["swing_toe"][2])
-        if step.support is not None and np.all(np.isfinite(step.support[b])):
+        model, data = self.model, self.data
+        constants, swing_heel, swing_toe = self._consts
+        # the swing sole's two landmarks (t2biped.model.landmarks): the same numbers as all frames' FK
+        pin.forwardKinematics(model, data, x[:6])
+        pin.updateFramePlacement(model, data, swing_heel)
+        pin.updateFramePlacement(model, data, swing_toe)
+        rec["swing_clearance"][b, k] = min(data.oMf[swing_heel].translation[2], data.oMf[swing_toe].translation[2])
+        if support_ok is not None and support_ok[b]:
             rec["support"][b, k] = step.support[b]  # measured by the plant (a contact plant)
-        if step.zmp is not None and np.all(np.isfinite(step.zmp[b])):
+        if zmp_ok is not None and zmp_ok[b]:
             rec["zmp_true"][b, k] = step.zmp[b]  # the plant's own model (the true one under model error)
         else:  # computed here; where the foot is pulled off the ground, the CoM projection
             rec["zmp_true"][b, k] = _flat_foot_zmp_unchecked(self.model, self.data, x, step.acceleration[b],
-                                                             gravity, static)[0]
+                                                             constants)[0]
         a_believed = pin.aba(self.model, self.data, state.belief[b, :6], state.belief[b, 6:], state.tau[b])
         rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
-            self.model, self.data, state.belief[b], a_believed, gravity, static)
+            self.model, self.data, state.belief[b], a_believed, constants)
         run.n_samples = k + 1
         if step.fallen[b]:
             run.physical_fall = True

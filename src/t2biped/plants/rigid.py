@@ -30,7 +30,7 @@ import pinocchio as pin
 from ..dynamics import BipedProcess
 from ..errors import ParameterError, ShapeError
 from ..params import BipedParams
-from ..zmp import _ground_wrench_unchecked, _static_bodies, ground_point
+from ..zmp import _ground_wrench_unchecked, _wrench_constants, ground_point
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["RigidPlant"]
@@ -139,10 +139,9 @@ class RigidPlant(Plant):
             acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
                                             tau[run])
             # the plant's own model and data, made together: checked once, not per run and sample
-            gravity, static = np.array(model.gravity.linear), _static_bodies(model)
+            constants = _wrench_constants(model)
             for i in run:
-                force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], gravity,
-                                                            static)
+                force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
                 point = ground_point(force[i], moment)
                 if point is None:
                     fallen[i] = True
