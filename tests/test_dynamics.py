@@ -68,7 +68,7 @@ def test_rk4_with_two_substeps_misses_the_bar_at_gait_rates(model, nominal_point
     assert max(err[:3]) < 1e-6 and max(err) > 1e-6, err
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "dp5", "rk2"])
+@pytest.mark.parametrize("integrator", ["rk4", "dp5", "rk2", "rk6"])
 def test_convergence_order(model, nominal_points, references, integrator) -> None:
     """Over one sample, halving the step divides the error by about 2^order."""
     x, tau = nominal_points[4]

@@ -14,6 +14,20 @@ def rows():
     return {r.substeps: r for r in measure(X, U, candidates=sorted(set(cands)))}
 
 
+@pytest.fixture(scope="module")
+def cheaper():
+    """The candidates cheaper than DP5 x 2 (12 ABA evaluations per state) of any method."""
+    X, U = sample_states()
+    return measure(X, U, candidates=[("rk4", 1), ("rk4", 2), ("dp5", 1), ("rk6", 1), ("dp5", 2)])
+
+
+def test_nothing_cheaper_than_dp5_x2_meets_the_filter_bar(cheaper):
+    # issue 24: the filters' integrator re-chosen by its bar, over every method: RK6 x 1 (7 ABA)
+    # misses it by 5x, DP5 x 1 (6) by 1.2x, RK4 x 2 (8) by 7x
+    best = choose(cheaper, FILTER_BAR, None)
+    assert (best.integrator, best.substeps, best.aba_calls) == ("dp5", DEFAULT_SUBSTEPS, 12)
+
+
 def test_plant_default_meets_its_bar_with_margin(rows):
     assert rows[SimConfig().plant_substeps].max_angle_error <= PLANT_BAR / 2
 

@@ -112,8 +112,9 @@ def _tableau(name: str, rows: list[list[float]], b: list[float], order: int) -> 
 
 
 #: Available integrators: forward Euler (order 1), explicit midpoint (2),
-#: classic RK4 (4), and Dormand-Prince 5 (the 5th-order solution of
-#: DOPRI5(4), Dormand and Prince 1980; 6 stages, no error estimate: fixed step).
+#: classic RK4 (4), Dormand-Prince 5 (the 5th-order solution of
+#: DOPRI5(4), Dormand and Prince 1980; 6 stages, no error estimate: fixed step)
+#: and Butcher's 7-stage 6th-order method (rk6).
 TABLEAUS: dict[str, RungeKuttaTableau] = {
     "euler": _tableau("euler", [[]], [1.0], 1),
     "rk2": _tableau("rk2", [[], [0.5]], [0.0, 1.0], 2),
@@ -127,6 +128,17 @@ TABLEAUS: dict[str, RungeKuttaTableau] = {
         [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
         [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
     ], [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84], 5),
+    # Butcher (1964): 7 stages, order 6; one ABA evaluation more than DP5 per step, one order
+    # more. A candidate for the filters' bar (t2biped.integration), measured not to pass it at x 1.
+    "rk6": _tableau("rk6", [
+        [],
+        [1 / 3],
+        [0.0, 2 / 3],
+        [1 / 12, 1 / 3, -1 / 12],
+        [-1 / 16, 9 / 8, -3 / 16, -3 / 8],
+        [0.0, 9 / 8, -3 / 8, -3 / 4, 1 / 2],
+        [9 / 44, -9 / 11, 63 / 44, 18 / 11, 0.0, -16 / 11],
+    ], [11 / 120, 0.0, 27 / 40, 27 / 40, -4 / 15, -4 / 15, 11 / 120], 6),
 }
 
 #: Batched ABA backends: "pool" = ``pin.abaInParallel`` over a ``pin.ModelPool``
@@ -172,7 +184,7 @@ class BipedProcess:
         Sample time T (s) over which the torque is held (default 0.025 s).
     substeps : int
         Equal integrator steps per sample (default :data:`DEFAULT_SUBSTEPS`).
-    integrator : {"dp5", "rk4", "rk2", "euler"}
+    integrator : {"dp5", "rk6", "rk4", "rk2", "euler"}
         Explicit Runge-Kutta method (default :data:`DEFAULT_INTEGRATOR`).
     aba_backend : {"auto", "pool", "loop"}
         How a batch of ABA evaluations is run (see :data:`ABA_BACKENDS`).

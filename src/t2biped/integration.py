@@ -32,9 +32,11 @@ PLANT_BAR = 1e-8
 #: Largest per-sample joint-angle error of the estimators' process model (rad).
 FILTER_BAR = 1e-6
 #: (integrator, substeps) candidates, cheapest first within each method.
+#: RK6 x 1 (7 ABA evaluations) is the one candidate between DP5 x 1 (6) and DP5 x 2 (12) with an
+#: order above 5: cheaper than the filters' default if it passed their bar (issue 24).
 CANDIDATES: tuple[tuple[str, int], ...] = (
     ("rk4", 1), ("rk4", 2), ("rk4", 4), ("dp5", 1), ("dp5", 2), ("dp5", 3), ("dp5", 4), ("dp5", 5),
-    ("dp5", 10))
+    ("dp5", 10), ("rk6", 1), ("rk6", 2))
 
 
 @dataclass(frozen=True)
@@ -105,9 +107,9 @@ def measure(X: np.ndarray | None = None, U: np.ndarray | None = None, dt: float 
     return rows
 
 
-def choose(rows: Sequence[IntegratorError], bar: float, integrator: str = "dp5") -> IntegratorError:
-    """The cheapest candidate of ``integrator`` whose angle error is within ``bar``."""
-    ok = [r for r in rows if r.integrator == integrator and r.max_angle_error <= bar]
+def choose(rows: Sequence[IntegratorError], bar: float, integrator: str | None = "dp5") -> IntegratorError:
+    """The cheapest candidate of ``integrator`` (None: of any method) whose angle error is within ``bar``."""
+    ok = [r for r in rows if integrator in (None, r.integrator) and r.max_angle_error <= bar]
     if not ok:
         raise ValueError(f"no {integrator} candidate meets {bar:g} rad")
     return min(ok, key=lambda r: r.aba_calls)
@@ -116,7 +118,8 @@ def choose(rows: Sequence[IntegratorError], bar: float, integrator: str = "dp5")
 def run_benchmark() -> dict:
     X, U = sample_states()
     rows = measure(X, U)
-    return {"rows": rows, "plant": choose(rows, PLANT_BAR), "filter": choose(rows, FILTER_BAR)}
+    return {"rows": rows, "plant": choose(rows, PLANT_BAR), "filter": choose(rows, FILTER_BAR),
+            "filter_any": choose(rows, FILTER_BAR, None)}
 
 
 def format_report(result: dict) -> str:
@@ -129,4 +132,8 @@ def format_report(result: dict) -> str:
     p, f = result["plant"], result["filter"]
     lines.append(f"cheapest DP5 within {PLANT_BAR:g} rad (plant): x {p.substeps} ({p.aba_calls} ABA calls)")
     lines.append(f"cheapest DP5 within {FILTER_BAR:g} rad (filters): x {f.substeps} ({f.aba_calls} ABA calls)")
+    if "filter_any" in result:
+        a = result["filter_any"]
+        lines.append(f"cheapest of any method within {FILTER_BAR:g} rad (filters): {a.integrator.upper()} "
+                     f"x {a.substeps} ({a.aba_calls} ABA calls)")
     return "\n".join(lines)
