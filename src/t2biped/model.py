@@ -359,13 +359,6 @@ def _read_landmarks(model: pin.Model, data: pin.Data, ids: tuple) -> dict[str, n
     return marks
 
 
-def _landmarks_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`landmarks` without the input checks, for the loop's hot path: ``q`` a finite
-    float (nq,) array and ``data`` the model's own (checked once where the loop is built)."""
-    pin.framesForwardKinematics(model, data, q)
-    return _read_landmarks(model, data, _landmark_ids(model))
-
-
 def stance_to_floating(q: np.ndarray, v: np.ndarray | None = None,
                        params: BipedParams | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Map a stance-rooted (q, qd) to the floating model's (q, qd).
