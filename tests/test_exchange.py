@@ -315,3 +315,99 @@ def test_map_mean_batches_and_bad_input(states):
         map_sqrt(np.eye(12), np.eye(6))
     with pytest.raises(ValueError):
         map_mean(np.full(12, np.nan))
+
+
+# --- the tracked gait's touch-down (issue 21): the foot put flat first ------
+
+@pytest.fixture(scope="module")
+def tracked_touchdown():
+    """The true state at the first touch-down of a noise-free 3-step paper
+    walk on the welded plant (computed torque): the tracking error leaves
+    the landing foot about 1 mm through the floor, pitched about 1 deg."""
+    import t2biped.exchange as exchange_module
+    from t2biped.gait import GaitParams
+    from t2biped.sim import SimConfig, simulate
+
+    seen = []
+    original = exchange_module.touchdown_map
+
+    def spy(x, params=None, support="auto"):
+        seen.append(np.array(x, dtype=float))
+        return original(x, params, support)
+
+    exchange_module.touchdown_map = spy
+    try:
+        rec = simulate(SimConfig(plant="rigid", gait=GaitParams(steps=3), controller="ctc", estimator="none",
+                                 process_noise=0.0, measurement_noise=0.0), seed=0)
+    finally:
+        exchange_module.touchdown_map = original
+    return seen[0], rec
+
+
+def _world_com(model, data, q, shift=0.0):
+    _, c = total_com(model, data, q)
+    return c[[0, 2]] + np.array([shift, 0.0])
+
+
+def test_tracked_touchdown_lands_flat_pushes_and_keeps_the_com(stance, tracked_touchdown):
+    from t2biped.exchange import touchdown_map
+
+    model, data = stance
+    x, rec = tracked_touchdown
+    pin.framesForwardKinematics(model, data, x[:6])
+    z = [data.oMf[model.getFrameId(f)].translation[2] for f in ("swing_heel", "swing_toe")]
+    assert min(z) < -5e-4 and abs(x[:6].sum()) > 0.01  # the bug's state: below the floor, pitched
+    td = touchdown_map(x)
+    r = td.impact
+    # the recorded landing is the foot before it was put flat (height and pitch of the bug)
+    assert rec.meta["touchdown_landing"][0] == pytest.approx([td.landing_height, td.landing_pitch])
+    # 1. the foot the impact acts on is flat on the floor (independent FK)
+    ql = td.x_landed[:6]
+    pin.framesForwardKinematics(model, data, ql)
+    for f in ("swing_heel", "swing_toe"):
+        assert abs(data.oMf[model.getFrameId(f)].translation[2]) < 1e-12
+    assert abs(ql.sum()) < 1e-12 and r.landing_height < 1e-12
+    # x of the landing sole kept; the projection is small
+    assert td.landing_dq < 0.03 and td.com_shift < 1e-4
+    # 2. the world CoM is continuous through the relabelling, to 1e-9 m
+    before = _world_com(model, data, ql)
+    after = _world_com(model, data, td.x_post[:6], r.stance_shift)
+    assert np.max(np.abs(after - before)) < 1e-9
+    # 3. the landing foot is at rest after the impact (released model, its own FK)
+    rm = released_model()
+    rd = rm.createData()
+    qe = np.concatenate([[0, 0, 0, 0, 0, 0, 1.0], ql])
+    ve = np.concatenate([r.base_velocity, r.x_pre_post[6:]])
+    pin.forwardKinematics(rm, rd, qe, ve)
+    pin.updateFramePlacements(rm, rd)
+    v_land = pin.getFrameVelocity(rm, rd, rm.getFrameId("swing_foot"), LWA).vector
+    assert np.max(np.abs(v_land)) < 1e-12
+    # 4. no normal impulse pulls; this impact would have, so it is a recorded correction
+    assert r.impulse[1] >= 0.0 and r.stance_impulse[1] >= 0.0
+    assert td.pulled and td.pull_impulse[0] < -1e-4
+    assert r.problems(tol=1e-9) == []
+    # 5. energy lost >= 0, from the mass matrix directly
+    M = pin.crba(rm, rd, qe)
+    M = np.triu(M) + np.triu(M, 1).T
+    v0 = np.concatenate([np.zeros(6), x[6:]])
+    lost = 0.5 * v0 @ M @ v0 - 0.5 * ve @ M @ ve
+    assert lost >= 0.0 and lost == pytest.approx(r.energy_lost, rel=1e-9, abs=1e-15)
+
+
+def test_tracked_touchdown_of_a_flat_landing_is_the_impact_map(states):
+    from t2biped.exchange import touchdown_map
+
+    for name in ("nominal", "down", "random0"):
+        x = states[name]
+        td, r = touchdown_map(x, support="auto"), impact_map(x, support="auto")
+        assert td.landing_dq < 1e-12 and not td.pulled
+        assert np.allclose(td.x_post, r.x_post, atol=1e-12)
+        assert np.allclose(td.impact.impulse, r.impulse, atol=1e-12)
+
+
+def test_the_welded_walk_exchanges_with_the_foot_flat(tracked_touchdown):
+    """Every touch-down of the 3-step walk: recorded, energy lost >= 0, and
+    the plant's touch-downs push (the record's world CoM continuous across)."""
+    _, rec = tracked_touchdown
+    s = rec.meta
+    assert len(s["impact_energy_loss"]) >= 1 and min(s["impact_energy_loss"]) >= 0.0

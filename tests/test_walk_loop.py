@@ -12,7 +12,7 @@ import pytest
 
 from t2biped import estimation
 from t2biped.dynamics import BipedProcess
-from t2biped.exchange import exchange_jacobian, impact_map, mirror_state
+from t2biped.exchange import exchange_jacobian, impact_map, mirror_state, touchdown_map
 from t2biped.gait import GaitParams, plan_step
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
 
@@ -38,14 +38,20 @@ def test_walk_record_marks_steps_and_touchdowns(walk):
     assert len(s["mzsm_per_step"]) == 3
 
 
-def test_exchange_in_the_record_is_the_impact_map_of_the_pre_impact_state(walk):
+def test_exchange_in_the_record_is_the_touchdown_map_of_the_pre_impact_state(walk):
     # the state before touch-down is the plant flow of sample 39's hold; re-run that hold
+    # (the foot put flat on the floor, then the impact: t2biped.exchange.touchdown_map)
     config = SimConfig(preset="calibrated", process_noise=0, measurement_noise=0, gait=STEPS)
     f = BipedProcess(dt=config.gait.dt, substeps=config.plant_substeps)
     x_pre = f(walk["x_true"][39], walk["tau"][39])
-    res = impact_map(x_pre, config.biped, config.impact_support)
+    td = touchdown_map(x_pre, config.biped, config.impact_support)
+    res = td.impact
     np.testing.assert_allclose(walk["x_true"][40], res.x_post, atol=1e-12)
     assert walk.meta["impact_energy_loss"][0] == pytest.approx(res.energy_lost, abs=1e-15)
+    assert walk.meta["touchdown_landing"][0] == pytest.approx([td.landing_height, td.landing_pitch], abs=1e-15)
+    # the foot the impact acted on was flat on the floor; without that the map differs by the projection
+    assert res.landing_height < 1e-12 and td.landing_height > 5e-4
+    assert np.max(np.abs(impact_map(x_pre, config.biped, config.impact_support).x_post - res.x_post)) > 1e-3
 
 
 def test_single_step_default_is_unchanged_by_the_walk_machinery():

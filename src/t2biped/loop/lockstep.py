@@ -26,7 +26,7 @@ from ..config import SimConfig
 from ..control import PID, ComputedTorqueGains, feedforward_torques
 from ..dynamics import BipedProcess
 from ..errors import ParameterError
-from ..exchange import exchange_jacobian, impact_map
+from ..exchange import exchange_jacobian, touchdown_map
 from ..gait import GaitParams, set_trunk_pitch, trunk_reference
 from ..io import RunRecord
 from ..model import landmarks, stance_model
@@ -129,8 +129,8 @@ class Parts:
     exchanges: frozenset
 
     def impact(self, x: np.ndarray) -> np.ndarray:
-        """The support exchange on a state (impact, then the mirror map)."""
-        return impact_map(x, self.config.biped, self.config.impact_support).x_post
+        """The support exchange on a state (the foot put flat, the impact, then the mirror map): the plant's."""
+        return touchdown_map(x, self.config.biped, self.config.impact_support).x_post
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """The Jacobian of :meth:`impact` at x."""

@@ -11,11 +11,18 @@ a vertical ground reaction :math:`F_z \le 0` at the start of a hold
 (``fall_offset`` 0).
 
 Support exchange (:meth:`RigidPlant.exchange`): double support is
-instantaneous; the landing foot hits the ground inelastically
-(:func:`t2biped.exchange.impact_map`, Pinocchio's impulse dynamics with a
+instantaneous. The tracked landing foot is first put flat on the floor (a
+mass-weighted projection of the joint angles: the welded model lets it
+end up to about 1 mm through the floor, pitched about 1 deg, at the paper
+gait's touch-down), then it hits the ground inelastically
+(:func:`t2biped.exchange.touchdown_map`: Pinocchio's impulse dynamics with a
 contact on the landing foot; ``support`` says which points of the old
 stance foot may stay on the ground, default "auto": the first consistent of
-released, toe, heel, flat), then the legs are relabelled by the mirror map.
+released, toe, heel, flat; an impact that would pull is kept as a recorded
+velocity correction), then the legs are relabelled by the mirror map.
+``touchdowns`` holds the last exchange's :class:`~t2biped.exchange.Touchdown`
+per run; the record's ``touchdown_landing`` keeps the foot's height and
+pitch before it was put flat.
 
 The centre of pressure reported is the welded model's ZMP where it exists
 (:math:`F_z > 0`); the foot pose is flat at the current stance ankle,
@@ -99,19 +106,23 @@ class RigidPlant(Plant):
         self.stance_x = np.zeros(self.n_runs)
 
     def exchange(self, mask: np.ndarray) -> Exchange:
-        from ..exchange import impact_map
+        from ..exchange import touchdown_map
 
         B = self.n_runs
         out = Exchange(stance_x=self.stance_x.copy(), energy_lost=np.full(B, np.nan),
                        qd_jump=np.full((B, 6), np.nan), landing_height=np.full(B, np.nan),
                        landing_pitch=np.full(B, np.nan))
         x = self._x.copy()
+        self.touchdowns: dict[int, object] = {}
         for b in np.flatnonzero(mask):
-            res = impact_map(x[b], self._impact_params[b], self.support)
+            td = touchdown_map(x[b], self._impact_params[b], self.support)
+            res = td.impact
             x[b] = res.x_post
             self.stance_x[b] += res.stance_shift
+            self.touchdowns[int(b)] = td
             out.energy_lost[b], out.qd_jump[b] = res.energy_lost, res.qd_jump
-            out.landing_height[b], out.landing_pitch[b] = res.landing_height, res.landing_pitch
+            # how far the tracked foot was from flat on the floor, before it was put there
+            out.landing_height[b], out.landing_pitch[b] = td.landing_height, td.landing_pitch
         self._x = x
         out.stance_x = self.stance_x.copy()
         return out
