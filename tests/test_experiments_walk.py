@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 from t2biped.cli import main as cli
 from t2biped.io import load_run
@@ -71,3 +72,47 @@ def test_survival_curves_that_coincide_are_offset_and_say_so(tmp_path, monkeypat
     assert len({tuple(y) for y in ys}) == 3                       # no two drawn on top of each other
     assert np.allclose(np.mean(ys, axis=0), [1.0, 0.0, 0.0])       # offsets centred on the truth
     assert len({k["linestyle"] for _, k in drawn}) == 3
+
+
+def test_walk_preview_gait_files_match_records(tmp_path, capsys):
+    """`t2biped walk --gait preview`: one row per plant, its walk metrics recounted from the saved records
+    (meta["walk"], computed by the walk driver from the plant's measured forces)."""
+    out = tmp_path / "walk"
+    code = cli(["walk", "--gait", "preview", "--seeds", "2", "--steps", "2", "--plants", "rigid,mujoco",
+                "--out", str(out), "--jobs", "1", "--save-runs", str(out / "runs"), "--no-progress"])
+    assert code == 0
+    assert "walked every step" in capsys.readouterr().out
+    rows = {r["plant"]: r for r in csv.DictReader(open(out / "walk.csv"))}
+    assert sorted(rows) == ["mujoco", "rigid"]
+    records = [load_run(p) for p in sorted((out / "runs").glob("*.npz"))]
+    assert len(records) == 4
+    for plant, row in rows.items():
+        mine = [r for r in records if r.config["plant"] == plant]
+        assert len(mine) == 2 and all(r.config["gait_name"] == "preview" for r in mine)
+        walks = [r.meta["walk"] for r in mine]
+        walked = [summarize(r)["steps_walked"] for r in mine]
+        assert walked == [w["steps_walked"] for w in walks] == [2, 2]
+        assert float(row["steps_walked_mean"]) == 2.0 and json.loads(row["survival"]) == [1.0, 1.0, 1.0]
+        assert float(row["distance_mean_m"]) == np.mean([w["distance"] for w in walks])
+        assert float(row["speed_mean_m_s"]) == np.mean([w["speed"] for w in walks])
+        assert float(row["min_margin_single_m"]) == min(w["min_margin_single"] for w in walks)
+        assert float(row["mzsm_mean_m"]) == np.mean([w["mzsm"] for w in walks])
+        assert float(row["max_flat_foot_pitch_deg"]) == max(w["max_flat_foot_pitch_deg"] for w in walks)
+        assert int(row["scuffs"]) == sum(w["scuffs"] for w in walks) == 0
+        # the walk metrics against the record's own arrays (single support: the stance sole's margin)
+        rec = mine[0]
+        single = rec["phase"] == 1  # PHASES: stand, single, double
+        assert float(row["min_margin_single_m"]) == pytest.approx(rec["margin"][single].min(), abs=1e-12)
+        assert 0.02 <= float(row["min_margin_single_m"]) < 0.05   # issue 21: >= 2 cm
+        assert int(row["walked_all"]) == 2 and int(row["ended_fall"]) == 0
+    assert float(rows["rigid"]["max_flat_foot_pitch_deg"]) < 1e-9   # welded: flat up to round-off
+    assert 0.0 < float(rows["mujoco"]["max_flat_foot_pitch_deg"]) <= 1.0
+    assert (out / "survival.png").stat().st_size > 5000
+    text = (out / "walk.md").read_text()
+    assert "preview gait" in text and "min single-support CoP margin" in text and "scuffs" in text
+
+
+def test_walk_preview_gait_refuses_noise(tmp_path, capsys):
+    code = cli(["walk", "--gait", "preview", "--seeds", "1", "--steps", "1", "--noise", "paper",
+                "--out", str(tmp_path), "--jobs", "1", "--no-progress"])
+    assert code == 2 and "noise-free" in capsys.readouterr().err

@@ -454,17 +454,27 @@ def _list_of(allowed: tuple[str, ...], what: str):
 def cmd_walk(args: argparse.Namespace) -> int:
     from .walk import run_walk
 
-    presets = preset_list(args.presets)
+    if args.gait == "preview":
+        if args.noise or args.filter_q is not None or args.model_error:
+            print("t2biped walk --gait preview: the preview gait walks noise-free on the nominal plant for now "
+                  "(--noise none; no --filter-q, no --model-error): the T2FLC and the estimators on the walk are "
+                  "the next issue's", file=sys.stderr)
+            return 2
+        presets: list = []
+    else:
+        presets = preset_list(args.presets)
     _check_folders(args)
+    noise = (0.0 if args.gait == "preview" else 1e-3) if args.noise is None else args.noise
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
     if args.model_error:
         extra["model_error"] = args.model_error
     backend = backend_from_args(args)
     stored = store_from_args(args)
     result = _run_experiment(args, lambda: run_walk(
-        args.seeds, steps=args.steps, first_seed=args.first_seed, noise=args.noise, presets=presets,
+        args.seeds, steps=args.steps, first_seed=args.first_seed, noise=noise, presets=presets,
         readings=args.readings, plants=args.plants, backend=backend, out_dir=args.out,
-        save_runs=args.save_runs, progress=_progress(args), sim_extra=extra, partial=True, **stored))
+        save_runs=args.save_runs, progress=_progress(args), sim_extra=extra, partial=True, gait=args.gait,
+        **stored))
     status = _finish(result, "walk", args)
     if result.rows and result.grid.n_ok:
         from .walk import endings_line
@@ -562,14 +572,21 @@ def add_parsers(subparsers: Any) -> None:
         "walk", help="walking experiment: steps walked before a fall, survival over many steps",
         description="Every Table 3 configuration walks --steps steps of the periodic gait, per noise "
                     "reading and plant; a tip ends a walk on the rigid plant, the fall criterion on "
-                    "MuJoCo. Writes walk.csv, walk.md and survival.png.")
+                    "MuJoCo. With --gait preview, the preview-control walk on each plant instead, with its "
+                    "walk metrics. Writes walk.csv, walk.md and survival.png.")
     _common(p, seeds=100, out="out")
     p.add_argument("--steps", type=_steps, default=10, metavar="N",
                    help=f"steps to walk, 1 to {MAX_STEPS} (default 10)")
-    p.add_argument("--noise", type=_variance, default=1e-3, metavar="VAR",
-                   help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
+    p.add_argument("--gait", default="paper", choices=["paper", "preview"],
+                   help="paper (every Table 3 configuration on the paper's step) or preview (the ZMP "
+                        "preview-control walk with double support: noise-free computed torque, one row per "
+                        "plant with the walk metrics) (default: paper)")
+    p.add_argument("--noise", type=_variance, default=None, metavar="VAR",
+                   help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3; none with "
+                        "--gait preview, the only one it takes)")
     p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
-                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated)")
+                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated; not used by "
+                        "--gait preview)")
     p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=["model", "state"],
                    metavar="LIST", help="where w enters, comma-separated (default: model,state)")
     p.add_argument("--plants", type=_list_of(PLANTS, "plants"), default=["rigid", "mujoco"], metavar="LIST",

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["SUMMARY_KEYS", "summary_from_record"]
+__all__ = ["SUMMARY_KEYS", "WALK_METRIC_KEYS", "summary_from_record"]
+
+#: The walk metrics a preview-gait run adds to its summary, under "walk" (from the record's
+#: ``meta["walk"]``, :func:`t2biped.preview_walk.walk_preview`): SI units, pitch in degrees.
+WALK_METRIC_KEYS = ("steps_walked", "steps_planned", "fell", "fall_time", "fall_cause", "distance", "speed",
+                    "min_margin_single", "min_margin", "mzsm", "min_foot_margin_double",
+                    "max_flat_foot_pitch_deg", "min_swing_clearance", "scuffs", "early_contacts")
 
 #: Keys of a successful simulate-run's summary (all deterministic in the seed).
 SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",
@@ -25,7 +31,7 @@ def summary_from_record(record: Any) -> dict[str, Any]:
 
     s = summarize(record)
     n = int(record.n_samples)
-    return {
+    out = {
         "mzsm": float(s["mzsm"]),
         "min_margin": float(s["min_margin"]),
         "samples_outside": int(s["samples_outside"]),
@@ -46,3 +52,7 @@ def summary_from_record(record: Any) -> dict[str, Any]:
         "mse_per_joint": [float(v) for v in s["mse_per_joint"]],
         "estimator_recoveries": int(record.meta.get("estimator_recoveries", 0) or 0),
     }
+    walk = record.meta.get("walk")
+    if isinstance(walk, dict):  # a preview-gait walk: its own metrics too
+        out["walk"] = {k: walk.get(k) for k in WALK_METRIC_KEYS}
+    return out
