@@ -162,3 +162,31 @@ def test_failed_runs_are_named(tmp_path, capsys):
     n_failed = int(re.search(r"runs \((\d+) failed\)", out).group(1))
     assert n_failed == 1 and out.count("\n  - ") == n_failed  # the bootstrap PF diverges at seed 0
     assert "failed runs (" in out and "  - pf (" in out
+
+
+def test_gait_sweep_png_is_redrawn_from_a_finished_sweep_or_a_reduced_one(tmp_path, monkeypatch, capsys):
+    """The heat map reads a finished `walk-sweep` CSV back to the rows it was written from; without one
+    it runs the reduced sweep (MuJoCo, REDUCED_SWEEP_STEPS steps) and says so."""
+    from t2biped import figures
+    from t2biped.experiments import gait_sweep as sweep
+
+    rows = [{"plant": "mujoco", "step_length": L, "step_time": 0.8, "double_support_fraction": f,
+             "double_support": 0.8 * f, "com_height": 0.26, "steps": 4, "steps_walked": 4 if L < 0.1 else 2,
+             "fell": L >= 0.1, "reachable": True, "min_margin_single": 0.03 + L / 10,
+             "max_flat_foot_pitch_deg": 0.1, "scuffs": 0, "speed": 0.1, "fall_cause": ""}
+            for L in (0.04, 0.1) for f in (0.25, 0.5)]
+    sweep.write_gait_sweep(rows, tmp_path / "sweep")
+    monkeypatch.setattr(figures, "GAIT_SWEEP_CSV", tmp_path / "sweep" / "gait_sweep.csv")
+    back, source = figures.gait_sweep_rows()
+    assert source.startswith("redrawn from")
+    for a, b in zip(rows, back):
+        for key in ("step_length", "double_support_fraction", "steps_walked", "fell", "reachable",
+                    "min_margin_single"):
+            assert b[key] == pytest.approx(a[key]), key
+    calls = []
+    monkeypatch.setattr(figures, "GAIT_SWEEP_CSV", tmp_path / "none.csv")
+    monkeypatch.setattr(sweep, "gait_sweep", lambda **kw: calls.append(kw) or rows)
+    code = main(["figures", "--out", str(tmp_path / "img"), "--only", "gait_sweep.png", "--no-progress"])
+    assert code == 0 and calls == [{"plants": ("mujoco",), "steps": figures.REDUCED_SWEEP_STEPS}]
+    assert "a reduced sweep" in capsys.readouterr().out
+    assert (tmp_path / "img" / "gait_sweep.png").stat().st_size > 5000

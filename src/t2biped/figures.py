@@ -20,6 +20,10 @@ canvas and Pillow are; the headless browser's WebGL is close to it):
 ``figure3.png``            Figures 3 and 4 of :mod:`t2biped.experiments.plots`, from
 ``figure4.png``            a small ``filters`` run (``--seeds``, default 10) under the
                            ``model`` reading, loop driven by SRUKF + T2FLC
+``walk.gif``               a 20-step preview walk on MuJoCo: both legs and feet,
+                           the support polygon, the CoP (:func:`walk_gif`)
+``gait_sweep.png``         the preview walk's gait sweep (redrawn from
+                           :data:`GAIT_SWEEP_CSV`, else a reduced sweep)
 =========================  =====================================================
 
 Images that do not exist yet are listed in :data:`TODO` (name, what it
@@ -35,6 +39,7 @@ From Python::
 from __future__ import annotations
 
 import io
+import math
 import sys
 import warnings
 from dataclasses import dataclass, field
@@ -44,7 +49,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 __all__ = ["IMAGES", "TODO", "STRIP_READINGS", "FiguresReport", "make_figures", "stick_points",
-           "draw_stick", "strip_figure", "step_gif", "replay_screenshot", "main_job_config",
+           "draw_stick", "strip_figure", "step_gif", "walk_gif", "walk_record", "replay_screenshot", "main_job_config",
            "strip_config", "add_figures_parser"]
 
 #: Every image :func:`make_figures` writes, by file name, with what it shows.
@@ -60,7 +65,19 @@ IMAGES: dict[str, str] = {
     "survival.png": "walking: fraction of runs still walking at each step, noise-free, both plants",
     "typecompare.png": "T1FLC against T2FLC tuned at equal cost: held-out margin and tip rate "
                        "against plant model error, per noise reading",
+    "walk.gif": "a 20-step preview walk on MuJoCo: both legs and feet, the support polygon, the CoP",
+    "gait_sweep.png": "the preview walk's gait sweep: steps walked and min single-support margin per "
+                      "step length x double support",
 }
+#: Where the gait sweep's heat map is redrawn from when a full sweep has been
+#: run (``t2biped walk-sweep --out out/walk_sweep``, about 75 s); otherwise
+#: :func:`make_figures` runs a reduced sweep (MuJoCo, :data:`REDUCED_SWEEP_STEPS`
+#: steps a walk) and says so.
+GAIT_SWEEP_CSV = Path("out/walk_sweep/gait_sweep.csv")
+#: Steps a walk of the reduced sweep (the full sweep walks 10).
+REDUCED_SWEEP_STEPS = 4
+#: Steps of the walk in walk.gif.
+WALK_GIF_STEPS = 20
 #: Where the T1-against-T2 figure is redrawn from when that study has been run
 #: (``t2biped compare-types --out out/typecompare``, ~15 min); otherwise
 #: :func:`make_figures` skips that image, and says so, rather than draw a
@@ -316,6 +333,131 @@ def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[
     return atomic_write_bytes(Path(path), buf.getvalue())
 
 
+def walk_record(steps: int = WALK_GIF_STEPS, plant: str = "mujoco"):
+    """The noise-free preview walk of ``steps`` steps on ``plant`` (its run record)."""
+    from .gait import GaitParams
+    from .sim import SimConfig, simulate
+
+    return simulate(SimConfig(controller="ctc", estimator="none", process_noise=0.0, measurement_noise=0.0,
+                              plant=plant, gait_name="preview", gait=GaitParams(steps=int(steps))), SEED)
+
+
+def _gif_bytes(images: list, duration: int, colors: int = 64) -> bytes:
+    """Frames (PIL RGB images) to a looping GIF with one palette made from all of them."""
+    from PIL import Image
+
+    w, h = images[0].size
+    mosaic = Image.new("RGB", (w, h * len(images)))
+    for i, im in enumerate(images):
+        mosaic.paste(im, (0, i * h))
+    palette = mosaic.quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=duration,
+                   loop=0, optimize=False, disposal=1)
+    return buf.getvalue()
+
+
+def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[float, float] = (5.0, 2.6),
+             dpi: int = 72, speed: float = 1.0, window: float = 0.7, title: str = "") -> Path:
+    """Animated GIF of a preview walk (a record of :func:`t2biped.preview_walk.preview_record`).
+
+    Each frame: the stick figure of both legs with both feet (Pinocchio FK of
+    the stance model at the true joint angles, placed at the stance ankle's
+    world x), the support polygon on the floor (the stance sole, or the hull
+    of both soles in double support: the record's ``support``), the total CoP
+    of the measured ground forces (green, red when its margin is < 0), and
+    the phase. The view follows the robot, ``window`` m wide; one frame every
+    ``frame_step`` samples at ``speed`` times real time.
+    """
+    from PIL import Image
+
+    from .experiments.output import atomic_write_bytes
+    from .model import stance_model
+
+    t = np.asarray(record["t"])
+    x_true = np.asarray(record["x_true"])
+    x_st = np.asarray(record["stance_ankle_x"])
+    support = np.asarray(record["support"]) + x_st[:, None]
+    cop = np.asarray(record["zmp_true"])[:, 0] + x_st
+    margin = np.asarray(record["margin"])
+    phase = np.asarray(record["phase"]) if "phase" in record.arrays else np.ones(len(t), dtype=int)
+    steps = np.asarray(record["step_index"])
+    names = ("standing", "single support", "double support")
+    n_exchanged = np.concatenate([[0], np.cumsum(np.diff(x_st) != 0)])
+    model = stance_model()
+    data = model.createData()
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.025
+    images = []
+    for k in range(0, len(t), max(1, int(frame_step))):
+        fig = _figure(*size)
+        ax = fig.add_axes((0.01, 0.01, 0.98, 0.80))
+        pts = stick_points(x_true[k], model, data)
+        hip = pts["leg"][2, 0] + x_st[k]
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        for m in np.arange(np.floor(hip - window), hip + window, 0.1):  # floor ticks every 0.1 m
+            ax.plot([m, m], [-0.012, 0.0], color="0.75", lw=0.8)
+        ax.fill_between(support[k], [-0.008, -0.008], [0.0, 0.0], color=_ZMP, alpha=0.35, lw=0)
+        ax.plot(support[k], [-0.004, -0.004], "-", color=_ZMP, lw=1.2)
+        # colour by physical leg: the labels swap at every exchange, the legs do not
+        stance_c, swing_c = (_TRUE, _EST) if n_exchanged[k] % 2 == 0 else (_EST, _TRUE)
+        shift = np.array([x_st[k], 0.0])
+        for key, color in (("stance_foot", stance_c), ("swing_foot", swing_c)):
+            ax.plot(*(pts[key] + shift).T, "-", color=color, lw=2.0, solid_capstyle="round", zorder=3)
+        ax.plot(*(pts["leg"][:3] + shift).T, "-", color=stance_c, lw=2.0, solid_capstyle="round", zorder=4)
+        ax.plot(*(pts["leg"][2:] + shift).T, "-", color=swing_c, lw=2.0, solid_capstyle="round", zorder=3)
+        ax.plot(*(pts["trunk"] + shift).T, "-", color="0.25", lw=3.6, solid_capstyle="round", zorder=5)
+        ax.plot(*(pts["trunk_com"] + shift), "o", color="0.25", ms=3.2, zorder=5)
+        ok = margin[k] >= 0
+        ax.plot([cop[k]], [-0.02], "^", color=_ZMP if ok else _OFF, ms=6)
+        ax.set_xlim(hip - window / 2, hip + window / 2)
+        ax.set_ylim(-0.04, 0.5)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        ph = names[int(phase[k])] if 0 <= int(phase[k]) < len(names) else ""
+        fig.text(0.02, 0.97, f"t = {t[k]:5.2f} s   step {int(steps[k]) + 1}   {ph}", fontsize=8, va="top")
+        fig.text(0.98, 0.97, "the two legs (blue, orange), support polygon (green), CoP ^", fontsize=6,
+                 va="top", ha="right", color="0.3")
+        if title:
+            fig.text(0.02, 0.89, title, fontsize=6.5, va="top", color="0.3")
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3].copy()))
+    duration = max(20, int(round(1000.0 * dt * max(1, int(frame_step)) / speed)))
+    return atomic_write_bytes(Path(path), _gif_bytes(images, duration, colors=32))
+
+
+def gait_sweep_rows(progress: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], str]:
+    """The gait sweep's rows, read from :data:`GAIT_SWEEP_CSV` when a full sweep is there, else a reduced
+    sweep (MuJoCo, :data:`REDUCED_SWEEP_STEPS` steps a walk, the default grid); and where they came from."""
+    from .experiments.gait_sweep import gait_sweep
+
+    if GAIT_SWEEP_CSV.is_file():
+        import csv
+
+        numbers = ("step_length", "step_time", "double_support_fraction", "double_support", "com_height",
+                   "min_margin_single", "max_flat_foot_pitch_deg", "speed")
+        integers = ("steps", "steps_walked", "scuffs")
+        flags = ("fell", "reachable")
+        rows = []
+        for row in csv.DictReader(GAIT_SWEEP_CSV.open()):
+            out: dict[str, Any] = dict(row)
+            for k in numbers:
+                if k in out:
+                    out[k] = float(out[k]) if out[k] not in ("", None) else math.nan
+            for k in integers:
+                if k in out:
+                    out[k] = int(float(out[k]))
+            for k in flags:
+                if k in out:
+                    out[k] = str(out[k]).strip().lower() in ("true", "1")
+            rows.append(out)
+        return rows, f"redrawn from {GAIT_SWEEP_CSV}"
+    rows = gait_sweep(plants=("mujoco",), steps=REDUCED_SWEEP_STEPS)
+    return rows, (f"a reduced sweep: MuJoCo, {REDUCED_SWEEP_STEPS} steps a walk (the full one: "
+                  f"`t2biped walk-sweep --out {GAIT_SWEEP_CSV.parent}`, then `t2biped figures --only gait_sweep.png`)")
+
+
 # ---------------------------------------------------------------------------
 # the Meshcat screenshot
 # ---------------------------------------------------------------------------
@@ -549,6 +691,23 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
                        "--only typecompare.png`")
                 report.skipped["typecompare.png"] = why
                 say(f"skipped {out_dir / 'typecompare.png'}: {why}")
+        if "walk.gif" in wanted:
+            bar.drawing("walk.gif")
+            rec = walk_record(WALK_GIF_STEPS, "mujoco")
+            report.runs += 1
+            s = rec.meta["walk"]
+            wrote(walk_gif(rec, out_dir / "walk.gif", frame_step=max(4, frame_step),
+                           title=f"preview gait, computed torque, MuJoCo: {s['steps_walked']} of "
+                                 f"{s['steps_planned']} steps, min single-support CoP margin "
+                                 f"{1000 * s['min_margin_single']:.0f} mm"))
+        if "gait_sweep.png" in wanted:
+            bar.drawing("gait_sweep.png")
+            from .experiments.gait_sweep import gait_sweep_figure
+
+            rows, source = gait_sweep_rows()
+            say(f"gait_sweep.png: {source}")
+            report.runs += 0 if source.startswith("redrawn") else len(rows)
+            wrote(gait_sweep_figure(rows, out_dir / "gait_sweep.png"))
         bar.drawing("done")
         for name, what, waits in TODO:
             say(f"not yet: {name} ({what}; waits for {waits})")
