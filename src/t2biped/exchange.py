@@ -531,11 +531,11 @@ class Touchdown:
     """(12,) the state the impact acted on, OLD coordinates: q put flat on
     the floor, qd unchanged."""
     landing_height: float
-    """Largest |z| of the landing heel and toe BEFORE the projection (m)."""
+    """Largest ``abs(z)`` of the landing heel and toe BEFORE the projection (m)."""
     landing_pitch: float
     """Pitch of the landing foot before the projection (rad)."""
     landing_dq: float
-    """max |q_landed - q_pre| (rad): the size of the projection."""
+    """``max(abs(q_landed - q_pre))`` (rad): the size of the projection."""
     com_shift: float
     """How far the projection moved the world CoM (m, max over x, z)."""
     pulled: bool
@@ -575,7 +575,7 @@ def land_flat(q: np.ndarray, params: BipedParams | None = None) -> np.ndarray:
 
     .. math:: q \leftarrow q - M^{-1} J^T (J M^{-1} J^T)^{-1} r(q),
 
-    iterated (Gauss-Newton) to |r| < 1e-14, r = (z, pitch) of the sole point
+    iterated (Gauss-Newton) to ``max(abs(r)) < 1e-14``, r = (z, pitch) of the sole point
     below the swing ankle, J = dr/dq. The stance foot stays welded. The
     same projection as the preview walk's welded plant
     (:meth:`t2biped.plants.rigid_walk.RigidWalkPlant.touchdown`)."""

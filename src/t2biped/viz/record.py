@@ -41,7 +41,14 @@ REPLAY_ARRAYS: dict[str, tuple[int, ...]] = {
 #: :attr:`t2biped.plants.PlantStep.foot_pose`): the true robot is drawn
 #: moved by it, so a tipping or sliding foot shows.
 OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"trunk_target": (), "margin": (), "foot_pose": (3,),
-                                               "stance_ankle_x": ()}
+                                               "stance_ankle_x": (), "support": (2,), "contacts": (2,),
+                                               "q_walker": (9,)}
+#: ``support`` ([lo, hi] x of the support polygon relative to the stance
+#: ankle: the stance sole, or the hull of both soles in double support) and
+#: ``contacts`` ([stance, swing] planned on the floor) are a preview walk's
+#: (:func:`t2biped.preview_walk.preview_record`); so is ``q_walker``, whose
+#: first three columns (the stance sole's x, z, pitch in the world) stand in
+#: for ``foot_pose`` when the record has none.
 
 
 @dataclass(frozen=True)
@@ -71,6 +78,11 @@ class ReplayRun:
     stance_x: np.ndarray | None = None
     """(N,) world x of the current stance ankle (a multi-step walk); None: 0. States,
     ZMPs and the trunk target are relative to it; the replay moves them by it."""
+    support: np.ndarray | None = None
+    """(N, 2) [lo, hi] x of the support polygon relative to the stance ankle (a
+    preview walk), or None (the stance sole only)."""
+    contacts: np.ndarray | None = None
+    """(N, 2) [stance, swing] foot planned on the floor (1) or not (0), or None."""
 
     @property
     def n_samples(self) -> int:
@@ -226,8 +238,10 @@ def prepare_run(record: RecordLike, label: str | None = None) -> ReplayRun:
         q_true=_floating(arrays["x_true"], params), q_est=_floating(arrays["x_est"], params),
         zmp_true=arrays["zmp_true"], zmp_believed=arrays["zmp_believed"],
         trunk_target=extras["trunk_target"], margin=extras["margin"],
-        heel_x=heel, toe_x=toe, params=params, foot_pose=extras["foot_pose"],
-        stance_x=extras["stance_ankle_x"])
+        heel_x=heel, toe_x=toe, params=params,
+        foot_pose=extras["foot_pose"] if extras["foot_pose"] is not None
+        else (extras["q_walker"][:, :3].copy() if extras["q_walker"] is not None else None),
+        stance_x=extras["stance_ankle_x"], support=extras["support"], contacts=extras["contacts"])
 
 
 def _is_single(records: Any) -> bool:

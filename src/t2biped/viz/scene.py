@@ -16,6 +16,8 @@ Scene tree (every run under ``/t2biped/<label>``, runs offset in y)::
       <label>/true/<link>    the true robot, opaque (animated)
       <label>/estimate/<link>  the estimated robot, an orange wireframe (animated)
       <label>/sole, sole_top   stance sole outline on the ground and on the foot
+      <label>/swing_sole       the other foot's sole outline (a walk with ``support``)
+      <label>/support          the support polygon on the ground (a preview walk, animated)
       <label>/zmp_true, zmp_believed   ZMP pins (animated)
       <label>/trunk_com, trunk_reference  true trunk centroid and the FLC's target (animated)
 
@@ -91,6 +93,10 @@ ZMP_BELIEVED_COLOR = 0xD7263D
 TRUNK_REFERENCE_COLOR = 0xC02BD9
 TRUNK_COM_COLOR = 0x202020
 SOLE_COLOR = 0x111111
+#: The support polygon of a preview walk: a translucent green band on the ground.
+SUPPORT_COLOR = 0x2CA02C
+SUPPORT_OPACITY = 0.45
+SUPPORT_THICKNESS = 0.0012
 GROUND_COLOR = 0xDCDCDC
 GRID_COLOR = 0xB4B4B4
 BACKGROUND_TOP = [0.97, 0.97, 0.98]
@@ -250,6 +256,8 @@ class _Geometry:
             self.true = {link: shift @ m for link, m in self.true.items()}
         # the estimate: flat on the current stance foot
         self.est = {link: shift @ m for link, m in link_placements(run.q_est, p).items()}
+        # the support polygon in the world: [lo, hi] x (a preview walk), or None
+        self.support = None if run.support is None else np.asarray(run.support, float) + self.stance_x[:, None]
         trunk_com_local = np.array([0.0, 0.0, p.trunk_com_fraction * p.trunk_length, 1.0])
         self.trunk_com = (self.true["trunk"] @ trunk_com_local)[:, :3]
         self.y_front = p.trunk_width / 2 + 0.015  # beside the trunk, on the camera's side
@@ -337,6 +345,29 @@ def _draw_run(vis: meshcat.Visualizer, gm: _Geometry, y_offset: float, anim: Ani
         vis[f"{base}/{name}"].set_object(_loop(np.column_stack([corners, np.full(4, z)]), SOLE_COLOR))
         if np.any(gm.stance_x):  # a walk: the outline follows the current stance foot
             _animate_points(vis, f"{base}/{name}", at_stance, anim, frames, fps)
+
+    if run.support is not None:
+        # A preview walk: both soles outlined (the swing foot's moves with it: on the
+        # floor in double support) and the support polygon, a translucent band on
+        # the ground under both feet from lo to hi (the stance sole in single
+        # support, the hull of both soles in double support), animated by its x
+        # position and x scale.
+        sw = vis[f"{base}/swing_sole"]
+        sw.set_object(_loop(np.column_stack([corners[:, 0], corners[:, 1] - w, np.full(4, 0.0008 - p.ankle_height)]),
+                            SOLE_COLOR))
+        sw.set_transform(gm.true["r_foot"][0])
+        anim.clips[sw.path] = _clip(frames, fps, gm.true["r_foot"])
+        width = 2 * (w + half)
+        vis[f"{base}/support/band"].set_object(g.Box([1.0, width, SUPPORT_THICKNESS]),
+                                               _material(SUPPORT_COLOR, SUPPORT_OPACITY))
+        lo, hi = gm.support[:, 0], gm.support[:, 1]
+        node = vis[f"{base}/support"]
+        transforms = _positions(np.column_stack([(lo + hi) / 2, np.zeros(n), np.full(n, SUPPORT_THICKNESS / 2)]))
+        node.set_transform(transforms[0])
+        clip = _clip(frames, fps, transforms)
+        clip.tracks["scale"] = AnimationTrack("scale", "vector3", frames.tolist(),
+                                              [[float(max(d, 1e-4)), 1.0, 1.0] for d in hi - lo])
+        anim.clips[node.path] = clip
 
     # ZMP pins: the ZMP is a ground point; the balls stand above the stance
     # foot (which would hide them), true below believed so both stay visible.
@@ -461,6 +492,9 @@ def legend_html(runs: Sequence[ReplayRun], speed: float, offsets: Sequence[float
         f"{_swatch(TRUNK_COM_COLOR)}trunk centroid &nbsp; "
         f"{_swatch(TRUNK_REFERENCE_COLOR)}its fuzzy-controller reference",
     ]
+    if any(run.support is not None for run in runs):
+        rows.append(f"{_swatch(SUPPORT_COLOR, SUPPORT_OPACITY)}support polygon (the stance sole, or both "
+                    "soles' hull in double support); both soles outlined in black")
     for i, run in enumerate(runs):
         where = f" (at y + {offsets[i]:g} m)" if len(runs) > 1 and i < len(offsets) else ""
         rows.append(f"<b>{html.escape(run.label)}</b>{where}: {run.n_samples} samples, "
