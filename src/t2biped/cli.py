@@ -131,19 +131,22 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``t2biped bench WHAT``: the module whose ``run_benchmark()`` and ``format_report()`` it runs.
+BENCHMARKS = {
+    "fuzzy": "t2biped.fuzzy.bench",                 # T2FLC against pyit2fls
+    "estimators": "t2biped.estimation.bench",       # SRUKF against filterpy
+    "runner": "t2biped.experiments.bench",          # the lockstep grid against one simulate per run
+    "plants": "t2biped.plants.bench",               # MuJoCo against the rigid plant
+    "integrators": "t2biped.integration",           # accuracy bars of the integrators
+    "floor": "t2biped.loop.floor",                  # the loop against its ABA floor
+    "release": "t2biped.benchmarks.release",        # today's Table 3 grid against the previous release
+}
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
-    if args.what == "fuzzy":
-        from .fuzzy import bench
-    elif args.what == "runner":
-        from .experiments import bench  # type: ignore[no-redef]
-    elif args.what == "plants":
-        from .plants import bench  # type: ignore[no-redef]
-    elif args.what == "integrators":
-        from . import integration as bench  # type: ignore[no-redef]
-    elif args.what == "floor":
-        from .loop import floor as bench  # type: ignore[no-redef]
-    else:
-        from .estimation import bench  # type: ignore[no-redef]
+    import importlib
+
+    bench = importlib.import_module(BENCHMARKS[args.what])
     result = bench.run_benchmark()
     print(bench.format_report(result))
     return 0
@@ -201,9 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks against peer libraries")
-    p.add_argument("what", choices=["fuzzy", "estimators", "runner", "plants", "integrators", "floor"],
+    p.add_argument("what", choices=list(BENCHMARKS),
                    help="fuzzy (against pyit2fls), estimators (against filterpy), runner (lockstep grid), "
-                        "plants (MuJoCo against rigid), integrators or floor (loop CPU time over its ABA floor)")
+                        "plants (MuJoCo against rigid), integrators, floor (loop CPU time over its ABA floor) or "
+                        "release (today's table3 grid against the previous release, CPU time; a git checkout)")
     p.set_defaults(func=_cmd_bench)
 
     from .figures import add_figures_parser  # light: numpy only until it runs

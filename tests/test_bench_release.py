@@ -1,0 +1,41 @@
+"""``t2biped bench release``: the machinery, on today's code against itself (a ratio of about 1).
+
+The real comparison (against the previous release, minutes of CPU) is the benchmark's, not a test's.
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from t2biped.benchmarks import release
+
+
+def _in_git_checkout() -> bool:
+    try:
+        release._checkout_root()
+        subprocess.run(["git", "-C", str(release._checkout_root()), "rev-parse", "HEAD"], check=True,
+                       capture_output=True, timeout=30)
+        return True
+    except (release.ReleaseBenchError, subprocess.SubprocessError, OSError):
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _in_git_checkout(), reason="bench release needs a git checkout")
+def test_today_against_itself_is_a_ratio_near_one():
+    result = release.run_benchmark(ref="HEAD", seeds=1, rounds=2)
+    assert result.old_runs == result.new_runs > 0
+    assert all(r > 0 for r in result.old_per_run + result.new_per_run)
+    # The same code twice: per-run CPU agrees to within the noise of a few seconds of CPU.
+    assert all(0.5 < r < 2.0 for r in result.ratios), result.ratios
+    text = release.format_report(result)
+    assert "faster per run" in text and "target >= 8x" in text
+
+
+def test_an_unknown_commit_is_a_clear_error(tmp_path):
+    if not _in_git_checkout():
+        pytest.skip("bench release needs a git checkout")
+    with pytest.raises(release.ReleaseBenchError, match="cannot export"):
+        release.export_release("no-such-commit-t2biped", tmp_path)
