@@ -18,8 +18,13 @@ from .gait import GaitParams
 from .loop.registry import controller_kind, estimator_kind, plant_kind
 from .gaits.preview import PreviewGaitParams
 from .params import BipedParams, reject_unknown_fields
+from .walk_sensing import WALK_ESTIMATORS, WalkSensing
 
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
+
+#: Estimators of the preview walk (:mod:`t2biped.walk_sensing`) and of the paper's step (the stage loop).
+PREVIEW_ESTIMATORS = WALK_ESTIMATORS[:1]
+PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "joint-kf")
 
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
@@ -124,11 +129,19 @@ class SimConfig:
     """Which gait: 'paper' (the paper's step, ``gait``) or 'preview' (ZMP preview
     control with double support, ``preview``; :mod:`t2biped.preview_walk`).
     The preview walk takes its number of steps from ``gait.steps`` (what
-    ``--steps`` sets for both gaits), runs noise-free with the whole-body
-    computed torque (controller 'ctc', estimator 'none'): the T2FLC and the
-    estimators on this walk are the next issue's."""
+    ``--steps`` sets for both gaits) and runs with the whole-body computed
+    torque (controller 'ctc'). With ``measurement_noise`` = 0 and estimator
+    'none' it feeds back the true state (issue 21's walk); otherwise the
+    controller sees the joints with v of variance ``measurement_noise``, the
+    trunk IMU of ``walk_sensing`` and the base rebuilt from the stance leg,
+    through the estimator ('none': the raw measurement;
+    :mod:`t2biped.walk_sensing`). The process noise may only be the
+    ``model`` reading there (the walk's filters take their Q from
+    ``walk_sensing.filter_accel_std``)."""
     preview: PreviewGaitParams = field(default_factory=PreviewGaitParams)
     """Settings of the preview walk (its ``steps`` is replaced by ``gait.steps``)."""
+    walk_sensing: WalkSensing = field(default_factory=WalkSensing)
+    """The preview walk's trunk IMU and its filters' process noise (:class:`t2biped.walk_sensing.WalkSensing`)."""
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
@@ -176,16 +189,23 @@ class SimConfig:
             raise ParameterError(f"SimConfig.n_particles must be >= 2 (a particle filter needs at least "
                                  f"two particles to resample), got {self.n_particles}")
         if self.gait_name == "preview":
-            if self.controller != "ctc" or self.estimator != "none":
-                raise ParameterError("SimConfig.gait_name='preview' runs with controller 'ctc' and estimator "
-                                     f"'none' (the whole-body computed torque on the true state), got controller "
+            if self.controller != "ctc" or self.estimator not in PREVIEW_ESTIMATORS:
+                raise ParameterError("SimConfig.gait_name='preview' runs with controller 'ctc' (the whole-body "
+                                     f"computed torque) and an estimator of {PREVIEW_ESTIMATORS}, got controller "
                                      f"{self.controller!r}, estimator {self.estimator!r}")
-            if self.process_noise or self.measurement_noise or self.model_error or self.payload:
-                raise ParameterError("SimConfig.gait_name='preview' runs noise-free on the nominal plant "
-                                     "(process_noise = measurement_noise = model_error = payload = 0; on the "
-                                     "command line: --noise none)")
+            if (self.process_noise or self.rate_noise or self.process_noise_torque) \
+                    and self.process_noise_on != "model":
+                raise ParameterError("SimConfig.gait_name='preview' takes the process noise under the 'model' "
+                                     f"reading only (not on the plant), got process_noise_on "
+                                     f"{self.process_noise_on!r}")
+            if self.model_error or self.payload:
+                raise ParameterError("SimConfig.gait_name='preview' runs on the nominal plant "
+                                     "(model_error = payload = 0)")
+        elif self.estimator not in PAPER_ESTIMATORS:
+            raise ParameterError(f"SimConfig.estimator {self.estimator!r} runs on the preview walk only "
+                                 f"(gait_name='preview'); the paper's step takes one of {PAPER_ESTIMATORS}")
         for name, cls in (("pid", PIDGains), ("gait", GaitParams), ("biped", BipedParams),
-                          ("preview", PreviewGaitParams)):
+                          ("preview", PreviewGaitParams), ("walk_sensing", WalkSensing)):
             if not isinstance(getattr(self, name), cls):
                 raise ParameterError(f"SimConfig.{name} must be a {cls.__name__}, "
                                      f"got {type(getattr(self, name)).__name__}")
@@ -193,6 +213,12 @@ class SimConfig:
     @property
     def uses_flc(self) -> bool:
         return controller_kind(self.controller).fuzzy
+
+    @property
+    def preview_sensed(self) -> bool:
+        """A preview walk whose controller sees the measurement (``measurement_noise`` > 0 or an
+        estimator), not the true state."""
+        return self.measurement_noise > 0 or self.estimator != "none"
 
     @property
     def rate_noise(self) -> float:
@@ -205,6 +231,8 @@ class SimConfig:
         plant_noise = self.process_noise_on != "model" and (self.process_noise > 0 or self.rate_noise > 0
                                                              or bool(self.process_noise_torque))
         random_filter = estimator_kind(self.estimator).random
+        if self.gait_name == "preview" and self.preview_sensed:
+            return False  # the trunk IMU's noise is drawn even with measurement_noise = 0
         return not plant_noise and self.measurement_noise == 0 and not random_filter and self.model_error == 0
 
     def to_dict(self) -> dict[str, Any]:
@@ -213,9 +241,10 @@ class SimConfig:
         out["gait"] = asdict(self.gait)
         if self.gait_name == "paper":
             # the paper's runs keep the records (and cache keys) they had before the preview gait
-            del out["gait_name"], out["preview"]
+            del out["gait_name"], out["preview"], out["walk_sensing"]
         else:
             out["preview"] = self.preview.to_dict()
+            out["walk_sensing"] = self.walk_sensing.to_dict()
         out["biped"] = self.biped.to_dict()
         return out
 
@@ -230,6 +259,8 @@ class SimConfig:
             kwargs["gait"] = GaitParams.from_dict(kwargs["gait"])
         if isinstance(kwargs.get("preview"), dict):
             kwargs["preview"] = PreviewGaitParams.from_dict(kwargs["preview"])
+        if isinstance(kwargs.get("walk_sensing"), dict):
+            kwargs["walk_sensing"] = WalkSensing.from_dict(kwargs["walk_sensing"])
         if isinstance(kwargs.get("biped"), dict):
             kwargs["biped"] = BipedParams.from_dict(kwargs["biped"])
         return cls(**kwargs)

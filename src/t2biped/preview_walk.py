@@ -36,6 +36,8 @@ import numpy as np
 
 from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
 from .params import BipedParams, DEFAULT_PARAMS
+from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
+                           make_walk_estimator, nees, nees_band, walker_of_channels)
 from .whole_body import WholeBodyController, WholeBodyGains
 
 __all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk", "preview_record", "measure_variants",
@@ -63,8 +65,19 @@ def _sole_margin(x: float, heel: float, toe: float) -> float:
 
 def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", params: BipedParams | None = None,
                  gains: WholeBodyGains | None = None, contact=None, scuff_height: float = 1e-3,
-                 feedforward: str = "midpoint") -> WalkResult:
-    """Walk the preview plan on ``plant`` ("mujoco" or "rigid"), noise-free, true state fed back.
+                 feedforward: str = "midpoint", measurement_noise: float | None = None,
+                 sensing: WalkSensing | None = None, estimator: str = "none", seed: int = 0) -> WalkResult:
+    """Walk the preview plan on ``plant`` ("mujoco" or "rigid").
+
+    ``measurement_noise`` None (default): noise-free, the true state fed
+    back (issue 21's walk, bit for bit). A variance (>= 0, the paper's
+    v: 1e-3): the controller sees the joints with that noise and the trunk
+    IMU of ``sensing`` (:mod:`t2biped.walk_sensing`, defaults
+    :class:`WalkSensing`), the base rebuilt from the stance leg, through
+    ``estimator`` ('none': the raw measurement; 'joint-kf'; 'srukf'); the
+    noise is drawn from ``numpy.random.default_rng(seed)``. The record then
+    holds the channels (true, measured, estimated, predicted) and the NEES
+    of every sample, the summary their consistency.
 
     ``feedforward``: "sample" is eq. (33) as written, the computed torque
     at the sample for the plan's sample k; "midpoint" evaluates it at the
@@ -116,21 +129,52 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     exchanges: list[dict[str, float]] = []
     touchdowns: list[dict[str, Any]] = []
     touchdown_samples = set(int(i) for i in plan.touchdowns)
+    sensed = measurement_noise is not None
+    if sensed:
+        sensors = WalkSensors(float(measurement_noise), WalkSensing() if sensing is None else sensing,
+                              np.random.default_rng(seed))
+        est = None
+        h_ankle = p.ankle_height
+        for name in ("chan_true", "chan_meas", "chan_est", "chan_prior"):
+            out[name] = np.full((N, 2 * N_CHANNELS), np.nan)
+        out["nees"] = np.full(N, np.nan)
+        out["nees_prior"] = np.full(N, np.nan)
+        a_cmd = np.zeros(N_CHANNELS)
     sim.reset(plan)
     fell, tipped, fall_time, cause = False, False, math.nan, ""
     k_done = 0
     started = time.process_time()
     for k in range(N):
+        if sensed and k > 0:
+            est.predict(a_cmd)  # in the labels of sample k - 1, with the acceleration held over the hold
         if plan.exchange[k] and k in touchdown_samples and hasattr(sim, "touchdown"):
             touchdowns.append(sim.touchdown())  # no double support: land, then pass the support at once
         if plan.exchange[k]:
             exchanges.append(sim.exchange())
+            if sensed:
+                est.relabel()
         if k > 0 and plan.contacts[k - 1, 1] and not plan.contacts[k, 1] and not plan.exchange[k] \
                 and hasattr(sim, "lift_off"):
             sim.lift_off()
         if k in touchdown_samples and not plan.exchange[k] and hasattr(sim, "touchdown"):
             touchdowns.append(sim.touchdown())
-        q, v = sim.state()
+        q_true, v_true = sim.state()
+        if sensed:
+            xc = channels_of_walker(q_true, v_true)
+            y = sensors.measure(xc)
+            if est is None:
+                est = make_walk_estimator(estimator, sensors.R, y, g.sample_time, sensors.sensing.filter_accel_std)
+            else:
+                est.update(y)
+            b = plan.base[k]
+            ankle = (b[0] + h_ankle * math.sin(b[2]), b[1] + h_ankle * math.cos(b[2]))  # planned stance ankle
+            q, v = walker_of_channels(est.x, ankle, h_ankle)
+            out["chan_true"][k], out["chan_meas"][k], out["chan_est"][k] = xc, y, est.x
+            out["chan_prior"][k] = est.x_prior
+            out["nees"][k] = nees(xc, est.x, est.P)
+            out["nees_prior"][k] = nees(xc, est.x_prior, est.P_prior)
+        else:
+            q, v = q_true, v_true
         q_ref = np.concatenate([plan.base[k], plan.q[k]])
         v_ref = np.concatenate([plan.base_d[k], plan.qd[k]])
         a_ref = np.concatenate([plan.base_dd[k], plan.qdd[k]])
@@ -151,9 +195,11 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             share = 0.5 * float(plan.load_share[k] + plan.load_share[k + 1]) if plan.contacts[k + 1, 1] \
                 else float(plan.load_share[k])
             tau = ctrl(qm, vm, *mid, contacts, share)
+        if sensed:
+            a_cmd = channel_accel(ctrl.last_acceleration)
         rep = sim.step(tau, contacts, float(plan.load_share[k]))
         k_done = k + 1
-        out["tau"][k], out["q"][k], out["v"][k] = tau, q, v
+        out["tau"][k], out["q"][k], out["v"][k] = tau, q_true, v_true
         heel_toe = rep["soles"]  # (2, 2) [heel x, toe x] of [stance, swing]
         for i in (0, 1):
             out["foot_fz"][k, i] = rep["fz"][i]
@@ -216,6 +262,20 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         "touchdowns": touchdowns,
     }
     summary["speed"] = summary["distance"] / (g.steps * g.step_time) if not fell else math.nan
+    if sensed:
+        lo, hi = nees_band(2 * N_CHANNELS)
+        e = out["nees"]
+        summary.update({
+            "estimator": estimator, "measurement_noise": float(measurement_noise), "seed": int(seed),
+            "sensing": sensors.sensing.to_dict(), "nees_dim": 2 * N_CHANNELS, "nees_band": [lo, hi],
+            "nees_mean": float(np.mean(e)) if e.size else math.nan,
+            "nees_in_band": float(np.mean((e >= lo) & (e <= hi))) if e.size else math.nan,
+            "nees_prior_mean": float(np.mean(out["nees_prior"][1:])) if e.size > 1 else math.nan,
+            "rms_error_angles": float(np.sqrt(np.mean((out["chan_est"][:, :N_CHANNELS]
+                                                       - out["chan_true"][:, :N_CHANNELS]) ** 2))),
+            "rms_error_rates": float(np.sqrt(np.mean((out["chan_est"][:, N_CHANNELS:]
+                                                      - out["chan_true"][:, N_CHANNELS:]) ** 2))),
+        })
     return WalkResult(plant, plan, out, summary)
 
 
@@ -242,7 +302,12 @@ def preview_record(config, seed: int = 0):
     (the largest pitch of a foot planned flat, rad), ``swing_clearance``,
     ``step_index``, ``stance_ankle_x``; noise-free with estimator 'none',
     ``y_meas``, ``x_est``, ``x_prior`` are the true state and
-    ``zmp_believed`` the true ZMP. New arrays: ``foot_cop``, ``foot_fz``,
+    ``zmp_believed`` the true ZMP. Under noise (``config.preview_sensed``)
+    ``y_meas``, ``x_est``, ``x_prior`` are the joints' measurement, estimate
+    and prediction, and ``chan_true``, ``chan_meas``, ``chan_est``,
+    ``chan_prior`` (the 14 channels of :mod:`t2biped.walk_sensing`: joints
+    and trunk pitch, angles then rates), ``nees`` and ``nees_prior`` are
+    added. New arrays: ``foot_cop``, ``foot_fz``,
     ``foot_margin`` (each foot's own CoP, force and margin, [stance,
     swing]-labelled), ``hull_margin``, ``support`` (polygon relative to the
     stance ankle), ``contacts``, ``load_share``, ``phase`` (codes of
@@ -254,19 +319,25 @@ def preview_record(config, seed: int = 0):
     from .metrics import run_metrics
 
     g = config.preview.replace(steps=int(config.gait.steps))
-    r = walk_preview(g, config.plant, config.biped)
+    sensed = config.preview_sensed
+    r = walk_preview(g, config.plant, config.biped, measurement_noise=config.measurement_noise if sensed else None,
+                     sensing=config.walk_sensing, estimator=config.estimator, seed=seed)
     a, plan = r.arrays, r.plan
     n = len(a["t"])
     x_st = a["q"][:, 0]
     x_true = np.concatenate([a["q"][:, 3:], a["v"][:, 3:]], axis=1)
+    joints = [0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12]  # the channels' joint angles and rates
+    y_meas, x_est, x_prior = ((a["chan_meas"][:, joints], a["chan_est"][:, joints], a["chan_prior"][:, joints])
+                              if sensed else (x_true, x_true, x_true))
     x_ref = plan.x[:n]
-    zmp = np.stack([a["zmp_true"][:, 0] - x_st, np.zeros(n)], axis=1)
+    # no ground force at all (a fall in the air): no CoP; 0 there, with the margin -1
+    zmp = np.nan_to_num(np.stack([a["zmp_true"][:, 0] - x_st, np.zeros(n)], axis=1), nan=0.0)
     p = r.plan.params
     lo = np.where(plan.contacts[:n, 1], np.minimum(0.0, plan.ankles[:n, 1, 0] - plan.base[:n, 0]), 0.0)
     hi = np.where(plan.contacts[:n, 1], np.maximum(0.0, plan.ankles[:n, 1, 0] - plan.base[:n, 0]), 0.0)
     phase = np.array([PHASES.index(ph) for ph in plan.phase[:n]])
     arrays = {
-        "t": a["t"], "x_true": x_true, "y_meas": x_true, "x_est": x_true, "x_prior": x_true, "x_ref": x_ref,
+        "t": a["t"], "x_true": x_true, "y_meas": y_meas, "x_est": x_est, "x_prior": x_prior, "x_ref": x_ref,
         "tau": a["tau"], "zmp_true": zmp, "zmp_believed": zmp, "margin": np.nan_to_num(a["margin"], nan=-1.0),
         "cop": np.nan_to_num(a["cop"], nan=0.0), "foot_pitch": a["foot_pitch"],
         "swing_clearance": np.nan_to_num(a["swing_clearance"], nan=0.0),
@@ -278,6 +349,9 @@ def preview_record(config, seed: int = 0):
         "early_contact": a["early_contact"], "swing_depth": a["swing_depth"], "q_walker": a["q"],
         "v_walker": a["v"], "trunk_pitch": a["trunk_pitch"],
     }
+    if sensed:
+        for name in ("chan_true", "chan_meas", "chan_est", "chan_prior", "nees", "nees_prior"):
+            arrays[name] = a[name]
     s = r.summary
     meta = {"heel_x": -p.heel_length, "toe_x": p.toe_length, "dt": g.sample_time, "plant": config.plant,
             "process_noise_on": config.process_noise_on, "gait_name": "preview",

@@ -1,0 +1,310 @@
+r"""What the walk's controller sees: joint encoders with the paper's noise, a trunk IMU, and the estimators.
+
+The preview walk (:mod:`t2biped.preview_walk`) feeds its whole-body
+controller the nine walker coordinates (stance-sole base x, z, pitch and
+the six joints). Under noise the controller does not see them: it sees
+
+* the six joint angles and rates with the paper's v ~ N(0, sigma_v^2 I)
+  (``SimConfig.measurement_noise`` is sigma_v^2; paper 1e-3);
+* a trunk IMU: the trunk's absolute pitch and its pitch rate (gyro), each
+  with its own noise std (:class:`WalkSensing`, ``imu_pitch_std``,
+  ``imu_gyro_std``; defaults 5e-3 rad and 5e-3 rad/s, see docs/walking.md);
+
+and rebuilds the base from the stance leg's kinematics: the base pitch
+(the stance sole's) is the trunk pitch less the three stance-leg joints
+(the trunk's pitch is the base pitch plus stance ankle, knee and hip, in
+these coordinates), and the base x, z put the stance ankle at its planned
+place on the floor (the plan's foothold, ``ankle_height`` above it): the
+gait is tracked in the stance foot's frame, as a robot with no global
+position sensor does. No flat-foot assumption is made: a tilted foot shows
+as a base pitch (through the IMU), and the sole point swings about the
+ankle with it.
+
+The *channels* of the estimators: seven angles (the six joints, then the
+trunk pitch) and their seven rates, ``x = [theta (7), omega (7)]`` (14).
+The measurement is ``y = x + v`` with ``R = diag(sigma_v^2 (6), sigma_p^2,
+sigma_v^2 (6), sigma_g^2)``. The process model of every channel is a double
+integrator driven by the commanded acceleration held over the sample
+(the whole-body controller's projected acceleration, :attr:`WholeBodyController.last_acceleration`):
+
+.. math:: \theta_{k+1} = \theta_k + T \omega_k + \tfrac{T^2}{2} a_k + \tfrac{T^2}{2} e_k,\quad
+          \omega_{k+1} = \omega_k + T a_k + T e_k,
+
+with an unmodelled acceleration of std sigma_a over a sample per channel
+(``filter_accel_std``), taken as continuous white noise of spectral density
+sigma_a^2 T: ``Q = sigma_a^2 [[T^4/3, T^3/2], [T^3/2, T^2]]`` per channel
+(full rank; the piecewise-constant ``sigma_a^2 G G^T``, ``G = [T^2/2, T]``,
+is rank 1 and ties each angle increment to its rate increment exactly,
+which the walk's truth does not obey: its NEES stayed at 25 for dimension
+14 however large sigma_a). :class:`JointKF` is this model's Kalman
+filter (block-diagonal, so one 2-state filter per channel, the DESIGN.md
+prototype); :class:`WalkSRUKF` runs the project's SRUKF on the same model
+(it reduces to the same filter on a linear model, to rounding). At the
+exchange the channels are relabelled by the plant's mirror map (joints
+``q+_i = -q-_(5-i)``, the trunk pitch is absolute and stays).
+
+Randomness: one :class:`numpy.random.Generator` per run, from the run's seed;
+one draw of 14 normals per sample, in channel order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError
+from .params import reject_unknown_fields
+
+__all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WALK_ESTIMATORS",
+           "channels_of_walker", "walker_of_channels", "mirror_channels", "channel_accel", "make_walk_estimator",
+           "nees", "nees_band", "N_CHANNELS"]
+
+#: Angles per state: the six joints and the trunk pitch.
+N_CHANNELS = 7
+#: Estimators of the preview walk (names of :data:`t2biped.loop.registry.ESTIMATOR_KINDS`).
+WALK_ESTIMATORS = ("none", "joint-kf", "srukf")
+
+
+@dataclass(frozen=True)
+class WalkSensing:
+    """The walk's sensors beyond the joint encoders, and its filters' process noise (SI units)."""
+
+    imu_pitch_std: float = 5e-3
+    """Trunk IMU pitch noise, std (rad). 5e-3 rad (0.3 deg): the static pitch
+    accuracy a MEMS IMU's attitude filter reaches (see docs/walking.md)."""
+    imu_gyro_std: float = 5e-3
+    """Trunk gyro noise, std per 25 ms sample (rad/s): a MEMS gyro's
+    rate-noise density of about 0.01 deg/s/sqrt(Hz) gives 1e-3 rad/s in a
+    20 Hz band; 5e-3 leaves room for vibration and bias."""
+    filter_accel_std: float = 2.0
+    """The estimators' process noise: std of the unmodelled acceleration of
+    every channel (rad/s^2), chosen by consistency (NEES inside its 95%
+    band on the walk; docs/walking.md "Under noise")."""
+
+    def __post_init__(self) -> None:
+        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"WalkSensing.{name} must be a finite number > 0, got {v!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "WalkSensing":
+        reject_unknown_fields(cls, values)
+        return cls(**values)
+
+    def measurement_std(self, joint_variance: float) -> np.ndarray:
+        """(14,) std of the measurement noise of each channel (angles, then rates)."""
+        sv = math.sqrt(joint_variance)
+        return np.array([sv] * 6 + [self.imu_pitch_std] + [sv] * 6 + [self.imu_gyro_std])
+
+
+# --- coordinates ---------------------------------------------------------------
+
+def channels_of_walker(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(14,) channels [joint angles (6), trunk pitch, joint rates (6), trunk rate] of the walker (q, v) (9 each)."""
+    q, v = np.asarray(q, float), np.asarray(v, float)
+    return np.concatenate([q[3:9], [q[2] + q[3:6].sum()], v[3:9], [v[2] + v[3:6].sum()]])
+
+
+def walker_of_channels(x: np.ndarray, ankle: np.ndarray, ankle_height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Walker (q, v) (9 each) from the channels ``x`` (14) and the stance ankle's world (x, z) ``ankle``
+    (at rest: the ankle does not move): base pitch = trunk pitch - stance ankle, knee, hip; the base
+    (the sole point under the ankle) = ankle - h (sin phi, cos phi)."""
+    th, om = x[:N_CHANNELS], x[N_CHANNELS:]
+    phi = th[6] - th[0:3].sum()
+    phid = om[6] - om[0:3].sum()
+    s, c = math.sin(phi), math.cos(phi)
+    q = np.concatenate([[ankle[0] - ankle_height * s, ankle[1] - ankle_height * c, phi], th[:6]])
+    v = np.concatenate([[-ankle_height * c * phid, ankle_height * s * phid, phid], om[:6]])
+    return q, v
+
+
+def channel_accel(a: np.ndarray) -> np.ndarray:
+    """(7,) channel accelerations of a walker acceleration ``a`` (9)."""
+    return np.concatenate([a[3:9], [a[2] + a[3:6].sum()]])
+
+
+def _mirror_matrix() -> np.ndarray:
+    m = np.zeros((N_CHANNELS, N_CHANNELS))
+    m[:6, :6] = -np.eye(6)[::-1]
+    m[6, 6] = 1.0
+    return np.kron(np.eye(2), m)
+
+
+_MIRROR = _mirror_matrix()
+
+
+def mirror_channels(x: np.ndarray) -> np.ndarray:
+    """Channels relabelled at the exchange (the plant's mirror map; the trunk pitch stays)."""
+    return np.asarray(x, float) @ _MIRROR.T
+
+
+# --- sensors -------------------------------------------------------------------
+
+class WalkSensors:
+    """Joint encoders with variance ``joint_variance`` and the trunk IMU of ``sensing``; ``rng`` of the run."""
+
+    def __init__(self, joint_variance: float, sensing: WalkSensing, rng: np.random.Generator) -> None:
+        if not (math.isfinite(joint_variance) and joint_variance >= 0):
+            raise ParameterError(f"joint_variance must be a finite number >= 0, got {joint_variance!r}")
+        self.sensing = sensing
+        self.std = sensing.measurement_std(joint_variance)
+        self.rng = rng
+
+    @property
+    def R(self) -> np.ndarray:
+        """(14, 14) measurement noise covariance (a floor of 1e-12 where a noise is 0)."""
+        return np.diag(np.maximum(self.std ** 2, 1e-12))
+
+    def measure(self, x_true: np.ndarray) -> np.ndarray:
+        """y = x + v, one draw of 14 normals."""
+        return x_true + self.std * self.rng.standard_normal(2 * N_CHANNELS)
+
+
+# --- estimators ----------------------------------------------------------------
+
+def _model(T: float, accel_std: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = N_CHANNELS
+    F = np.block([[np.eye(n), T * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+    G = np.vstack([0.5 * T * T * np.eye(n), T * np.eye(n)])
+    # continuous white-noise acceleration of spectral density accel_std^2 T (Bar-Shalom, Li,
+    # Kirubarajan 6.2.2): full rank, unlike the piecewise-constant G G^T, whose rank-1 Q would
+    # tie every angle increment to its rate increment exactly
+    block = accel_std ** 2 * np.array([[T ** 4 / 3, T ** 3 / 2], [T ** 3 / 2, T ** 2]])
+    Q = np.kron(block, np.eye(n))
+    return F, G, Q
+
+
+class RawFeedback:
+    """No estimator: the estimate is the measurement (``P`` = R, for the NEES)."""
+
+    name = "none"
+
+    def __init__(self, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float) -> None:
+        self.R = R
+        self.x, self.P = np.array(y0, float), R.copy()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    def predict(self, a: np.ndarray) -> None:
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    def update(self, y: np.ndarray) -> None:
+        self.x = np.array(y, float)
+
+    def relabel(self) -> None:
+        self.x_prior = mirror_channels(self.x_prior)
+        self.x = mirror_channels(self.x)
+
+
+class JointKF:
+    """Per-joint (per-channel) Kalman filter on the double integrator driven by the commanded acceleration.
+
+    The model is block-diagonal over the seven channels (module docstring),
+    so this 14-state filter is seven independent 2-state filters; it is
+    written with the full matrices (14 x 14 is small). Initial estimate: the
+    first measurement, with P(0) = R."""
+
+    name = "joint-kf"
+
+    def __init__(self, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float) -> None:
+        self.F, self.G, self.Q = _model(T, accel_std)
+        self.R = np.asarray(R, float)
+        self.x, self.P = np.array(y0, float), self.R.copy()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    def predict(self, a: np.ndarray) -> None:
+        self.x = self.F @ self.x + self.G @ a
+        self.P = self.F @ self.P @ self.F.T + self.Q
+        self.P = 0.5 * (self.P + self.P.T)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    def update(self, y: np.ndarray) -> None:
+        S = self.P + self.R
+        K = np.linalg.solve(S, self.P).T          # P S^-1 (P, S symmetric)
+        self.x = self.x + K @ (y - self.x)
+        IK = np.eye(len(self.x)) - K
+        self.P = IK @ self.P @ IK.T + K @ self.R @ K.T   # Joseph form
+        self.P = 0.5 * (self.P + self.P.T)
+
+    def relabel(self) -> None:
+        M = _MIRROR
+        self.x, self.P = M @ self.x, M @ self.P @ M.T
+        self.x_prior, self.P_prior = M @ self.x_prior, M @ self.P_prior @ M.T
+
+
+class WalkSRUKF:
+    """The project's SRUKF (:class:`t2biped.estimation.srukf.SRUKF`, the paper's alpha = 1, beta = 2,
+    kappa = 0) on the same process model as :class:`JointKF` (f batched over sigma points, h = identity)."""
+
+    name = "srukf"
+
+    def __init__(self, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float) -> None:
+        from .estimation.srukf import SRUKF
+
+        F, G, Q = _model(T, accel_std)
+        self.F, self.G = F, G
+        FT, GT = F.T.copy(), G.T.copy()
+
+        def f(X: np.ndarray, u: np.ndarray) -> np.ndarray:
+            return X @ FT + u @ GT
+
+        def h(X: np.ndarray) -> np.ndarray:
+            return X
+
+        self.filter = SRUKF(f, h, Q, R, np.array(y0, float), P0=np.asarray(R, float))
+        self.x_prior, self.P_prior = self.x, self.P
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array(self.filter.x)
+
+    @property
+    def P(self) -> np.ndarray:
+        return np.array(self.filter.P)
+
+    def predict(self, a: np.ndarray) -> None:
+        self.filter.predict(np.asarray(a, float))
+        self.x_prior, self.P_prior = self.x, self.P
+
+    def update(self, y: np.ndarray) -> None:
+        self.filter.update(np.asarray(y, float))
+
+    def relabel(self) -> None:
+        self.filter.relabel(mirror_channels, _MIRROR)
+        M = _MIRROR
+        self.x_prior, self.P_prior = M @ self.x_prior, M @ self.P_prior @ M.T
+
+
+_ESTIMATORS = {"none": RawFeedback, "joint-kf": JointKF, "srukf": WalkSRUKF}
+
+
+def make_walk_estimator(name: str, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float):
+    """The walk estimator called ``name`` (one of :data:`WALK_ESTIMATORS`), started at the first measurement."""
+    try:
+        cls = _ESTIMATORS[name]
+    except KeyError:
+        raise ParameterError(f"the preview walk's estimator must be one of {WALK_ESTIMATORS}, got {name!r}") from None
+    return cls(R, y0, T, accel_std)
+
+
+# --- consistency ---------------------------------------------------------------
+
+def nees(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray) -> float:
+    """Normalized estimation error squared e^T P^-1 e, e = x_true - x_est."""
+    e = np.asarray(x_true, float) - np.asarray(x_est, float)
+    return float(e @ np.linalg.solve(P, e))
+
+
+def nees_band(dim: int, runs: int = 1, level: float = 0.95) -> tuple[float, float]:
+    """Two-sided ``level`` band of the NEES averaged over ``runs`` independent runs, for a consistent
+    filter of dimension ``dim``: chi^2_{dim runs} quantiles / runs (Bar-Shalom, Li, Kirubarajan, ch. 5)."""
+    from scipy.stats import chi2
+
+    lo, hi = chi2.ppf([(1 - level) / 2, (1 + level) / 2], dim * runs)
+    return float(lo / runs), float(hi / runs)
