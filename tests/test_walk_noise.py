@@ -145,7 +145,7 @@ def test_srukf_on_the_walk_model_is_the_joint_kf():
         np.testing.assert_allclose(uf.P, kf.P, atol=1e-12, rtol=1e-8)
 
 
-@pytest.mark.parametrize("estimator", ["none"])
+@pytest.mark.parametrize("estimator", ["none", "joint-kf", "srukf"])
 def test_a_noisy_walk_runs_and_is_deterministic(estimator):
     from t2biped.gait import GaitParams
     from t2biped.sim import SimConfig, simulate
@@ -193,5 +193,7 @@ def test_config_refuses_what_the_walk_does_not_do():
 
     with pytest.raises(ParameterError, match="'model' reading"):
         SimConfig(gait_name="preview", controller="ctc", estimator="none", process_noise_on="state")
+    with pytest.raises(ParameterError, match="preview walk only"):
+        SimConfig(estimator="joint-kf")
     with pytest.raises(ParameterError, match="estimator"):
         SimConfig(gait_name="preview", controller="ctc", estimator="ukf")

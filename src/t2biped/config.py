@@ -23,7 +23,7 @@ from .walk_sensing import WALK_ESTIMATORS, WalkSensing
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
 
 #: Estimators of the preview walk (:mod:`t2biped.walk_sensing`) and of the paper's step (the stage loop).
-PREVIEW_ESTIMATORS = WALK_ESTIMATORS[:1]
+PREVIEW_ESTIMATORS = WALK_ESTIMATORS
 PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "joint-kf")
 
 #: Named noise levels (variance of every component of w and v).
@@ -52,7 +52,9 @@ class SimConfig:
     estimator: str = "srukf"
     """'none' (controllers read the noisy measurement), 'srukf', 'ukf', 'ekf', 'pf'
     (bootstrap particle filter) or 'pf-optimal' (optimal importance density
-    for the linear measurement y = x + v)."""
+    for the linear measurement y = x + v). The preview walk takes 'none',
+    'joint-kf' (its per-joint Kalman filter) or 'srukf' (the SRUKF on the same
+    per-joint model), :mod:`t2biped.walk_sensing`; 'joint-kf' runs there only."""
     preset: str = "paper"
     """Fuzzy preset: 'paper' (Table 2, mapped by a FrameMap), 'calibrated', or
     the path of a preset file ending in .toml (a tuned one, in our frames)."""

@@ -41,7 +41,7 @@ from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, 
 from .whole_body import WholeBodyController, WholeBodyGains
 
 __all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk", "preview_record", "measure_variants",
-           "PHASES", "VARIANTS"]
+           "measure_noise", "PHASES", "VARIANTS"]
 
 #: Feed-forward choices of :func:`walk_preview`.
 FEEDFORWARDS = ("midpoint", "sample")
@@ -425,9 +425,55 @@ def measure_variants(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigi
     return "\n".join(lines)
 
 
+def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] = ("none", "joint-kf", "srukf"),
+                  plant: str = "mujoco", measurement_noise: float = 1e-3, sensing: WalkSensing | None = None,
+                  gait: PreviewGaitParams | None = None, first_seed: int = 0) -> str:
+    """The walk under noise, one line per estimator over seeds ``first_seed ..``: steps walked, margins, NEES.
+
+    ``python -m t2biped.preview_walk --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD]``.
+    NEES columns: the mean over every sample of every run, the share of
+    samples whose NEES lies in the single-run 95 % band chi^2_14, and the
+    share of samples (while every run is up) whose average over the runs
+    lies in the Monte Carlo band chi^2_(14 R) / R.
+    """
+    g = (PreviewGaitParams() if gait is None else gait).replace(steps=steps)
+    sn = WalkSensing() if sensing is None else sensing
+    lines = [f"{steps} steps, {seeds} seeds (from {first_seed}), plant {plant}, joint noise variance "
+             f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
+             f"accel std {sn.filter_accel_std:g} rad/s^2",
+             "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
+             "MC-in-band  rms-angle  rms-rate  falls-at(s)"]
+    for est in estimators:
+        rs = [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sn, estimator=est, seed=s)
+              for s in range(first_seed, first_seed + seeds)]
+        S = [r.summary for r in rs]
+        walked = [x["steps_walked"] for x in S]
+        margins = np.array([x["min_margin_single"] for x in S])
+        e_all = np.concatenate([r.arrays["nees"] for r in rs])
+        n_up = min(len(r.arrays["nees"]) for r in rs)
+        mc = np.mean([r.arrays["nees"][:n_up] for r in rs], axis=0)
+        lo, hi = nees_band(2 * N_CHANNELS, len(rs))
+        falls = sorted(round(x["fall_time"], 2) for x in S if x["fell"])
+        lines.append(f"{est:<10} {sum(w == steps for w in walked):>3}/{seeds}      {min(walked):>2} / "
+                     f"{float(np.median(walked)):>4.1f}               "
+                     f"{np.nanmin(margins):.4f} / {np.nanmedian(margins):.4f} m         {np.mean(e_all):7.2f}    "
+                     f"{np.mean([x['nees_in_band'] for x in S]):.3f}    {np.mean((mc >= lo) & (mc <= hi)):.3f}     "
+                     f"{np.mean([x['rms_error_angles'] for x in S]):.2e}  "
+                     f"{np.mean([x['rms_error_rates'] for x in S]):.2e}  {falls[:8]}{' ...' if len(falls) > 8 else ''}")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
+    if "--noise" in sys.argv:
+        args = [a for a in sys.argv[1:] if a != "--noise"]
+        steps, seeds = (int(args[0]) if args else 10), (int(args[1]) if len(args) > 1 else 20)
+        ests = tuple(args[2].split(",")) if len(args) > 2 else ("none", "joint-kf", "srukf")
+        where = args[3] if len(args) > 3 else "mujoco"
+        sens = WalkSensing(filter_accel_std=float(args[4])) if len(args) > 4 else None
+        print(measure_noise(steps, seeds, ests, where, sensing=sens))
+        sys.exit(0)
     args = [a for a in sys.argv[1:] if a != "--variants"]
     n = int(args[0]) if args else 20
     which = tuple(args[1].split(",")) if len(args) > 1 else ("mujoco", "rigid")

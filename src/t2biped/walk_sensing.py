@@ -79,7 +79,7 @@ class WalkSensing:
     """Trunk gyro noise, std per 25 ms sample (rad/s): a MEMS gyro's
     rate-noise density of about 0.01 deg/s/sqrt(Hz) gives 1e-3 rad/s in a
     20 Hz band; 5e-3 leaves room for vibration and bias."""
-    filter_accel_std: float = 2.0
+    filter_accel_std: float = 5.0
     """The estimators' process noise: std of the unmodelled acceleration of
     every channel (rad/s^2), chosen by consistency (NEES inside its 95%
     band on the walk; docs/walking.md "Under noise")."""

@@ -99,6 +99,9 @@ ESTIMATOR_KINDS: dict[str, EstimatorKind] = {
     "pf": EstimatorKind("pf", filters=True, random=True, batched=False, text="particle-filter predictions"),
     "pf-optimal": EstimatorKind("pf-optimal", filters=True, random=True, batched=False,
                                 text="optimal-proposal particle-filter predictions"),
+    # the preview walk's own (t2biped.walk_sensing; refused on the paper's step)
+    "joint-kf": EstimatorKind("joint-kf", filters=True, random=False, batched=False,
+                              text="per-joint Kalman filter driven by the commanded acceleration"),
 }
 CONTROLLER_KINDS: dict[str, ControllerKind] = {
     "pid": ControllerKind("pid", fuzzy=False, joint="pid", text="the PID baseline"),
