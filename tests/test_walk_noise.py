@@ -96,14 +96,14 @@ def test_joint_kf_nees_on_a_linear_truth_matches_its_closed_form():
     e = np.zeros((runs, steps))
     P_last = None
     for r in range(runs):
-        kf = JointKF(R, ys[r, 0], T, accel)
+        kf = JointKF(R, np.zeros(14), R, T, accel)
         e[r, 0] = nees(xs[r, 0], kf.x, kf.P)
         for k in range(1, steps):
             kf.predict(a[k - 1])
             kf.update(ys[r, k])
             e[r, k] = nees(xs[r, k], kf.x, kf.P)
     # closed form: the prior covariance converges to the Riccati solution (P does not depend on data)
-    kf = JointKF(R, ys[0, 0], T, accel)
+    kf = JointKF(R, np.zeros(14), R, T, accel)
     for k in range(3000):
         kf.predict(np.zeros(7))
         kf.update(np.zeros(14))
@@ -116,10 +116,10 @@ def test_joint_kf_nees_on_a_linear_truth_matches_its_closed_form():
     for k in (0, 5, 30, steps - 1):
         assert lo < e[:, k].mean() < hi, (k, e[:, k].mean(), lo, hi)
     # an overconfident filter (Q 100 times too small) is caught by the same test
-    kf = JointKF(R, ys[0, 0], T, accel / 10)
+    kf = JointKF(R, np.zeros(14), R, T, accel / 10)
     bad = []
     for r in range(40):
-        kf = JointKF(R, ys[r, 0], T, accel / 10)
+        kf = JointKF(R, np.zeros(14), R, T, accel / 10)
         for k in range(1, steps):
             kf.predict(a[k - 1])
             kf.update(ys[r, k])
@@ -131,7 +131,7 @@ def test_srukf_on_the_walk_model_is_the_joint_kf():
     rng = np.random.default_rng(3)
     R = np.diag(WalkSensing().measurement_std(1e-3) ** 2)
     xs, ys, a = _linear_truth(rng, 1, 40, 4.0, R)
-    kf, uf = JointKF(R, ys[0, 0], T, 4.0), WalkSRUKF(R, ys[0, 0], T, 4.0)
+    kf, uf = JointKF(R, np.zeros(14), R, T, 4.0), WalkSRUKF(R, np.zeros(14), R, T, 4.0)
     for k in range(1, 40):
         kf.predict(a[k - 1])
         uf.predict(a[k - 1])
@@ -159,6 +159,8 @@ def test_a_noisy_walk_runs_and_is_deterministic(estimator):
     assert not np.array_equal(r1.arrays["y_meas"], r3.arrays["y_meas"])
     w = r1.meta["walk"]
     assert w["estimator"] == estimator and w["nees_dim"] == 14
+    from t2biped.preview_walk import format_walk
+    assert f"estimator {estimator}" in format_walk(w) and "NEES mean" in format_walk(w)
     # the measurement differs from the truth by the paper's noise
     err = r1.arrays["chan_meas"] - r1.arrays["chan_true"]
     assert 0.01 < np.std(err[:, :6]) < 0.06

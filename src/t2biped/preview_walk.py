@@ -162,10 +162,14 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         if sensed:
             xc = channels_of_walker(q_true, v_true)
             y = sensors.measure(xc)
-            if est is None:
-                est = make_walk_estimator(estimator, sensors.R, y, g.sample_time, sensors.sensing.filter_accel_std)
-            else:
-                est.update(y)
+            if est is None:  # the planned initial state, where the plant starts
+                sn = sensors.sensing
+                q0 = np.concatenate([plan.base[0], plan.q[0]])
+                v0 = np.concatenate([plan.base_d[0], plan.qd[0]])
+                est = make_walk_estimator(estimator, sensors.R, channels_of_walker(q0, v0),
+                                          sn.initial_std ** 2 * np.eye(2 * N_CHANNELS), g.sample_time,
+                                          sn.filter_accel_std)
+            est.update(y)
             b = plan.base[k]
             ankle = (b[0] + h_ankle * math.sin(b[2]), b[1] + h_ankle * math.cos(b[2]))  # planned stance ankle
             q, v = walker_of_channels(est.x, ankle, h_ankle)
@@ -378,6 +382,12 @@ def format_walk(result) -> str:
              f"min swing clearance {s['min_swing_clearance']:.2e} m, scuffs {s['scuffs']}, "
              f"early/late swing contacts {s['early_contacts']} (deepest {s['max_swing_depth']:.1e} m)",
              f"  distance {s['distance']:.3f} m, speed {s['speed']:.4f} m/s, CPU {s['cpu_seconds']:.1f} s"]
+    if "nees_mean" in s:
+        lo, hi = s["nees_band"]
+        lines.append(f"  estimator {s['estimator']} (joint noise variance {s['measurement_noise']:g}, seed {s['seed']}): "
+                     f"NEES mean {s['nees_mean']:.2f} (dimension {s['nees_dim']}), {100 * s['nees_in_band']:.1f} % "
+                     f"of samples in the 95 % band [{lo:.2f}, {hi:.2f}]; rms error {s['rms_error_angles']:.2e} rad, "
+                     f"{s['rms_error_rates']:.2e} rad/s")
     if math.isfinite(s.get("max_closure", math.nan)):
         lines.append(f"  max closure error of the double-support chain {s['max_closure']:.2e} m")
     ex = s.get("exchanges") or []
@@ -442,22 +452,26 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
              f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
              f"accel std {sn.filter_accel_std:g} rad/s^2",
              "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
-             "MC-in-band  rms-angle  rms-rate  falls-at(s)"]
+             "MC-in-band  NEES(stand/single/double)  rms-angle  rms-rate  falls-at(s)"]
     for est in estimators:
         rs = [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sn, estimator=est, seed=s)
               for s in range(first_seed, first_seed + seeds)]
         S = [r.summary for r in rs]
         walked = [x["steps_walked"] for x in S]
         margins = np.array([x["min_margin_single"] for x in S])
+        margins = margins[np.isfinite(margins)] if np.isfinite(margins).any() else np.array([np.nan])
         e_all = np.concatenate([r.arrays["nees"] for r in rs])
         n_up = min(len(r.arrays["nees"]) for r in rs)
         mc = np.mean([r.arrays["nees"][:n_up] for r in rs], axis=0)
         lo, hi = nees_band(2 * N_CHANNELS, len(rs))
         falls = sorted(round(x["fall_time"], 2) for x in S if x["fell"])
+        e_ph = np.concatenate([r.plan.phase[:len(r.arrays["nees"])] for r in rs])
+        by_phase = "/".join(f"{np.mean(e_all[e_ph == ph]):.1f}" if (e_ph == ph).any() else "-" for ph in PHASES)
         lines.append(f"{est:<10} {sum(w == steps for w in walked):>3}/{seeds}      {min(walked):>2} / "
                      f"{float(np.median(walked)):>4.1f}               "
                      f"{np.nanmin(margins):.4f} / {np.nanmedian(margins):.4f} m         {np.mean(e_all):7.2f}    "
                      f"{np.mean([x['nees_in_band'] for x in S]):.3f}    {np.mean((mc >= lo) & (mc <= hi)):.3f}     "
+                     f"{by_phase:<24} "
                      f"{np.mean([x['rms_error_angles'] for x in S]):.2e}  "
                      f"{np.mean([x['rms_error_rates'] for x in S]):.2e}  {falls[:8]}{' ...' if len(falls) > 8 else ''}")
     return "\n".join(lines)

@@ -79,13 +79,19 @@ class WalkSensing:
     """Trunk gyro noise, std per 25 ms sample (rad/s): a MEMS gyro's
     rate-noise density of about 0.01 deg/s/sqrt(Hz) gives 1e-3 rad/s in a
     20 Hz band; 5e-3 leaves room for vibration and bias."""
-    filter_accel_std: float = 5.0
+    filter_accel_std: float = 8.0
     """The estimators' process noise: std of the unmodelled acceleration of
     every channel (rad/s^2), chosen by consistency (NEES inside its 95%
     band on the walk; docs/walking.md "Under noise")."""
+    initial_std: float = 1e-3
+    """The filters' initial estimate is the planned initial state (the robot
+    is put down there), with std ``initial_std`` on every channel: the
+    paper's S(0) = diag(1e-3). (Started at the first measurement instead,
+    with P(0) = R, the first torque acts on the raw noise and 3 of 10 seeds
+    fell in the first 75 ms.)"""
 
     def __post_init__(self) -> None:
-        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std"):
+        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std", "initial_std"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"WalkSensing.{name} must be a finite number > 0, got {v!r}")
@@ -186,9 +192,9 @@ class RawFeedback:
 
     name = "none"
 
-    def __init__(self, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float) -> None:
+    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
         self.R = R
-        self.x, self.P = np.array(y0, float), R.copy()
+        self.x, self.P = np.array(x0, float), R.copy()
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def predict(self, a: np.ndarray) -> None:
@@ -207,15 +213,14 @@ class JointKF:
 
     The model is block-diagonal over the seven channels (module docstring),
     so this 14-state filter is seven independent 2-state filters; it is
-    written with the full matrices (14 x 14 is small). Initial estimate: the
-    first measurement, with P(0) = R."""
+    written with the full matrices (14 x 14 is small)."""
 
     name = "joint-kf"
 
-    def __init__(self, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float) -> None:
+    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
         self.F, self.G, self.Q = _model(T, accel_std)
         self.R = np.asarray(R, float)
-        self.x, self.P = np.array(y0, float), self.R.copy()
+        self.x, self.P = np.array(x0, float), np.array(P0, float)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def predict(self, a: np.ndarray) -> None:
@@ -244,7 +249,7 @@ class WalkSRUKF:
 
     name = "srukf"
 
-    def __init__(self, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float) -> None:
+    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
         from .estimation.srukf import SRUKF
 
         F, G, Q = _model(T, accel_std)
@@ -257,7 +262,7 @@ class WalkSRUKF:
         def h(X: np.ndarray) -> np.ndarray:
             return X
 
-        self.filter = SRUKF(f, h, Q, R, np.array(y0, float), P0=np.asarray(R, float))
+        self.filter = SRUKF(f, h, Q, R, np.array(x0, float), P0=np.asarray(P0, float))
         self.x_prior, self.P_prior = self.x, self.P
 
     @property
@@ -284,13 +289,13 @@ class WalkSRUKF:
 _ESTIMATORS = {"none": RawFeedback, "joint-kf": JointKF, "srukf": WalkSRUKF}
 
 
-def make_walk_estimator(name: str, R: np.ndarray, y0: np.ndarray, T: float, accel_std: float):
-    """The walk estimator called ``name`` (one of :data:`WALK_ESTIMATORS`), started at the first measurement."""
+def make_walk_estimator(name: str, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float):
+    """The walk estimator called ``name`` (one of :data:`WALK_ESTIMATORS`) at (x0, P0), before its first update."""
     try:
         cls = _ESTIMATORS[name]
     except KeyError:
         raise ParameterError(f"the preview walk's estimator must be one of {WALK_ESTIMATORS}, got {name!r}") from None
-    return cls(R, y0, T, accel_std)
+    return cls(R, x0, P0, T, accel_std)
 
 
 # --- consistency ---------------------------------------------------------------
