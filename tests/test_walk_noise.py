@@ -35,6 +35,8 @@ def test_imu_and_joint_noise_have_their_parameters():
     assert np.max(np.abs(C - np.eye(14))) < 4.5 / np.sqrt(n)
     with pytest.raises(ParameterError, match="imu_gyro_std"):
         WalkSensing(imu_gyro_std=0.0)
+    assert WalkSensing(filter_accel_std=6, filter_accel_std_double=16).accel_std(True) == 16
+    assert WalkSensing(filter_accel_std=6).accel_std(True) == 6
 
 
 def test_channels_are_the_trunk_pitch_and_the_base_comes_back_from_the_stance_ankle():
@@ -133,8 +135,10 @@ def test_srukf_on_the_walk_model_is_the_joint_kf():
     xs, ys, a = _linear_truth(rng, 1, 40, 4.0, R)
     kf, uf = JointKF(R, np.zeros(14), R, T, 4.0), WalkSRUKF(R, np.zeros(14), R, T, 4.0)
     for k in range(1, 40):
-        kf.predict(a[k - 1])
-        uf.predict(a[k - 1])
+        sa = 16.0 if 10 <= k < 15 else 4.0  # a double support's own sigma_a (WalkSensing.filter_accel_std_double)
+        kf.predict(a[k - 1], sa)
+        uf.predict(a[k - 1], sa)
+        np.testing.assert_array_equal(kf.Q, _model(T, sa)[2])
         np.testing.assert_allclose(uf.x_prior, kf.x_prior, atol=1e-10)
         if k == 20:
             kf.relabel()

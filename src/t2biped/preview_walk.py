@@ -145,8 +145,8 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     k_done = 0
     started = time.process_time()
     for k in range(N):
-        if sensed and k > 0:
-            est.predict(a_cmd)  # in the labels of sample k - 1, with the acceleration held over the hold
+        if sensed and k > 0:  # in the labels of sample k - 1, with the acceleration held over the hold
+            est.predict(a_cmd, sensors.sensing.accel_std(bool(plan.phase[k - 1] == "double" or plan.exchange[k])))
         if plan.exchange[k] and k in touchdown_samples and hasattr(sim, "touchdown"):
             touchdowns.append(sim.touchdown())  # no double support: land, then pass the support at once
         if plan.exchange[k]:
@@ -440,7 +440,8 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
                   gait: PreviewGaitParams | None = None, first_seed: int = 0) -> str:
     """The walk under noise, one line per estimator over seeds ``first_seed ..``: steps walked, margins, NEES.
 
-    ``python -m t2biped.preview_walk --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD]``.
+    ``python -m t2biped.preview_walk --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD] [ACCEL_STD_DOUBLE]
+    [FIRST_SEED]``.
     NEES columns: the mean over every sample of every run, the share of
     samples whose NEES lies in the single-run 95 % band chi^2_14, and the
     share of samples (while every run is up) whose average over the runs
@@ -450,7 +451,7 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
     sn = WalkSensing() if sensing is None else sensing
     lines = [f"{steps} steps, {seeds} seeds (from {first_seed}), plant {plant}, joint noise variance "
              f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
-             f"accel std {sn.filter_accel_std:g} rad/s^2",
+             f"accel std {sn.filter_accel_std:g} rad/s^2 (double support {sn.accel_std(True):g})",
              "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
              "MC-in-band  NEES(stand/single/double)  rms-angle  rms-rate  falls-at(s)"]
     for est in estimators:
@@ -485,8 +486,10 @@ if __name__ == "__main__":  # pragma: no cover
         steps, seeds = (int(args[0]) if args else 10), (int(args[1]) if len(args) > 1 else 20)
         ests = tuple(args[2].split(",")) if len(args) > 2 else ("none", "joint-kf", "srukf")
         where = args[3] if len(args) > 3 else "mujoco"
-        sens = WalkSensing(filter_accel_std=float(args[4])) if len(args) > 4 else None
-        print(measure_noise(steps, seeds, ests, where, sensing=sens))
+        sens = WalkSensing(filter_accel_std=float(args[4]),
+                           filter_accel_std_double=float(args[5]) if len(args) > 5 else None) if len(args) > 4 else None
+        first = int(args[6]) if len(args) > 6 else 0
+        print(measure_noise(steps, seeds, ests, where, sensing=sens, first_seed=first))
         sys.exit(0)
     args = [a for a in sys.argv[1:] if a != "--variants"]
     n = int(args[0]) if args else 20

@@ -83,6 +83,11 @@ class WalkSensing:
     """The estimators' process noise: std of the unmodelled acceleration of
     every channel (rad/s^2), chosen by consistency (NEES inside its 95%
     band on the walk; docs/walking.md "Under noise")."""
+    filter_accel_std_double: float | None = None
+    """``filter_accel_std`` for the holds in double support (walking, not standing) and the hold into
+    an exchange (rad/s^2); None = ``filter_accel_std``. There the feet's
+    forces change fastest and the commanded acceleration is furthest from
+    the real one (docs/walking.md: the NEES of one sigma_a is high there)."""
     initial_std: float = 1e-3
     """The filters' initial estimate is the planned initial state (the robot
     is put down there), with std ``initial_std`` on every channel: the
@@ -91,8 +96,10 @@ class WalkSensing:
     fell in the first 75 ms.)"""
 
     def __post_init__(self) -> None:
-        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std", "initial_std"):
+        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std", "initial_std", "filter_accel_std_double"):
             v = getattr(self, name)
+            if v is None and name == "filter_accel_std_double":
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"WalkSensing.{name} must be a finite number > 0, got {v!r}")
 
@@ -103,6 +110,12 @@ class WalkSensing:
     def from_dict(cls, values: dict[str, Any]) -> "WalkSensing":
         reject_unknown_fields(cls, values)
         return cls(**values)
+
+    def accel_std(self, double: bool) -> float:
+        """The filters' sigma_a for a hold in double support (``double``) or not."""
+        if double and self.filter_accel_std_double is not None:
+            return float(self.filter_accel_std_double)
+        return float(self.filter_accel_std)
 
     def measurement_std(self, joint_variance: float) -> np.ndarray:
         """(14,) std of the measurement noise of each channel (angles, then rates)."""
@@ -197,7 +210,7 @@ class RawFeedback:
         self.x, self.P = np.array(x0, float), R.copy()
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
-    def predict(self, a: np.ndarray) -> None:
+    def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def update(self, y: np.ndarray) -> None:
@@ -219,11 +232,16 @@ class JointKF:
 
     def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
         self.F, self.G, self.Q = _model(T, accel_std)
+        self.T, self.accel_std = T, float(accel_std)
         self.R = np.asarray(R, float)
         self.x, self.P = np.array(x0, float), np.array(P0, float)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
-    def predict(self, a: np.ndarray) -> None:
+    def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
+        """Time update with the commanded channel accelerations ``a`` (7); ``accel_std`` sets sigma_a
+        from this hold on (None: keep it)."""
+        if accel_std is not None and accel_std != self.accel_std:
+            self.accel_std, self.Q = float(accel_std), _model(self.T, accel_std)[2]
         self.x = self.F @ self.x + self.G @ a
         self.P = self.F @ self.P @ self.F.T + self.Q
         self.P = 0.5 * (self.P + self.P.T)
@@ -254,6 +272,7 @@ class WalkSRUKF:
 
         F, G, Q = _model(T, accel_std)
         self.F, self.G = F, G
+        self.T, self.accel_std = T, float(accel_std)
         FT, GT = F.T.copy(), G.T.copy()
 
         def f(X: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -273,7 +292,10 @@ class WalkSRUKF:
     def P(self) -> np.ndarray:
         return np.array(self.filter.P)
 
-    def predict(self, a: np.ndarray) -> None:
+    def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
+        if accel_std is not None and accel_std != self.accel_std:
+            self.accel_std = float(accel_std)
+            self.filter.Q = _model(self.T, accel_std)[2]
         self.filter.predict(np.asarray(a, float))
         self.x_prior, self.P_prior = self.x, self.P
 
