@@ -188,3 +188,17 @@ def test_replay_of_a_walk_moves_forward_with_the_stance_foot(walk, tmp_path):
     assert x[-1] > 0.2 and np.min(np.diff(x)) > -0.01
     page = export_html(walk, tmp_path / "walk.html")
     assert page.stat().st_size > 10_000
+
+
+def test_a_pulling_touch_down_is_in_the_record():
+    """The rigid plant's touch-down that would pull (a rising heel) records the impulses it did not
+    apply, one pair per touch-down; the plant's own Touchdown says the same."""
+    from t2biped.gait import GaitParams
+    from t2biped.sim import SimConfig, simulate
+
+    record = simulate(SimConfig(process_noise=0.0, measurement_noise=0.0, gait=GaitParams(steps=3)), 0)
+    pulls = record.meta["touchdown_pull_impulse"]
+    assert len(pulls) == len(record.meta["touchdown_samples"]) == len(record.meta["impact_energy_loss"])
+    for pair in pulls:
+        assert len(pair) == 2 and all(np.isfinite(pair))
+    assert min(min(p) for p in pulls) < 0  # the paper gait's rising heel: documented in docs/results.md

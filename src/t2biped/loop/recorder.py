@@ -69,6 +69,7 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, heel
                 "touchdown_samples": sorted(k for k in exchanges if k < n),
                 "impact_energy_loss": run.energy_lost, "impact_velocity_jump": run.qd_jump,
                 "touchdown_landing": run.landing,
+                **({"touchdown_pull_impulse": run.pull_impulse} if run.pull_impulse else {}),
                 "planned_samples": int(n_samples), "torque_noise_std": tau_sigma.tolist()}
         meta.update(run_metrics(arrays, heel, toe, meta))
         out.append(RunRecord(arrays=arrays, config=config.to_dict(), seed=run.seed, meta=meta))

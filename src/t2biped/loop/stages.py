@@ -391,6 +391,8 @@ class Exchange:
             run.energy_lost.append(None if np.isnan(ex.energy_lost[b]) else float(ex.energy_lost[b]))
             run.qd_jump.append(None if np.isnan(ex.qd_jump[b]).any() else [float(v) for v in ex.qd_jump[b]])
             run.landing.append([float(ex.landing_height[b]), float(ex.landing_pitch[b])])
+            if ex.pull_impulse is not None:
+                run.pull_impulse.append([float(v) for v in ex.pull_impulse[b]])
             state.stance_x[b] = ex.stance_x[b]
             if run.pid is not None:
                 run.pid.reset()  # the integral's joints change roles with the legs

@@ -35,6 +35,9 @@ class RunState:
     energy_lost: list = field(default_factory=list)
     qd_jump: list = field(default_factory=list)
     landing: list = field(default_factory=list)
+    pull_impulse: list = field(default_factory=list)
+    """Per touch-down on a plant that models the impact: the normal impulses it would have
+    pulled with (landing, old stance; N s), zeros where it pushed."""
 
 
 @dataclass

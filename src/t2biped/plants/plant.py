@@ -89,6 +89,11 @@ class Exchange:
     """(B,) height of the landing sole above the ground at touch-down [m]."""
     landing_pitch: np.ndarray
     """(B,) pitch of the landing foot at touch-down [rad]."""
+    pull_impulse: np.ndarray | None = None
+    """(B, 2) where the plastic impact would have pulled on a foot, the normal impulses
+    (landing, old stance) it would have applied [N s], recorded instead of applied (the
+    velocity change is a correction); zeros where it pushes; None where the plant does not
+    model the impact (a contact plant: the contacts did it)."""
 
 
 class Plant(abc.ABC):

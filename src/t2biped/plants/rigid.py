@@ -111,7 +111,7 @@ class RigidPlant(Plant):
         B = self.n_runs
         out = Exchange(stance_x=self.stance_x.copy(), energy_lost=np.full(B, np.nan),
                        qd_jump=np.full((B, 6), np.nan), landing_height=np.full(B, np.nan),
-                       landing_pitch=np.full(B, np.nan))
+                       landing_pitch=np.full(B, np.nan), pull_impulse=np.full((B, 2), np.nan))
         x = self._x.copy()
         self.touchdowns: dict[int, object] = {}
         for b in np.flatnonzero(mask):
@@ -123,6 +123,7 @@ class RigidPlant(Plant):
             out.energy_lost[b], out.qd_jump[b] = res.energy_lost, res.qd_jump
             # how far the tracked foot was from flat on the floor, before it was put there
             out.landing_height[b], out.landing_pitch[b] = td.landing_height, td.landing_pitch
+            out.pull_impulse[b] = td.pull_impulse
         self._x = x
         out.stance_x = self.stance_x.copy()
         return out
