@@ -324,7 +324,7 @@ def tracked_touchdown():
     """The true state at the first touch-down of a noise-free 3-step paper
     walk on the welded plant (computed torque): the tracking error leaves
     the landing foot about 1 mm through the floor, pitched about 1 deg."""
-    import t2biped.exchange as exchange_module
+    import t2biped.touchdown as exchange_module
     from t2biped.gait import GaitParams
     from t2biped.sim import SimConfig, simulate
 
@@ -350,7 +350,7 @@ def _world_com(model, data, q, shift=0.0):
 
 
 def test_tracked_touchdown_lands_flat_pushes_and_keeps_the_com(stance, tracked_touchdown):
-    from t2biped.exchange import touchdown_map
+    from t2biped.touchdown import touchdown_map
 
     model, data = stance
     x, rec = tracked_touchdown
@@ -395,7 +395,7 @@ def test_tracked_touchdown_lands_flat_pushes_and_keeps_the_com(stance, tracked_t
 
 
 def test_tracked_touchdown_of_a_flat_landing_is_the_impact_map(states):
-    from t2biped.exchange import touchdown_map
+    from t2biped.touchdown import touchdown_map
 
     for name in ("nominal", "down", "random0"):
         x = states[name]

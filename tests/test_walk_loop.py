@@ -12,7 +12,8 @@ import pytest
 
 from t2biped import estimation
 from t2biped.dynamics import BipedProcess
-from t2biped.exchange import exchange_jacobian, impact_map, mirror_state, touchdown_map
+from t2biped.exchange import exchange_jacobian, impact_map, mirror_state
+from t2biped.touchdown import touchdown_map
 from t2biped.gait import GaitParams, plan_step
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
 
@@ -40,7 +41,7 @@ def test_walk_record_marks_steps_and_touchdowns(walk):
 
 def test_exchange_in_the_record_is_the_touchdown_map_of_the_pre_impact_state(walk):
     # the state before touch-down is the plant flow of sample 39's hold; re-run that hold
-    # (the foot put flat on the floor, then the impact: t2biped.exchange.touchdown_map)
+    # (the foot put flat on the floor, then the impact: t2biped.touchdown.touchdown_map)
     config = SimConfig(preset="calibrated", process_noise=0, measurement_noise=0, gait=STEPS)
     f = BipedProcess(dt=config.gait.dt, substeps=config.plant_substeps)
     x_pre = f(walk["x_true"][39], walk["tau"][39])

@@ -26,7 +26,8 @@ from ..config import SimConfig
 from ..control import PID, ComputedTorqueGains, feedforward_torques
 from ..dynamics import BipedProcess
 from ..errors import ParameterError
-from ..exchange import exchange_jacobian, touchdown_map
+from ..exchange import exchange_jacobian
+from ..touchdown import touchdown_map
 from ..gait import GaitParams, set_trunk_pitch, trunk_reference
 from ..io import RunRecord
 from ..model import landmarks, stance_model

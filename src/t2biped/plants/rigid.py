@@ -15,7 +15,7 @@ instantaneous. The tracked landing foot is first put flat on the floor (a
 mass-weighted projection of the joint angles: the welded model lets it
 end up to about 1 mm through the floor, pitched about 1 deg, at the paper
 gait's touch-down), then it hits the ground inelastically
-(:func:`t2biped.exchange.touchdown_map`: Pinocchio's impulse dynamics with a
+(:func:`t2biped.touchdown.touchdown_map`: Pinocchio's impulse dynamics with a
 contact on the landing foot; ``support`` says which points of the old
 stance foot may stay on the ground, default "auto": the first consistent of
 released, toe, heel, flat; an impact that would pull is kept as a recorded
@@ -106,7 +106,7 @@ class RigidPlant(Plant):
         self.stance_x = np.zeros(self.n_runs)
 
     def exchange(self, mask: np.ndarray) -> Exchange:
-        from ..exchange import touchdown_map
+        from ..touchdown import touchdown_map
 
         B = self.n_runs
         out = Exchange(stance_x=self.stance_x.copy(), energy_lost=np.full(B, np.nan),
