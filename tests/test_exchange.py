@@ -11,7 +11,8 @@ import pytest
 
 from t2biped.errors import ParameterError, ShapeError
 from t2biped.exchange import (PI, PI_Q, SUPPORTS, exchange_jacobian, impact_map, impact_velocity_derivatives,
-                              map_covariance, map_mean, map_sqrt, mirror_q, mirror_state, released_model)
+                              mirror_q, mirror_state, released_model)
+from t2biped.exchange_maps import map_covariance, map_mean, map_sqrt
 from t2biped.gait import joints_from_links, leg_ik, plan_step
 from t2biped.model import mass_matrix, stance_to_floating, total_com
 from t2biped.params import DEFAULT_PARAMS
