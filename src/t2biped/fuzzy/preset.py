@@ -59,6 +59,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from t2biped.errors import ParameterError
+from t2biped.fuzzy._toml import _toml_key, _toml_value
 from t2biped.fileio import check_input_file
 from t2biped.parselimits import nesting_depth
 from t2biped.fuzzy.sets import IT2GaussianUncertMean
@@ -341,51 +342,6 @@ def _provenance(obj: Any) -> dict[str, Any]:
 # ----------------------------------------------------------------------------
 # Writing TOML (the subset the schema needs).
 # ----------------------------------------------------------------------------
-
-_BARE_KEY = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
-
-
-def _toml_string(text: str) -> str:
-    out = ['"']
-    for ch in text:
-        code = ord(ch)
-        if ch == '"':
-            out.append('\\"')
-        elif ch == "\\":
-            out.append("\\\\")
-        elif ch == "\n":
-            out.append("\\n")
-        elif ch == "\t":
-            out.append("\\t")
-        elif code < 0x20 or code == 0x7F:
-            out.append(f"\\u{code:04X}")
-        else:
-            out.append(ch)
-    out.append('"')
-    return "".join(out)
-
-
-def _toml_key(key: str) -> str:
-    return key if key and set(key) <= _BARE_KEY else _toml_string(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return _toml_string(value)
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(float(value))
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise ParameterError(f"cannot write {type(value).__name__} {value!r} to TOML")
-
 
 def preset_to_toml(preset: "FuzzyPreset | Mapping[str, Any] | str | os.PathLike[str]", header: str = "") -> str:
     """TOML text of a preset (anything :func:`load_preset` accepts).
