@@ -13,7 +13,8 @@ from ..fileio import atomic_write, check_output_path
 from .errors import ReplayError
 from .offline import OfflineWindow
 from .record import RecordLike, prepare_runs
-from .scene import build_scene, legend_html
+from .legend import legend_html
+from .scene import build_scene
 from .server import start_visualizer
 
 __all__ = ["replay", "compare", "export_html", "render_html", "offline_visualizer", "close",

@@ -30,7 +30,6 @@ because they stay at the true origin; the scene draws its own ground.
 
 from __future__ import annotations
 
-import html
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -476,28 +475,3 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[ReplayRun], *, speed: fl
     vis["/Cameras/default/rotated/<object>"].set_property("position", [float(x), float(z), float(-y)])
     vis.set_animation(anim, play=play, repetitions=1)
     return layout
-
-
-def _swatch(color: int, opacity: float = 1.0) -> str:
-    return f'<span class="sw" style="background:#{color:06x};opacity:{opacity}"></span>'
-
-
-def legend_html(runs: Sequence[ReplayRun], speed: float, offsets: Sequence[float] = ()) -> str:
-    """The key of the standalone page (colours, runs, time base)."""
-    rows = [
-        f"{_swatch(TRUE_PALETTE.trunk)}true robot &nbsp; "
-        f"{_swatch(ESTIMATE_PALETTE.trunk, 0.6)}estimated robot (wireframe)",
-        f"{_swatch(ZMP_TRUE_COLOR)}true ZMP &nbsp; {_swatch(ZMP_BELIEVED_COLOR)}believed ZMP "
-        "&nbsp; (pins over the stance sole, outlined in black)",
-        f"{_swatch(TRUNK_COM_COLOR)}trunk centroid &nbsp; "
-        f"{_swatch(TRUNK_REFERENCE_COLOR)}its fuzzy-controller reference",
-    ]
-    if any(run.support is not None for run in runs):
-        rows.append(f"{_swatch(SUPPORT_COLOR, SUPPORT_OPACITY)}support polygon (the stance sole, or both "
-                    "soles' hull in double support); both soles outlined in black")
-    for i, run in enumerate(runs):
-        where = f" (at y + {offsets[i]:g} m)" if len(runs) > 1 and i < len(offsets) else ""
-        rows.append(f"<b>{html.escape(run.label)}</b>{where}: {run.n_samples} samples, "
-                    f"dt = {run.dt:g} s, {run.duration:g} s at speed {speed:g}")
-    rows.append("Open Controls &rarr; Animations for play / pause / time")
-    return "<br>".join(rows)
