@@ -37,7 +37,7 @@ import numpy as np
 from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
 from .params import BipedParams, DEFAULT_PARAMS
 from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
-                           make_walk_estimator, nees, nees_band, walker_of_channels)
+                           make_walk_estimator, nees, nees_band, nis, walker_of_channels)
 from .whole_body import WholeBodyController, WholeBodyGains
 
 __all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk", "preview_record", "measure_variants",
@@ -139,6 +139,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             out[name] = np.full((N, 2 * N_CHANNELS), np.nan)
         out["nees"] = np.full(N, np.nan)
         out["nees_prior"] = np.full(N, np.nan)
+        out["nis"] = np.full(N, np.nan)
         a_cmd = np.zeros(N_CHANNELS)
     sim.reset(plan)
     fell, tipped, fall_time, cause = False, False, math.nan, ""
@@ -177,6 +178,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             out["chan_prior"][k] = est.x_prior
             out["nees"][k] = nees(xc, est.x, est.P)
             out["nees_prior"][k] = nees(xc, est.x_prior, est.P_prior)
+            out["nis"][k] = nis(est.innovation, est.innovation_cov)
         else:
             q, v = q_true, v_true
         q_ref = np.concatenate([plan.base[k], plan.q[k]])
@@ -275,6 +277,10 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             "nees_mean": float(np.mean(e)) if e.size else math.nan,
             "nees_in_band": float(np.mean((e >= lo) & (e <= hi))) if e.size else math.nan,
             "nees_prior_mean": float(np.mean(out["nees_prior"][1:])) if e.size > 1 else math.nan,
+            # the measurement is the 14 channels, so the NIS has dimension 14 and the same band
+            "nis_dim": 2 * N_CHANNELS, "nis_band": [lo, hi],
+            "nis_mean": float(np.mean(out["nis"])) if e.size else math.nan,
+            "nis_in_band": float(np.mean((out["nis"] >= lo) & (out["nis"] <= hi))) if e.size else math.nan,
             "rms_error_angles": float(np.sqrt(np.mean((out["chan_est"][:, :N_CHANNELS]
                                                        - out["chan_true"][:, :N_CHANNELS]) ** 2))),
             "rms_error_rates": float(np.sqrt(np.mean((out["chan_est"][:, N_CHANNELS:]
@@ -310,8 +316,8 @@ def preview_record(config, seed: int = 0):
     ``y_meas``, ``x_est``, ``x_prior`` are the joints' measurement, estimate
     and prediction, and ``chan_true``, ``chan_meas``, ``chan_est``,
     ``chan_prior`` (the 14 channels of :mod:`t2biped.walk_sensing`: joints
-    and trunk pitch, angles then rates), ``nees`` and ``nees_prior`` are
-    added. New arrays: ``foot_cop``, ``foot_fz``,
+    and trunk pitch, angles then rates), ``nees``, ``nees_prior`` and
+    ``nis`` (the update's normalized innovation squared) are added. New arrays: ``foot_cop``, ``foot_fz``,
     ``foot_margin`` (each foot's own CoP, force and margin, [stance,
     swing]-labelled), ``hull_margin``, ``support`` (polygon relative to the
     stance ankle), ``contacts``, ``load_share``, ``phase`` (codes of
@@ -354,7 +360,7 @@ def preview_record(config, seed: int = 0):
         "v_walker": a["v"], "trunk_pitch": a["trunk_pitch"],
     }
     if sensed:
-        for name in ("chan_true", "chan_meas", "chan_est", "chan_prior", "nees", "nees_prior"):
+        for name in ("chan_true", "chan_meas", "chan_est", "chan_prior", "nees", "nees_prior", "nis"):
             arrays[name] = a[name]
     s = r.summary
     meta = {"heel_x": -p.heel_length, "toe_x": p.toe_length, "dt": g.sample_time, "plant": config.plant,
@@ -388,6 +394,9 @@ def format_walk(result) -> str:
                      f"NEES mean {s['nees_mean']:.2f} (dimension {s['nees_dim']}), {100 * s['nees_in_band']:.1f} % "
                      f"of samples in the 95 % band [{lo:.2f}, {hi:.2f}]; rms error {s['rms_error_angles']:.2e} rad, "
                      f"{s['rms_error_rates']:.2e} rad/s")
+        if "nis_mean" in s:
+            lines.append(f"  NIS mean {s['nis_mean']:.2f} (dimension {s['nis_dim']}), {100 * s['nis_in_band']:.1f} % "
+                         f"of samples in its 95 % band")
     if math.isfinite(s.get("max_closure", math.nan)):
         lines.append(f"  max closure error of the double-support chain {s['max_closure']:.2e} m")
     ex = s.get("exchanges") or []
@@ -445,7 +454,10 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
     NEES columns: the mean over every sample of every run, the share of
     samples whose NEES lies in the single-run 95 % band chi^2_14, and the
     share of samples (while every run is up) whose average over the runs
-    lies in the Monte Carlo band chi^2_(14 R) / R.
+    lies in the Monte Carlo band chi^2_(14 R) / R. NIS columns (the
+    update's r^T S^-1 r, measurement dimension 14, the same bands): its mean,
+    the share of samples in the single-run band, the share whose run average
+    lies in the Monte Carlo band.
     """
     g = (PreviewGaitParams() if gait is None else gait).replace(steps=steps)
     sn = WalkSensing() if sensing is None else sensing
@@ -453,7 +465,7 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
              f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
              f"accel std {sn.filter_accel_std:g} rad/s^2 (double support {sn.accel_std(True):g})",
              "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
-             "MC-in-band  NEES(stand/single/double)  rms-angle  rms-rate  falls-at(s)"]
+             "MC-in-band  NEES(stand/single/double)  NIS-mean  NIS-in-band  NIS-MC-in-band  rms-angle  rms-rate  falls-at(s)"]
     for est in estimators:
         rs = [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sn, estimator=est, seed=s)
               for s in range(first_seed, first_seed + seeds)]
@@ -464,6 +476,8 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
         e_all = np.concatenate([r.arrays["nees"] for r in rs])
         n_up = min(len(r.arrays["nees"]) for r in rs)
         mc = np.mean([r.arrays["nees"][:n_up] for r in rs], axis=0)
+        mc_nis = np.mean([r.arrays["nis"][:n_up] for r in rs], axis=0)
+        nis_all = np.concatenate([r.arrays["nis"] for r in rs])
         lo, hi = nees_band(2 * N_CHANNELS, len(rs))
         falls = sorted(round(x["fall_time"], 2) for x in S if x["fell"])
         e_ph = np.concatenate([r.plan.phase[:len(r.arrays["nees"])] for r in rs])
@@ -472,7 +486,8 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
                      f"{float(np.median(walked)):>4.1f}               "
                      f"{np.nanmin(margins):.4f} / {np.nanmedian(margins):.4f} m         {np.mean(e_all):7.2f}    "
                      f"{np.mean([x['nees_in_band'] for x in S]):.3f}    {np.mean((mc >= lo) & (mc <= hi)):.3f}     "
-                     f"{by_phase:<24} "
+                     f"{by_phase:<24} {np.mean(nis_all):7.2f}   {np.mean([x['nis_in_band'] for x in S]):.3f}        "
+                     f"{np.mean((mc_nis >= lo) & (mc_nis <= hi)):.3f}          "
                      f"{np.mean([x['rms_error_angles'] for x in S]):.2e}  "
                      f"{np.mean([x['rms_error_rates'] for x in S]):.2e}  {falls[:8]}{' ...' if len(falls) > 8 else ''}")
     return "\n".join(lines)

@@ -60,7 +60,7 @@ from .params import reject_unknown_fields
 
 __all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WALK_ESTIMATORS",
            "channels_of_walker", "walker_of_channels", "mirror_channels", "channel_accel", "make_walk_estimator",
-           "nees", "nees_band", "N_CHANNELS"]
+           "nees", "nis", "nees_band", "N_CHANNELS"]
 
 #: Angles per state: the six joints and the trunk pitch.
 N_CHANNELS = 7
@@ -209,11 +209,15 @@ class RawFeedback:
         self.R = R
         self.x, self.P = np.array(x0, float), R.copy()
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.innovation, self.innovation_cov = np.zeros(len(self.x)), self.P_prior + R
 
     def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def update(self, y: np.ndarray) -> None:
+        # its "prediction" is the last measurement: innovation y_k - y_(k-1), covariance 2 R (motion
+        # between samples ignored, so its NIS is not a consistency test; recorded for comparison)
+        self.innovation, self.innovation_cov = np.array(y, float) - self.x_prior, self.P_prior + self.R
         self.x = np.array(y, float)
 
     def relabel(self) -> None:
@@ -236,6 +240,7 @@ class JointKF:
         self.R = np.asarray(R, float)
         self.x, self.P = np.array(x0, float), np.array(P0, float)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.innovation, self.innovation_cov = np.zeros(len(self.x)), self.P + self.R
 
     def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
         """Time update with the commanded channel accelerations ``a`` (7); ``accel_std`` sets sigma_a
@@ -248,9 +253,13 @@ class JointKF:
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def update(self, y: np.ndarray) -> None:
+        """Measurement update (y = x + v); keeps the innovation r = y - x^- and its covariance
+        S = P^- + R (``innovation``, ``innovation_cov``) for the NIS."""
         S = self.P + self.R
         K = np.linalg.solve(S, self.P).T          # P S^-1 (P, S symmetric)
-        self.x = self.x + K @ (y - self.x)
+        r = np.asarray(y, float) - self.x
+        self.innovation, self.innovation_cov = r, S
+        self.x = self.x + K @ r
         IK = np.eye(len(self.x)) - K
         self.P = IK @ self.P @ IK.T + K @ self.R @ K.T   # Joseph form
         self.P = 0.5 * (self.P + self.P.T)
@@ -302,6 +311,16 @@ class WalkSRUKF:
     def update(self, y: np.ndarray) -> None:
         self.filter.update(np.asarray(y, float))
 
+    @property
+    def innovation(self) -> np.ndarray:
+        """The last update's innovation z - z^ (the SRUKF's ``y``)."""
+        return np.array(self.filter.y)
+
+    @property
+    def innovation_cov(self) -> np.ndarray:
+        """The last update's innovation covariance Pyy (the SRUKF's ``S``)."""
+        return np.array(self.filter.S)
+
     def relabel(self) -> None:
         self.filter.relabel(mirror_channels, _MIRROR)
         M = _MIRROR
@@ -326,6 +345,13 @@ def nees(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray) -> float:
     """Normalized estimation error squared e^T P^-1 e, e = x_true - x_est."""
     e = np.asarray(x_true, float) - np.asarray(x_est, float)
     return float(e @ np.linalg.solve(P, e))
+
+
+def nis(innovation: np.ndarray, S: np.ndarray) -> float:
+    """Normalized innovation squared r^T S^-1 r of an update's innovation r and its covariance S
+    (chi^2 of the measurement dimension for a consistent filter; Bar-Shalom, Li, Kirubarajan 5.4)."""
+    r = np.asarray(innovation, float)
+    return float(r @ np.linalg.solve(S, r))
 
 
 def nees_band(dim: int, runs: int = 1, level: float = 0.95) -> tuple[float, float]:
