@@ -91,3 +91,75 @@ def test_a_noisy_walk_records_its_nis_and_a_noise_free_one_does_not():
     assert "NIS mean" in format_walk(w)
     r = walk_preview(PreviewGaitParams(steps=1), "mujoco")
     assert "nis" not in r.arrays and "nis_mean" not in r.summary
+
+
+def _synthetic_evaluate(true_accel: float, runs: int = 30, steps: int = 80, seed: int = 5):
+    """NIS of the per-joint KF with sigma_a on truths that follow the model with ``true_accel``."""
+    R = np.diag(WalkSensing().measurement_std(1e-3) ** 2)
+    xs, ys, a = _linear_truth(np.random.default_rng(seed), runs, steps, true_accel, R)
+
+    def evaluate(s):
+        out = []
+        for r in range(runs):
+            kf, e = JointKF(R, np.zeros(14), R, T, s), np.zeros(steps)
+            for k in range(steps):
+                if k:
+                    kf.predict(a[k - 1])
+                kf.update(ys[r, k])
+                e[k] = nis(kf.innovation, kf.innovation_cov)
+            out.append(e)
+        return out
+    return evaluate
+
+
+@pytest.mark.parametrize("true_accel", [3.0, 12.0])
+def test_auto_lands_on_the_true_sigma_a_within_a_grid_cell(true_accel):
+    from t2biped.walk_consistency import DEFAULT_GRID, choose_accel_std
+
+    choice = choose_accel_std(_synthetic_evaluate(true_accel), DEFAULT_GRID)
+    grid = list(DEFAULT_GRID)
+    i = int(np.searchsorted(grid, true_accel))
+    cell = grid[max(i - 1, 0): i + 2]   # the grid points around the truth (it may lie on one)
+    assert choice["accel_std"] in cell, (choice["accel_std"], cell, [r["nis_mean"] for r in choice["table"]])
+    assert choice["criterion"] == "nis" and len(choice["table"]) == len(grid)
+    nis_means = [r["nis_mean"] for r in choice["table"]]
+    assert all(b < a for a, b in zip(nis_means, nis_means[1:]))   # the NIS falls as sigma_a grows
+    assert abs(np.log(choice["nis_mean"] / 14)) < 0.25
+
+
+def test_auto_choice_is_deterministic_and_recorded(monkeypatch):
+    import t2biped.walk_consistency as wc
+    from t2biped.preview_walk import format_walk, walk_preview
+
+    monkeypatch.setattr(wc, "AUTO_TRAIN_SEEDS", (1000, 1001))
+    g = PreviewGaitParams(steps=1)
+    s1, c1 = wc.auto_walk_sensing(g, "mujoco", grid=(2.0, 8.0))
+    s2, c2 = wc.auto_walk_sensing(g, "mujoco", grid=(2.0, 8.0))
+    assert c1 == c2 and s1 == s2 and s1.filter_accel_std == c1["accel_std"] and s1.filter_accel_std_double is None
+    assert c1["train_seeds"] == [1000, 1001] and c1["nis_mc_band"] == list(nees_band(14, 2))
+    r = walk_preview(g, "mujoco", measurement_noise=1e-3, sensing=s1, estimator="joint-kf", seed=0)
+    assert r.summary["sensing"]["filter_accel_std"] == c1["accel_std"]
+    r.summary["filter_q_auto"] = c1
+    assert "--filter-q auto (NIS): sigma_a" in format_walk(r)
+    with pytest.raises(Exception, match="needs a filter"):
+        wc.auto_walk_sensing(g, "mujoco", estimator="none")
+
+
+def test_cli_filter_q_auto_for_the_walk_and_a_variance_as_before(monkeypatch, tmp_path, capsys):
+    import t2biped.walk_consistency as wc
+    from t2biped.cli import build_parser, main
+    from t2biped.io import load_run
+
+    args = build_parser().parse_args(["run", "--filter-q", "1e-9"])
+    assert args.filter_q == pytest.approx(1e-9)
+    assert build_parser().parse_args(["run", "--filter-q", "auto"]).filter_q == "auto"
+    assert main(["run", "--filter-q", "auto", "--out", str(tmp_path / "a.npz")]) != 0  # the paper gait: refused
+    monkeypatch.setattr(wc, "AUTO_TRAIN_SEEDS", (1000,))
+    monkeypatch.setattr(wc, "DEFAULT_GRID", (4.0, 16.0))
+    out = tmp_path / "w.npz"
+    assert main(["run", "--gait", "preview", "--controller", "ctc", "--estimator", "joint-kf", "--noise", "paper",
+                 "--plant", "mujoco", "--steps", "1", "--filter-q", "auto", "--out", str(out)]) == 0
+    rec = load_run(out)
+    ch = rec.meta["walk"]["filter_q_auto"]
+    assert ch["accel_std"] in (4.0, 16.0) and rec.meta["walk"]["sensing"]["filter_accel_std"] == ch["accel_std"]
+    assert "--filter-q auto" in capsys.readouterr().out

@@ -97,9 +97,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     config = SimConfig(controller=args.controller, estimator=args.estimator, preset=args.preset,
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
-                       filter_process_noise=args.filter_q, model_error=args.model_error,
-                       gait=GaitParams(steps=args.steps), gait_name=args.gait)
+                       filter_process_noise=None if args.filter_q == "auto" else args.filter_q,
+                       model_error=args.model_error, gait=GaitParams(steps=args.steps), gait_name=args.gait)
+    config, choice = _auto_filter_q(args, config)
     record = simulate(config, args.seed)
+    if choice is not None:
+        from .preview_walk import _json_safe
+
+        record.meta["walk"]["filter_q_auto"] = _json_safe(choice)
     path = save_run(record, args.out)
     s = summarize(record)
     if config.gait_name == "preview":  # the walk's own summary (t2biped.preview_walk)
@@ -113,6 +118,37 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # A tip is reported (and counted as a fall by the experiments); the exit
     # status says whether the run itself could go on to the end of the step.
     return 1 if s["physical_fall"] else 0
+
+
+def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
+    """``t2biped run --filter-q``: a variance as before, or ``auto`` (the preview walk: sigma_a chosen
+    from the NIS on training seeds, :mod:`t2biped.walk_consistency`)."""
+    action = next(a for a in p._actions if a.dest == "filter_q")
+    variance = action.type
+
+    def variance_or_auto(text: str):
+        return "auto" if text == "auto" else variance(text)
+
+    action.type = variance_or_auto
+    action.help += "; 'auto' with --gait preview: the walk filter's sigma_a whose NIS is consistent on training seeds"
+
+
+def _auto_filter_q(args: argparse.Namespace, config):
+    """``--filter-q auto``: (the config with the chosen sigma_a, the choice's record), or (config, None)."""
+    if args.filter_q != "auto":
+        return config, None
+    from dataclasses import replace
+
+    from .walk_consistency import auto_walk_sensing, format_choice
+
+    if config.gait_name != "preview" or config.estimator == "none":
+        raise UsageError("--filter-q auto chooses the preview walk's filter noise: give --gait preview and "
+                         "--estimator joint-kf or srukf")
+    sensing, choice = auto_walk_sensing(config.preview.replace(steps=int(config.gait.steps)), config.plant,
+                                        config.estimator, config.measurement_noise, config.walk_sensing,
+                                        params=config.biped)
+    print(format_choice(choice))
+    return replace(config, walk_sensing=sensing), choice
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -182,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)
+    _allow_auto_filter_q(p)
     p.add_argument("--gait", choices=GAITS, default="paper",
                    help="paper (the paper's step, repeated with --steps) or preview (ZMP preview control with "
                         "double support; ctc, estimator none, --noise none)")

@@ -397,6 +397,10 @@ def format_walk(result) -> str:
         if "nis_mean" in s:
             lines.append(f"  NIS mean {s['nis_mean']:.2f} (dimension {s['nis_dim']}), {100 * s['nis_in_band']:.1f} % "
                          f"of samples in its 95 % band")
+    if isinstance(s.get("filter_q_auto"), dict):
+        from .walk_consistency import format_choice
+
+        lines.append("  " + format_choice(s["filter_q_auto"]).splitlines()[0])
     if math.isfinite(s.get("max_closure", math.nan)):
         lines.append(f"  max closure error of the double-support chain {s['max_closure']:.2e} m")
     ex = s.get("exchanges") or []
@@ -446,22 +450,36 @@ def measure_variants(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigi
 
 def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] = ("none", "joint-kf", "srukf"),
                   plant: str = "mujoco", measurement_noise: float = 1e-3, sensing: WalkSensing | None = None,
-                  gait: PreviewGaitParams | None = None, first_seed: int = 0) -> str:
+                  gait: PreviewGaitParams | None = None, first_seed: int = 0, filter_q: str | None = None) -> str:
     """The walk under noise, one line per estimator over seeds ``first_seed ..``: steps walked, margins, NEES.
 
-    ``python -m t2biped.preview_walk --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD] [ACCEL_STD_DOUBLE]
-    [FIRST_SEED]``.
+    ``python -m t2biped.preview_walk --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-nees]
+    [ACCEL_STD_DOUBLE] [FIRST_SEED]`` (with ``auto``, ACCEL_STD_DOUBLE is a placeholder: give ``-``).
     NEES columns: the mean over every sample of every run, the share of
     samples whose NEES lies in the single-run 95 % band chi^2_14, and the
     share of samples (while every run is up) whose average over the runs
-    lies in the Monte Carlo band chi^2_(14 R) / R. NIS columns (the
+    lies in the Monte Carlo band chi^2_(14 R) / R. ``filter_q`` 'auto'
+    (or 'auto-nees'): sigma_a is first chosen on the training seeds
+    (:func:`t2biped.walk_consistency.auto_walk_sensing`, with the first
+    filter of ``estimators``), its table printed, and every estimator then
+    walks the evaluation seeds with it. NIS columns (the
     update's r^T S^-1 r, measurement dimension 14, the same bands): its mean,
     the share of samples in the single-run band, the share whose run average
     lies in the Monte Carlo band.
     """
     g = (PreviewGaitParams() if gait is None else gait).replace(steps=steps)
     sn = WalkSensing() if sensing is None else sensing
-    lines = [f"{steps} steps, {seeds} seeds (from {first_seed}), plant {plant}, joint noise variance "
+    head = []
+    if filter_q is not None:
+        from .walk_consistency import auto_walk_sensing, format_choice
+
+        if filter_q not in ("auto", "auto-nees"):
+            raise ValueError(f"filter_q must be 'auto' or 'auto-nees', got {filter_q!r}")
+        trained = next((e for e in estimators if e != "none"), "joint-kf")
+        sn, choice = auto_walk_sensing(g, plant, trained, measurement_noise, sn,
+                                       criterion="nees" if filter_q == "auto-nees" else "nis")
+        head = [format_choice(choice)]
+    lines = head + [f"{steps} steps, {seeds} seeds (from {first_seed}), plant {plant}, joint noise variance "
              f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
              f"accel std {sn.filter_accel_std:g} rad/s^2 (double support {sn.accel_std(True):g})",
              "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
@@ -501,10 +519,12 @@ if __name__ == "__main__":  # pragma: no cover
         steps, seeds = (int(args[0]) if args else 10), (int(args[1]) if len(args) > 1 else 20)
         ests = tuple(args[2].split(",")) if len(args) > 2 else ("none", "joint-kf", "srukf")
         where = args[3] if len(args) > 3 else "mujoco"
+        auto = args[4] if len(args) > 4 and args[4].startswith("auto") else None  # --filter-q auto
         sens = WalkSensing(filter_accel_std=float(args[4]),
-                           filter_accel_std_double=float(args[5]) if len(args) > 5 else None) if len(args) > 4 else None
+                           filter_accel_std_double=float(args[5]) if len(args) > 5 else None) \
+            if len(args) > 4 and auto is None else None
         first = int(args[6]) if len(args) > 6 else 0
-        print(measure_noise(steps, seeds, ests, where, sensing=sens, first_seed=first))
+        print(measure_noise(steps, seeds, ests, where, sensing=sens, first_seed=first, filter_q=auto))
         sys.exit(0)
     args = [a for a in sys.argv[1:] if a != "--variants"]
     n = int(args[0]) if args else 20

@@ -1,0 +1,137 @@
+r"""The walk's filter process noise chosen from the runs' own consistency (``--filter-q auto``).
+
+The walk's filters (:mod:`t2biped.walk_sensing`) model every channel as a
+double integrator driven by the commanded acceleration, with an unmodelled
+acceleration of std sigma_a (``WalkSensing.filter_accel_std``). On a plant
+that is not the filter's model no sigma_a is right by construction, so it
+is picked by consistency (DESIGN.md, "Where the noise enters"): the
+normalized innovation squared r^T S^-1 r of a consistent filter is
+chi^2 of the measurement dimension (14 here), and it needs no truth.
+
+:func:`choose_accel_std` runs an ``evaluate(sigma_a)`` (one NIS array per
+training run) over a grid of sigma_a and takes the grid point whose mean NIS
+over all samples of the training runs is nearest to the dimension (in log
+ratio: the NIS falls as sigma_a grows). It records, for every grid point,
+the mean NIS and the share of samples whose NIS averaged over the training
+runs lies in the Monte Carlo band chi^2(14 R)/R (Bar-Shalom, Li and
+Kirubarajan, ch. 5). :func:`auto_walk_sensing` does it on the walk itself
+(training seeds :data:`AUTO_TRAIN_SEEDS`, kept apart from the evaluation
+seeds 0, 1, ...), and returns the :class:`~t2biped.walk_sensing.WalkSensing`
+with the chosen sigma_a (one for every phase) and the record of the choice.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .errors import ParameterError
+from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
+
+__all__ = ["DEFAULT_GRID", "AUTO_TRAIN_SEEDS", "choose_accel_std", "auto_walk_sensing", "format_choice"]
+
+#: sigma_a tried by ``--filter-q auto`` (rad/s^2): about sqrt(2) apart.
+DEFAULT_GRID = (0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.0, 16.0, 22.0, 32.0)
+#: Training seeds of ``--filter-q auto`` (apart from the evaluation seeds 0, 1, ...).
+AUTO_TRAIN_SEEDS = (1000, 1001, 1002, 1003, 1004)
+
+
+def _stats(runs: Sequence[np.ndarray], dim: int) -> dict[str, float]:
+    runs = [np.asarray(r, float) for r in runs]
+    allv = np.concatenate(runs)
+    n_up = min(len(r) for r in runs)
+    mc = np.mean([r[:n_up] for r in runs], axis=0)
+    lo, hi = nees_band(dim, len(runs))
+    return {"mean": float(np.mean(allv)), "mc_in_band": float(np.mean((mc >= lo) & (mc <= hi))) if n_up else 0.0}
+
+
+def choose_accel_std(evaluate: Callable[[float], Any], grid: Sequence[float] = DEFAULT_GRID,
+                     dim: int = 2 * N_CHANNELS, criterion: str = "nis") -> dict[str, Any]:
+    """The sigma_a of ``grid`` whose mean NIS over the training runs is nearest ``dim`` (log ratio).
+
+    ``criterion='nees'`` uses the NEES instead (it needs the truth: a simulation's choice, not a
+    robot's).
+
+    ``evaluate(sigma_a)`` returns the training runs' NIS arrays (a list, one per run; they may differ
+    in length), or a dict with them under ``'nis'`` and, optionally, ``'nees'`` (the same shape) and
+    ``'walked'`` (steps walked per run), which are recorded too. Deterministic: the same evaluate
+    gives the same choice (ties go to the smaller sigma_a). Returns ``{'accel_std', 'nis_mean',
+    'nis_mc_in_band', 'nis_mc_band', 'dim', 'table'}``, ``table`` one dict per grid point."""
+    if criterion not in ("nis", "nees"):
+        raise ParameterError(f"criterion must be 'nis' or 'nees', got {criterion!r}")
+    grid = [float(s) for s in grid]
+    if not grid or any(not (math.isfinite(s) and s > 0) for s in grid) or sorted(grid) != grid:
+        raise ParameterError(f"the sigma_a grid must be increasing finite numbers > 0, got {grid!r}")
+    table = []
+    for s in grid:
+        got = evaluate(s)
+        got = got if isinstance(got, dict) else {"nis": got}
+        st = _stats(got["nis"], dim)
+        row = {"accel_std": s, "nis_mean": st["mean"], "nis_mc_in_band": st["mc_in_band"]}
+        if "nees" in got:
+            ne = _stats(got["nees"], dim)
+            row.update(nees_mean=ne["mean"], nees_mc_in_band=ne["mc_in_band"],
+                       nees_in_band=float(np.mean(np.concatenate(
+                           [(np.asarray(e) >= nees_band(dim)[0]) & (np.asarray(e) <= nees_band(dim)[1])
+                            for e in got["nees"]]))))
+        if "walked" in got:
+            row["walked"] = [int(w) for w in got["walked"]]
+        table.append(row)
+    key = f"{criterion}_mean"
+    gap = [abs(math.log(r[key] / dim)) if r[key] > 0 else math.inf for r in table]
+    best = table[int(np.argmin(gap))]
+    out = {"accel_std": best["accel_std"], "criterion": criterion, "nis_mean": best["nis_mean"],
+           "nis_mc_in_band": best["nis_mc_in_band"], "dim": dim, "grid": grid, "table": table}
+    for k in ("nees_mean", "nees_in_band", "nees_mc_in_band"):
+        if k in best:
+            out[k] = best[k]
+    return out
+
+
+def auto_walk_sensing(gait=None, plant: str = "mujoco", estimator: str = "joint-kf",
+                      measurement_noise: float = 1e-3, sensing: WalkSensing | None = None,
+                      train_seeds: Sequence[int] | None = None, grid: Sequence[float] | None = None,
+                      params=None, criterion: str = "nis") -> tuple[WalkSensing, dict[str, Any]]:
+    """``--filter-q auto`` on the walk: walk ``train_seeds`` with each sigma_a of ``grid`` (one for every
+    phase), choose by :func:`choose_accel_std`, return (``sensing`` with the choice, the choice's record).
+    None: :data:`AUTO_TRAIN_SEEDS`, :data:`DEFAULT_GRID`."""
+    from .gaits.preview import PreviewGaitParams
+    from .preview_walk import walk_preview
+
+    if estimator == "none":
+        raise ParameterError("--filter-q auto needs a filter (estimator joint-kf or srukf), not 'none'")
+    g = PreviewGaitParams() if gait is None else gait
+    base = WalkSensing() if sensing is None else sensing
+    seeds = [int(s) for s in (AUTO_TRAIN_SEEDS if train_seeds is None else train_seeds)]
+    grid = DEFAULT_GRID if grid is None else grid
+
+    def evaluate(s: float) -> dict[str, Any]:
+        sn = replace(base, filter_accel_std=s, filter_accel_std_double=None)
+        rs = [walk_preview(g, plant, params, measurement_noise=measurement_noise, sensing=sn,
+                           estimator=estimator, seed=k) for k in seeds]
+        return {"nis": [r.arrays["nis"] for r in rs], "nees": [r.arrays["nees"] for r in rs],
+                "walked": [r.summary["steps_walked"] for r in rs]}
+
+    choice = choose_accel_std(evaluate, grid, criterion=criterion)
+    choice.update(train_seeds=seeds, plant=plant, estimator=estimator, steps=int(g.steps),
+                  measurement_noise=float(measurement_noise),
+                  nis_mc_band=list(nees_band(2 * N_CHANNELS, len(seeds))))
+    return replace(base, filter_accel_std=choice["accel_std"], filter_accel_std_double=None), choice
+
+
+def format_choice(choice: dict[str, Any]) -> str:
+    """The grid and the choice of :func:`auto_walk_sensing`, a line per sigma_a."""
+    lo, hi = choice.get("nis_mc_band", (math.nan, math.nan))
+    lines = [f"--filter-q auto ({choice.get('criterion', 'nis').upper()}): sigma_a = {choice['accel_std']:g} rad/s^2 "
+             f"(mean NIS {choice['nis_mean']:.2f}, "
+             f"dimension {choice['dim']}; {100 * choice['nis_mc_in_band']:.1f} % of samples with the training "
+             f"runs' mean NIS in [{lo:.2f}, {hi:.2f}]), training seeds {choice.get('train_seeds')}",
+             "  sigma_a  NIS-mean  NIS-MC-in-band  NEES-mean  NEES-in-band  walked"]
+    for r in choice["table"]:
+        lines.append(f"  {r['accel_std']:7.2f}  {r['nis_mean']:8.2f}  {r['nis_mc_in_band']:14.3f}  "
+                     f"{r.get('nees_mean', math.nan):9.2f}  {r.get('nees_in_band', math.nan):12.3f}  "
+                     f"{r.get('walked', '')}")
+    return "\n".join(lines)
