@@ -163,3 +163,20 @@ def test_cli_filter_q_auto_for_the_walk_and_a_variance_as_before(monkeypatch, tm
     ch = rec.meta["walk"]["filter_q_auto"]
     assert ch["accel_std"] in (4.0, 16.0) and rec.meta["walk"]["sensing"]["filter_accel_std"] == ch["accel_std"]
     assert "--filter-q auto" in capsys.readouterr().out
+
+
+def test_consistency_figure_draws_nees_and_nis_against_their_bands(tmp_path):
+    from t2biped.walk_consistency import consistency_series, format_runs, plot_consistency, walk_runs
+
+    rs = walk_runs(steps=1, seeds=2, plant="mujoco")
+    t, m = consistency_series(rs, "nis")
+    assert len(t) == len(m) == min(len(r.arrays["nis"]) for r in rs)
+    np.testing.assert_allclose(m, (rs[0].arrays["nis"][:len(t)] + rs[1].arrays["nis"][:len(t)]) / 2)
+    path = plot_consistency(rs, tmp_path / "c.png", title="test")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "NIS mean" in format_runs(rs) and "walked 2/2" in format_runs(rs)
+    # the paper's Q read per channel replaces the sigma_a model's Q, and only inside walk_runs
+    from t2biped.walk_sensing import _model
+    q = walk_runs(steps=1, seeds=1, plant="mujoco", filter_q=1e-3)
+    assert not np.array_equal(q[0].arrays["nis"][:5], rs[0].arrays["nis"][:5])
+    assert not np.allclose(_model(T, 8.0)[2], 1e-3 * np.eye(14))

@@ -31,7 +31,7 @@ import numpy as np
 from .errors import ParameterError
 from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
 
-__all__ = ["DEFAULT_GRID", "AUTO_TRAIN_SEEDS", "choose_accel_std", "auto_walk_sensing", "format_choice"]
+__all__ = ["DEFAULT_GRID", "AUTO_TRAIN_SEEDS", "choose_accel_std", "auto_walk_sensing", "format_choice", "plot_consistency", "walk_runs", "format_runs", "consistency_series"]
 
 #: sigma_a tried by ``--filter-q auto`` (rad/s^2): about sqrt(2) apart.
 DEFAULT_GRID = (0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.0, 16.0, 22.0, 32.0)
@@ -135,3 +135,109 @@ def format_choice(choice: dict[str, Any]) -> str:
                      f"{r.get('nees_mean', math.nan):9.2f}  {r.get('nees_in_band', math.nan):12.3f}  "
                      f"{r.get('walked', '')}")
     return "\n".join(lines)
+
+
+def consistency_series(results: Sequence[Any], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t, mean over the runs of ``arrays[key]``) over the samples every run reached."""
+    n_up = min(len(r.arrays[key]) for r in results)
+    return (np.asarray(results[0].arrays["t"][:n_up], float),
+            np.mean([np.asarray(r.arrays[key][:n_up], float) for r in results], axis=0))
+
+
+def plot_consistency(results: Sequence[Any], path, *, title: str = "") -> Any:
+    """NEES (top) and NIS (bottom) over time, the mean over the runs ``results`` (sensed
+    :class:`~t2biped.preview_walk.WalkResult` of one configuration, one per seed), against the
+    Monte Carlo 95 % band chi^2(14 R)/R (shaded) and the single-run band chi^2_14 (dotted); the
+    plan's double support in grey. Writes a PNG to ``path`` and returns its path."""
+    from pathlib import Path
+
+    from .figures import _figure, _save_png
+
+    if not results or any("nis" not in r.arrays for r in results):
+        raise ParameterError("plot_consistency needs sensed walks (measurement noise and an estimator)")
+    R, dim = len(results), 2 * N_CHANNELS
+    lo, hi = nees_band(dim, R)
+    lo1, hi1 = nees_band(dim)
+    fig = _figure(9.0, 5.5)
+    axes = fig.subplots(2, 1, sharex=True)
+    plan = results[0].plan
+    for ax, key, name in zip(axes, ("nees", "nis"), ("NEES", "NIS")):
+        t, m = consistency_series(results, key)
+        dbl = np.asarray(plan.phase[:len(t)]) == "double"
+        ax.fill_between(t, 0, 1, where=dbl, color="0.88", transform=ax.get_xaxis_transform(), step="post",
+                        label="double support")
+        ax.axhspan(lo, hi, color="tab:green", alpha=0.25, label=f"95 % band, mean of {R} runs [{lo:.1f}, {hi:.1f}]")
+        for y in (lo1, hi1):
+            ax.axhline(y, color="tab:green", ls=":", lw=1)
+        ax.axhline(dim, color="k", lw=0.8)
+        ax.plot(t, m, color="tab:blue", lw=1, label=f"{name}, mean over {R} seeds")
+        inside = float(np.mean((m >= lo) & (m <= hi)))
+        ax.set_ylabel(f"{name} (dim {dim})")
+        ax.set_yscale("log")
+        ax.set_title(f"{name}: {100 * inside:.0f} % of samples in the band, mean {np.mean(m):.2f}", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("t (s)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save_png(fig, Path(path))
+
+
+def walk_runs(steps: int = 10, seeds: int = 20, plant: str = "mujoco", estimator: str = "joint-kf",
+              sensing: WalkSensing | None = None, measurement_noise: float = 1e-3, first_seed: int = 0,
+              filter_q: float | None = None) -> list:
+    """The walks of seeds ``first_seed ..``; ``filter_q`` a variance: the filters' Q is that
+    variance times the identity on every channel, angles and rates (the paper's Q = 1e-3 read per
+    channel, outside the sigma_a family) instead of the sigma_a model."""
+    from unittest import mock
+
+    from . import walk_sensing as ws
+    from .gaits.preview import PreviewGaitParams
+    from .preview_walk import walk_preview
+
+    g = PreviewGaitParams(steps=steps)
+
+    def run():
+        return [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sensing, estimator=estimator,
+                             seed=s) for s in range(first_seed, first_seed + seeds)]
+    if filter_q is None:
+        return run()
+    model = ws._model
+
+    def diag_q(T, accel_std):
+        F, G, _ = model(T, accel_std)
+        return F, G, float(filter_q) * np.eye(2 * N_CHANNELS)
+    with mock.patch.object(ws, "_model", diag_q):
+        return run()
+
+
+def format_runs(results: Sequence[Any]) -> str:
+    """One line: steps walked, margin, NEES and NIS (mean, share of samples in the single-run band,
+    share of samples whose mean over the runs is in the Monte Carlo band)."""
+    S = [r.summary for r in results]
+    lo, hi = nees_band(2 * N_CHANNELS, len(results))
+    parts = []
+    for key in ("nees", "nis"):
+        _, m = consistency_series(results, key)
+        allv = np.concatenate([r.arrays[key] for r in results])
+        parts.append(f"{key.upper()} mean {np.mean(allv):.2f}, in band {np.mean([s[key + '_in_band'] for s in S]):.3f}, "
+                     f"MC in band {np.mean((m >= lo) & (m <= hi)):.3f}")
+    steps = S[0]["steps_planned"]
+    ok = sum(s["steps_walked"] == steps for s in S)
+    mm = np.array([s["min_margin_single"] for s in S], float)
+    return (f"walked {ok}/{len(S)} ({steps} steps), steps walked min {min(s['steps_walked'] for s in S)}, "
+            f"min SS margin {np.nanmin(mm) if np.isfinite(mm).any() else math.nan:.4f} m; " + "; ".join(parts))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    # python -m t2biped.walk_consistency STEPS SEEDS PLANT (SIGMA_A | q=VAR) [FIGURE.png]
+    import sys
+
+    a = sys.argv[1:]
+    steps, seeds, plant, how = int(a[0]), int(a[1]), a[2], a[3]
+    if how.startswith("q="):
+        rs = walk_runs(steps, seeds, plant, filter_q=float(how[2:]))
+    else:
+        rs = walk_runs(steps, seeds, plant, sensing=WalkSensing(filter_accel_std=float(how)))
+    print(f"{plant}, {how}: {format_runs(rs)}")
+    if len(a) > 4:
+        print("wrote", plot_consistency(rs, a[4], title=f"preview walk, {plant}, joint-kf, {how}"))
