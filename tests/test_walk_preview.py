@@ -1,5 +1,5 @@
 """Whole-body computed torque and the preview walk on both plants (a few steps; the
-20-step measurement is `python -m t2biped.preview_walk`, see docs/walking.md)."""
+20-step measurement is `python -m t2biped.walk_measure`, see docs/walking.md)."""
 
 from __future__ import annotations
 

@@ -40,8 +40,8 @@ from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, 
                            make_walk_estimator, nees, nees_band, nis, walker_of_channels)
 from .whole_body import WholeBodyController, WholeBodyGains
 
-__all__ = ["WalkResult", "walk_preview", "bench_walk", "format_walk", "preview_record", "measure_variants",
-           "measure_noise", "PHASES", "VARIANTS"]
+__all__ = ["WalkResult", "walk_preview", "format_walk", "preview_record",
+           "PHASES", "format_choice"]
 
 #: Feed-forward choices of :func:`walk_preview`.
 FEEDFORWARDS = ("midpoint", "sample")
@@ -398,8 +398,6 @@ def format_walk(result) -> str:
             lines.append(f"  NIS mean {s['nis_mean']:.2f} (dimension {s['nis_dim']}), {100 * s['nis_in_band']:.1f} % "
                          f"of samples in its 95 % band")
     if isinstance(s.get("filter_q_auto"), dict):
-        from .walk_consistency import format_choice
-
         lines.append("  " + format_choice(s["filter_q_auto"]).splitlines()[0])
     if math.isfinite(s.get("max_closure", math.nan)):
         lines.append(f"  max closure error of the double-support chain {s['max_closure']:.2e} m")
@@ -419,114 +417,16 @@ def format_walk(result) -> str:
     return "\n".join(lines)
 
 
-def bench_walk(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
-    """The 20-step measurement on each plant (not a timed test): `python -m t2biped.preview_walk`."""
-    return "\n".join(format_walk(walk_preview(PreviewGaitParams(steps=steps), plant)) for plant in plants)
-
-
-#: The settings of the table in docs/walking.md: (step length, single support, double support, feed-forward).
-VARIANTS = ((0.10, 1.0, 0.25, "midpoint"), (0.10, 1.0, 0.25, "sample"), (0.06, 0.6, 0.2, "midpoint"),
-            (0.08, 0.6, 0.2, "midpoint"), (0.10, 0.6, 0.2, "midpoint"), (0.12, 1.0, 0.25, "midpoint"),
-            (0.10, 0.4, 0.2, "midpoint"), (0.10, 0.3, 0.1, "midpoint"), (0.14, 1.0, 0.25, "midpoint"))
-
-
-def measure_variants(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
-    """One line per setting of :data:`VARIANTS` and plant: `python -m t2biped.preview_walk --variants`."""
-    lines = ["step  single double ff        plant   walked  min SS margin  max flat-foot pitch  scuffs"]
-    for L, ss, ds, ff in VARIANTS:
-        for plant in plants:
-            try:
-                r = walk_preview(PreviewGaitParams(steps=steps, step_length=L, single_support=ss,
-                                                   double_support=ds), plant, feedforward=ff)
-            except ValueError as exc:
-                lines.append(f"{L:.2f}  {ss:.2f}   {ds:.2f}   {ff:<9} {plant:<7} cannot plan: {exc}")
-                continue
-            s = r.summary
-            lines.append(f"{L:.2f}  {ss:.2f}   {ds:.2f}   {ff:<9} {plant:<7} {s['steps_walked']:>2}/{steps}   "
-                         f"{s['min_margin_single']:.4f} m       {s['max_flat_foot_pitch_deg']:.3f} deg"
-                         f"            {s['scuffs']}")
+def format_choice(choice: dict[str, Any]) -> str:
+    """The grid and the choice of :func:`auto_walk_sensing`, a line per sigma_a."""
+    lo, hi = choice.get("nis_mc_band", (math.nan, math.nan))
+    lines = [f"--filter-q auto ({choice.get('criterion', 'nis').upper()}): sigma_a = {choice['accel_std']:g} rad/s^2 "
+             f"(mean NIS {choice['nis_mean']:.2f}, "
+             f"dimension {choice['dim']}; {100 * choice['nis_mc_in_band']:.1f} % of samples with the training "
+             f"runs' mean NIS in [{lo:.2f}, {hi:.2f}]), training seeds {choice.get('train_seeds')}",
+             "  sigma_a  NIS-mean  NIS-MC-in-band  NEES-mean  NEES-in-band  walked"]
+    for r in choice["table"]:
+        lines.append(f"  {r['accel_std']:7.2f}  {r['nis_mean']:8.2f}  {r['nis_mc_in_band']:14.3f}  "
+                     f"{r.get('nees_mean', math.nan):9.2f}  {r.get('nees_in_band', math.nan):12.3f}  "
+                     f"{r.get('walked', '')}")
     return "\n".join(lines)
-
-
-def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] = ("none", "joint-kf", "srukf"),
-                  plant: str = "mujoco", measurement_noise: float = 1e-3, sensing: WalkSensing | None = None,
-                  gait: PreviewGaitParams | None = None, first_seed: int = 0, filter_q: str | None = None) -> str:
-    """The walk under noise, one line per estimator over seeds ``first_seed ..``: steps walked, margins, NEES.
-
-    ``python -m t2biped.preview_walk --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-nees]
-    [ACCEL_STD_DOUBLE] [FIRST_SEED]`` (with ``auto``, ACCEL_STD_DOUBLE is a placeholder: give ``-``).
-    NEES columns: the mean over every sample of every run, the share of
-    samples whose NEES lies in the single-run 95 % band chi^2_14, and the
-    share of samples (while every run is up) whose average over the runs
-    lies in the Monte Carlo band chi^2_(14 R) / R. ``filter_q`` 'auto'
-    (or 'auto-nees'): sigma_a is first chosen on the training seeds
-    (:func:`t2biped.walk_consistency.auto_walk_sensing`, with the first
-    filter of ``estimators``), its table printed, and every estimator then
-    walks the evaluation seeds with it. NIS columns (the
-    update's r^T S^-1 r, measurement dimension 14, the same bands): its mean,
-    the share of samples in the single-run band, the share whose run average
-    lies in the Monte Carlo band.
-    """
-    g = (PreviewGaitParams() if gait is None else gait).replace(steps=steps)
-    sn = WalkSensing() if sensing is None else sensing
-    head = []
-    if filter_q is not None:
-        from .walk_consistency import auto_walk_sensing, format_choice
-
-        if filter_q not in ("auto", "auto-nees"):
-            raise ValueError(f"filter_q must be 'auto' or 'auto-nees', got {filter_q!r}")
-        trained = next((e for e in estimators if e != "none"), "joint-kf")
-        sn, choice = auto_walk_sensing(g, plant, trained, measurement_noise, sn,
-                                       criterion="nees" if filter_q == "auto-nees" else "nis")
-        head = [format_choice(choice)]
-    lines = head + [f"{steps} steps, {seeds} seeds (from {first_seed}), plant {plant}, joint noise variance "
-             f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
-             f"accel std {sn.filter_accel_std:g} rad/s^2 (double support {sn.accel_std(True):g})",
-             "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
-             "MC-in-band  NEES(stand/single/double)  NIS-mean  NIS-in-band  NIS-MC-in-band  rms-angle  rms-rate  falls-at(s)"]
-    for est in estimators:
-        rs = [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sn, estimator=est, seed=s)
-              for s in range(first_seed, first_seed + seeds)]
-        S = [r.summary for r in rs]
-        walked = [x["steps_walked"] for x in S]
-        margins = np.array([x["min_margin_single"] for x in S])
-        margins = margins[np.isfinite(margins)] if np.isfinite(margins).any() else np.array([np.nan])
-        e_all = np.concatenate([r.arrays["nees"] for r in rs])
-        n_up = min(len(r.arrays["nees"]) for r in rs)
-        mc = np.mean([r.arrays["nees"][:n_up] for r in rs], axis=0)
-        mc_nis = np.mean([r.arrays["nis"][:n_up] for r in rs], axis=0)
-        nis_all = np.concatenate([r.arrays["nis"] for r in rs])
-        lo, hi = nees_band(2 * N_CHANNELS, len(rs))
-        falls = sorted(round(x["fall_time"], 2) for x in S if x["fell"])
-        e_ph = np.concatenate([r.plan.phase[:len(r.arrays["nees"])] for r in rs])
-        by_phase = "/".join(f"{np.mean(e_all[e_ph == ph]):.1f}" if (e_ph == ph).any() else "-" for ph in PHASES)
-        lines.append(f"{est:<10} {sum(w == steps for w in walked):>3}/{seeds}      {min(walked):>2} / "
-                     f"{float(np.median(walked)):>4.1f}               "
-                     f"{np.nanmin(margins):.4f} / {np.nanmedian(margins):.4f} m         {np.mean(e_all):7.2f}    "
-                     f"{np.mean([x['nees_in_band'] for x in S]):.3f}    {np.mean((mc >= lo) & (mc <= hi)):.3f}     "
-                     f"{by_phase:<24} {np.mean(nis_all):7.2f}   {np.mean([x['nis_in_band'] for x in S]):.3f}        "
-                     f"{np.mean((mc_nis >= lo) & (mc_nis <= hi)):.3f}          "
-                     f"{np.mean([x['rms_error_angles'] for x in S]):.2e}  "
-                     f"{np.mean([x['rms_error_rates'] for x in S]):.2e}  {falls[:8]}{' ...' if len(falls) > 8 else ''}")
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import sys
-
-    if "--noise" in sys.argv:
-        args = [a for a in sys.argv[1:] if a != "--noise"]
-        steps, seeds = (int(args[0]) if args else 10), (int(args[1]) if len(args) > 1 else 20)
-        ests = tuple(args[2].split(",")) if len(args) > 2 else ("none", "joint-kf", "srukf")
-        where = args[3] if len(args) > 3 else "mujoco"
-        auto = args[4] if len(args) > 4 and args[4].startswith("auto") else None  # --filter-q auto
-        sens = WalkSensing(filter_accel_std=float(args[4]),
-                           filter_accel_std_double=float(args[5]) if len(args) > 5 else None) \
-            if len(args) > 4 and auto is None else None
-        first = int(args[6]) if len(args) > 6 else 0
-        print(measure_noise(steps, seeds, ests, where, sensing=sens, first_seed=first, filter_q=auto))
-        sys.exit(0)
-    args = [a for a in sys.argv[1:] if a != "--variants"]
-    n = int(args[0]) if args else 20
-    which = tuple(args[1].split(",")) if len(args) > 1 else ("mujoco", "rigid")
-    print(measure_variants(n, which) if "--variants" in sys.argv else bench_walk(n, which))

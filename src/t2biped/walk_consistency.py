@@ -28,6 +28,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .preview_walk import format_choice  # noqa: F401  (printed with the walk)
 from .errors import ParameterError
 from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
 
@@ -122,21 +123,6 @@ def auto_walk_sensing(gait=None, plant: str = "mujoco", estimator: str = "joint-
     return replace(base, filter_accel_std=choice["accel_std"], filter_accel_std_double=None), choice
 
 
-def format_choice(choice: dict[str, Any]) -> str:
-    """The grid and the choice of :func:`auto_walk_sensing`, a line per sigma_a."""
-    lo, hi = choice.get("nis_mc_band", (math.nan, math.nan))
-    lines = [f"--filter-q auto ({choice.get('criterion', 'nis').upper()}): sigma_a = {choice['accel_std']:g} rad/s^2 "
-             f"(mean NIS {choice['nis_mean']:.2f}, "
-             f"dimension {choice['dim']}; {100 * choice['nis_mc_in_band']:.1f} % of samples with the training "
-             f"runs' mean NIS in [{lo:.2f}, {hi:.2f}]), training seeds {choice.get('train_seeds')}",
-             "  sigma_a  NIS-mean  NIS-MC-in-band  NEES-mean  NEES-in-band  walked"]
-    for r in choice["table"]:
-        lines.append(f"  {r['accel_std']:7.2f}  {r['nis_mean']:8.2f}  {r['nis_mc_in_band']:14.3f}  "
-                     f"{r.get('nees_mean', math.nan):9.2f}  {r.get('nees_in_band', math.nan):12.3f}  "
-                     f"{r.get('walked', '')}")
-    return "\n".join(lines)
-
-
 def consistency_series(results: Sequence[Any], key: str) -> tuple[np.ndarray, np.ndarray]:
     """(t, mean over the runs of ``arrays[key]``) over the samples every run reached."""
     n_up = min(len(r.arrays[key]) for r in results)
@@ -151,7 +137,7 @@ def plot_consistency(results: Sequence[Any], path, *, title: str = "") -> Any:
     plan's double support in grey. Writes a PNG to ``path`` and returns its path."""
     from pathlib import Path
 
-    from .figures import _figure, _save_png
+    from .drawing import _figure, _save_png
 
     if not results or any("nis" not in r.arrays for r in results):
         raise ParameterError("plot_consistency needs sensed walks (measurement noise and an estimator)")
