@@ -67,6 +67,8 @@ IMAGES: dict[str, str] = {
     "typecompare.png": "T1FLC against T2FLC tuned at equal cost: held-out margin and tip rate "
                        "against plant model error, per noise reading",
     "walk.gif": "a 20-step preview walk on MuJoCo: both legs and feet, the support polygon, the CoP",
+    "walk_consistency.png": "the walk under the paper's joint noise: NEES and NIS of the per-joint "
+                            "filter against their chi-square bands (MuJoCo, sigma_a = 2.8)",
     "gait_sweep.png": "the preview walk's gait sweep: steps walked and min single-support margin per "
                       "step length x double support",
 }
@@ -79,6 +81,10 @@ GAIT_SWEEP_CSV = Path("out/walk_sweep/gait_sweep.csv")
 REDUCED_SWEEP_STEPS = 4
 #: Steps of the walk in walk.gif.
 WALK_GIF_STEPS = 20
+#: The consistency figure's walk: steps, and the filter's sigma_a (rad/s^2, the one --filter-q auto
+#: picks on MuJoCo; docs/walking.md); its seeds are twice --seeds (20 by default).
+CONSISTENCY_STEPS = 10
+CONSISTENCY_ACCEL_STD = 2.8
 #: Where the T1-against-T2 figure is redrawn from when that study has been run
 #: (``t2biped compare-types --out out/typecompare``, ~15 min); otherwise
 #: :func:`make_figures` skips that image, and says so, rather than draw a
@@ -385,6 +391,17 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
                            title=f"preview gait, computed torque, MuJoCo: {s['steps_walked']} of "
                                  f"{s['steps_planned']} steps, min single-support CoP margin "
                                  f"{1000 * s['min_margin_single']:.0f} mm"))
+        if "walk_consistency.png" in wanted:
+            bar.drawing("walk_consistency.png")
+            from .walk_consistency import plot_consistency, walk_runs
+            from .walk_sensing import WalkSensing
+
+            walks = walk_runs(CONSISTENCY_STEPS, 2 * seeds, "mujoco", "joint-kf",
+                              sensing=WalkSensing(filter_accel_std=CONSISTENCY_ACCEL_STD))
+            report.runs += len(walks)
+            wrote(plot_consistency(walks, out_dir / "walk_consistency.png",
+                                   title=f"MuJoCo, joint-kf, sigma_a = {CONSISTENCY_ACCEL_STD:g} rad/s^2, "
+                                         f"{len(walks)} seeds, {CONSISTENCY_STEPS} steps"))
         if "gait_sweep.png" in wanted:
             bar.drawing("gait_sweep.png")
             from .experiments.gait_sweep import gait_sweep_figure
