@@ -292,19 +292,16 @@ def _dispatch(args: argparse.Namespace) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except ModuleNotFoundError as exc:
-        root = (exc.name or "").split(".")[0]
-        if root not in OPTIONAL_MODULES:
-            print(f"t2biped {args.command}: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-        extra = OPTIONAL_MODULES[root]
-        print(f"t2biped {args.command}: needs the optional package {root}: pip install 't2biped[{extra}]' "
-              f"(in a checkout: pip install -e '.[{extra}]')", file=sys.stderr)
-        return EXIT_USAGE
     except SimulationError as exc:  # not the user's mistake: the simulated robot fell
         print(f"t2biped {args.command}: simulation failed: {exc}", file=sys.stderr)
         return 1
     except (T2BipedError, ValueError, ImportError) as exc:
+        root = (getattr(exc, "name", None) or "").split(".")[0] if isinstance(exc, ModuleNotFoundError) else ""
+        if root in OPTIONAL_MODULES:
+            extra = OPTIONAL_MODULES[root]
+            print(f"t2biped {args.command}: needs the optional package {root}: pip install 't2biped[{extra}]' "
+                  f"(in a checkout: pip install -e '.[{extra}]')", file=sys.stderr)
+            return EXIT_USAGE
         print(f"t2biped {args.command}: error: {exc}", file=sys.stderr)
         return getattr(exc, "exit_status", EXIT_USAGE)  # 75: a store fault worth retrying
     except OSError as exc:  # a path the user gave cannot be read or written

@@ -265,13 +265,23 @@ def run_walk(n_seeds: int = 100, *, steps: int = 10, first_seed: int = 0, noise:
     seeds = range(first_seed, first_seed + n_seeds)
     specs = walk_specs(configs, seeds, steps=steps, noise=noise, readings=readings, plants=plants,
                        save_dir=save_runs, sim_extra=sim_extra)
+    return _run_and_write(specs, lambda grid: walk_rows(grid, configs, steps=steps, noise=noise, readings=readings,
+                                                        plants=plants),
+                          walk_markdown, WALK_COLUMNS, backend=backend, out_dir=out_dir, progress=progress,
+                          store=store, resume=resume, fresh=fresh, partial=partial)
+
+
+def _run_and_write(specs: Sequence[RunSpec], rows_of: Any, markdown: Any, columns: Sequence[str], *,
+                   backend: Backend | None, out_dir: str | Path | None, progress: bool | None, store: Any,
+                   resume: bool, fresh: bool, partial: bool) -> WalkResult:
+    """Run a walk grid through the results store; with ``out_dir`` write walk.csv, walk.md, survival.png."""
     db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
     grid = run_grid(specs, backend, progress=progress, desc="walk", store=db, resume=resume, partial=partial)
-    rows = walk_rows(grid, configs, steps=steps, noise=noise, readings=readings, plants=plants)
-    result = WalkResult(rows, grid, walk_markdown(rows, grid))
+    rows = rows_of(grid)
+    result = WalkResult(rows, grid, markdown(rows, grid))
     if out_dir is not None:
         out = ensure_dir(out_dir)
-        result.files = [write_csv(out / "walk.csv", rows, WALK_COLUMNS),
+        result.files = [write_csv(out / "walk.csv", rows, columns),
                         atomic_write_text(out / "walk.md", result.markdown),
                         survival_figure(rows, out / "survival.png")]
     return result
@@ -374,13 +384,6 @@ def run_preview_walk(n_seeds: int, *, steps: int, first_seed: int, plants: Seque
         ensure_dir(out_dir)
     seeds = range(first_seed, first_seed + n_seeds)
     specs = preview_walk_specs(seeds, steps=steps, plants=plants, save_dir=save_runs)
-    db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
-    grid = run_grid(specs, backend, progress=progress, desc="walk", store=db, resume=resume, partial=partial)
-    rows = preview_walk_rows(grid, steps=steps, plants=plants)
-    result = WalkResult(rows, grid, preview_walk_markdown(rows, grid))
-    if out_dir is not None:
-        out = ensure_dir(out_dir)
-        result.files = [write_csv(out / "walk.csv", rows, PREVIEW_WALK_COLUMNS),
-                        atomic_write_text(out / "walk.md", result.markdown),
-                        survival_figure(rows, out / "survival.png")]
-    return result
+    return _run_and_write(specs, lambda grid: preview_walk_rows(grid, steps=steps, plants=plants),
+                          preview_walk_markdown, PREVIEW_WALK_COLUMNS, backend=backend, out_dir=out_dir,
+                          progress=progress, store=store, resume=resume, fresh=fresh, partial=partial)
