@@ -20,7 +20,7 @@ from .choices import NOISE_READING_TEXT
 from .io import RunRecord
 from .loop.registry import controller_kind, estimator_kind, plant_kind
 
-__all__ = ["run_report", "GLOSSARY", "WIDTH"]
+__all__ = ["run_report", "walk_report", "GLOSSARY", "WIDTH"]
 
 #: Line width of the report (characters).
 WIDTH = 100
@@ -140,4 +140,77 @@ def run_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: in
     ]
     lines += _verdict(s, record, rigid)
     lines += _next(config, s, out, rigid)
+    return lines
+
+
+def _walk_noise_text(config: Any, walk: dict[str, Any]) -> str:
+    if "nees_mean" not in walk:
+        return "noise: none; the controller reads the true state (a deterministic run)"
+    sensing = walk.get("sensing") or {}
+    variance = walk["measurement_noise"]
+    paper = " (the paper's v)" if variance == 1e-3 else ""
+    text = (f"sensors: joint encoders with v ~ N(0, {variance:g} I){paper} on the six joint angles and rates; "
+            f"a trunk IMU, pitch noise std {sensing.get('imu_pitch_std', float('nan')):g} rad and gyro "
+            f"{sensing.get('imu_gyro_std', float('nan')):g} rad/s; process noise on '{config.process_noise_on}': "
+            f"{NOISE_READING_TEXT[config.process_noise_on]}")
+    if sensing.get("filter_accel_std") is not None and estimator_kind(config.estimator).filters:
+        text += f"; the filter's unmodelled acceleration sigma_a = {sensing['filter_accel_std']:g} rad/s^2"
+    return text
+
+
+def _walk_verdict(w: dict[str, Any]) -> list[str]:
+    if w["fell"]:
+        return _wrap(f"verdict: FELL at t = {w['fall_time']:.3f} s after {w['steps_walked']} of "
+                     f"{w['steps_planned']} steps: {w['fall_cause'] or 'the plant fall criterion'}. "
+                     "The record ends there.")
+    return _wrap(f"verdict: WALKED {w['steps_walked']} OF {w['steps_planned']} STEPS: the measured centre of "
+                 f"pressure stayed inside the support at every sample (minimum margin {w['min_margin']:+.4f} m).")
+
+
+def walk_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: int, out: str) -> list[str]:
+    """The lines ``t2biped run --gait preview`` prints for one saved walk (without the final "saved" line).
+
+    Parameters as :func:`run_report`; the numbers are the walk summary the record keeps in
+    ``meta['walk']`` (:func:`t2biped.preview_walk.walk_preview`) and ``summary`` (the estimation MSE).
+    """
+    w = {k: (float("nan") if v is None else v) for k, v in record.meta["walk"].items()}
+    kind = controller_kind(config.controller)
+    preset = f" ({config.controller.upper()}, preset {config.preset})" if kind.fuzzy else ""
+    lines = [
+        *_wrap(f"a walk of {w['steps_planned']} steps, ZMP preview control with double support: {kind.text}{preset} "
+               f"on {estimator_kind(config.estimator).text}, seed {seed}"),
+        f"plant: {plant_kind(config.plant).text}",
+        *_wrap(_walk_noise_text(config, w)),
+        "",
+        "The ZMP (zero-moment point) is where the ground's reaction acts; here it is the measured centre of",
+        "pressure (CoP). The margin is its distance inside the support: the stance sole in single support, the",
+        f"hull of both soles in double support; negative means a foot turns about its edge. Terms: {GLOSSARY}.",
+        f"  steps walked                                {w['steps_walked']} of {w['steps_planned']}",
+        f"  distance, speed                             {w['distance']:.3f} m, {w['speed']:.4f} m/s",
+        f"  MZSM, the mean margin over the walk         {w['mzsm']:+.4f} m",
+        f"  minimum margin (single support)             {w['min_margin_single']:+.4f} m",
+        f"  minimum margin (all samples)                {w['min_margin']:+.4f} m",
+        f"  largest pitch of a foot planned flat        {w['max_flat_foot_pitch_deg']:.2f} deg",
+        "  falls                                       " + (f"1, at t = {w['fall_time']:.3f} s ({w['fall_cause']})"
+                                                            if w["fell"] else "none"),
+    ]
+    if "nees_mean" in w:
+        lo, hi = w["nees_band"]
+        lines += [
+            f"  estimation MSE                              {summary['mse']:.3e} rad^2 (joint angles, mean over "
+            "samples)",
+            f"  rms error, angles / rates                   {w['rms_error_angles']:.2e} rad / "
+            f"{w['rms_error_rates']:.2e} rad/s (joints and trunk pitch)",
+            f"  {'NEES (consistency, dimension ' + str(w['nees_dim']) + ')':44s}mean {w['nees_mean']:.2f}, "
+            f"{100 * w['nees_in_band']:.1f} % of samples in its 95 % band [{lo:.2f}, {hi:.2f}]",
+        ]
+    lines.append("")
+    lines += _walk_verdict(w)
+    viz = "" if importlib.util.find_spec("meshcat") else " (after pip install -e '.[viz]')"
+    tips = [f"t2biped walk --gait preview --steps {w['steps_planned']} repeats this over 100 seeds for every "
+            "configuration", f"t2biped replay {out} shows the walk in the browser{viz}",
+            "t2biped run --gait paper: the paper's one-step reproduction (welded foot, Table 3)"]
+    lines += _wrap("next: " + tips[0], "      ")
+    for tip in tips[1:]:
+        lines += _wrap("      " + tip, "      ")
     return lines
