@@ -95,3 +95,23 @@ def test_mujoco_zmp_stays_in_the_loaded_soles_even_in_a_fall(tmp_path, capsys, m
     assert (record["margin"][loaded] >= -CONTACT_EDGE_TOLERANCE).all()
     width = record["support"][:, 1] - record["support"][:, 0]
     assert (record["margin"] <= width / 2 + 1e-12).all()
+
+
+def test_walk_report_matches_its_record(tmp_path, capsys, monkeypatch):
+    """The walk's words and numbers are those of the saved record (a short sensed walk on MuJoCo)."""
+    args = ["run", "--gait", "preview", "--plant", "mujoco", "--controller", "ctc", "--estimator", "srukf",
+            "--noise", "paper", "--steps", "1", "--out", "walk.npz"]
+    status, out = _run(args, tmp_path, capsys, monkeypatch)
+    record = load_run(tmp_path / "walk.npz")
+    w = record.meta["walk"]
+    assert status == (1 if w["fell"] else 0)
+    assert f"steps walked                                {w['steps_walked']} of 1" in out
+    assert _numbers(out, "MZSM, the mean margin over the walk") == pytest.approx(np.mean(record["margin"]), abs=5e-5)
+    assert _numbers(out, "minimum margin (all samples)") == pytest.approx(np.min(record["margin"]), abs=5e-5)
+    err = record["x_est"][:, :6] - record["x_true"][:, :6]
+    mse = float(re.search(r"estimation MSE\s+([0-9.e+-]+)", out).group(1))
+    assert mse == pytest.approx(np.mean(err ** 2), rel=1e-3)
+    nees = float(re.search(r"NEES \(consistency, dimension 14\)\s+mean ([0-9.]+)", out).group(1))
+    assert nees == pytest.approx(np.mean(record["nees"]), abs=5e-3)
+    assert ("verdict: WALKED 1 OF 1 STEPS" in out) != w["fell"]
+    assert "t2biped replay walk.npz" in out and "t2biped run --gait paper" in out

@@ -87,7 +87,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
     from .io import check_run_path, save_run
     from .gait import GaitParams
-    from .report import run_report
+    from .report import run_report, walk_report
     from .sim import SimConfig, parse_noise, simulate, summarize
 
     if args.seed < 0:
@@ -107,13 +107,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         record.meta["walk"]["filter_q_auto"] = _json_safe(choice)
     path = save_run(record, args.out)
     s = summarize(record)
-    if config.gait_name == "preview":  # the walk's own summary (t2biped.preview_walk)
-        from .preview_walk import format_walk
-
-        print(format_walk(record.meta["walk"]))
-    else:
-        for line in run_report(record, config, s, args.seed, str(args.out)):
-            print(line)
+    report = walk_report if config.gait_name == "preview" else run_report
+    for line in report(record, config, s, args.seed, str(args.out)):
+        print(line)
     print(f"saved {path}")
     # A tip is reported (and counted as a fall by the experiments); the exit
     # status says whether the run itself could go on to the end of the step.

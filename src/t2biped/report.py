@@ -204,6 +204,10 @@ def walk_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: i
             f"  {'NEES (consistency, dimension ' + str(w['nees_dim']) + ')':44s}mean {w['nees_mean']:.2f}, "
             f"{100 * w['nees_in_band']:.1f} % of samples in its 95 % band [{lo:.2f}, {hi:.2f}]",
         ]
+    if isinstance(w.get("filter_q_auto"), dict):
+        from .preview_walk import format_choice
+
+        lines += _wrap("  " + format_choice(w["filter_q_auto"]).splitlines()[0], "    ")
     lines.append("")
     lines += _walk_verdict(w)
     viz = "" if importlib.util.find_spec("meshcat") else " (after pip install -e '.[viz]')"
