@@ -86,7 +86,7 @@ def single_runs() -> dict[str, np.ndarray]:
 
 
 def write() -> None:  # pragma: no cover - run by hand on the base commit
-    from t2biped.io import save_run
+    from t2biped.records.run_files import save_run
     from t2biped.sim import simulate
 
     DATA.mkdir(exist_ok=True)

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.model import floating_model, stance_model
+from t2biped.robot.model import floating_model, stance_model
 
 
 #: Tests of 2 s or more (measured with --durations on a 2-core machine): `pytest -m "not slow"`

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from t2biped.cli import main
-from t2biped.urdf import generate
+from t2biped.robot.urdf import generate
 
 
 def run_cli(*args):
@@ -64,7 +64,7 @@ def test_a_missing_optional_package_names_its_extra(tmp_path):
     code = ("import sys; sys.modules['meshcat'] = None\n"   # import meshcat -> ModuleNotFoundError
             "from t2biped.cli import main\n"
             f"sys.exit(main(['replay', '--html', {str(tmp_path / 'x.html')!r}, {str(tmp_path / 'r.npz')!r}]))")
-    from t2biped.io import save_run
+    from t2biped.records.run_files import save_run
     from t2biped.sim import SimConfig, simulate
 
     save_run(simulate(SimConfig(estimator="none", process_noise=0.0, measurement_noise=0.0), 0), tmp_path / "r.npz")

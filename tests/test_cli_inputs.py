@@ -83,7 +83,7 @@ def test_speeds_at_the_bounds_give_finite_fps(speed, record):
 
 
 def test_cli_speed_1e308_exits_2_and_writes_no_page(tmp_path, record, capsys):
-    from t2biped.io import save_run
+    from t2biped.records.run_files import save_run
 
     run = save_run(record, tmp_path / "run.npz")
     out = tmp_path / "x.html"

@@ -9,7 +9,7 @@ from scipy.integrate import RK45, solve_ivp
 
 from t2biped.dynamics import TABLEAUS, BipedProcess, MeasurementModel
 from t2biped.errors import ParameterError, ShapeError
-from t2biped.model import stance_model
+from t2biped.robot.model import stance_model
 
 Q_NOMINAL = np.array([0.1, -0.3, 0.2, -0.3, 0.5, -0.2])
 

@@ -14,8 +14,8 @@ from t2biped.exchange import (PI, PI_Q, SUPPORTS, exchange_jacobian, impact_map,
                               mirror_q, mirror_state, released_model)
 from t2biped.exchange_maps import map_covariance, map_mean, map_sqrt
 from t2biped.gait import joints_from_links, leg_ik, plan_step
-from t2biped.model import mass_matrix, stance_to_floating, total_com
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.model import mass_matrix, stance_to_floating, total_com
+from t2biped.robot.params import DEFAULT_PARAMS
 
 P = DEFAULT_PARAMS
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -53,7 +53,7 @@ def touchdown_rates(model, data, q, v_hip, w_trunk, v_foot):
 def states():
     """Pre-impact states: the nominal touch-down, it with the foot landing
     downward, and random flat touch-downs with random landing velocities."""
-    from t2biped.model import stance_model
+    from t2biped.robot.model import stance_model
     model = stance_model()
     data = model.createData()
     plan = plan_step()

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from t2biped.io import load_run
+from t2biped.records.run_files import load_run
 from t2biped.zmp import margin
 
 from t2biped.experiments.cli import add_parsers

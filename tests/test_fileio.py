@@ -1,4 +1,4 @@
-"""Paths of every file t2biped writes or reads (t2biped.fileio).
+"""Paths of every file t2biped writes or reads (t2biped.records.safe_files).
 
 One class of fault per test, checked against every writer (run records,
 HTML pages, tables, URDFs, presets) or reader: non-regular targets
@@ -24,12 +24,13 @@ from pathlib import Path
 
 import pytest
 
-import t2biped.fileio as fileio
-from t2biped import calibrate, urdf
+import t2biped.records.safe_files as fileio
+from t2biped import calibrate
+from t2biped.robot import urdf
 from t2biped.errors import PathError, URDFError
 from t2biped.experiments import output
-from t2biped.fileio import TEMP_PREFIX, atomic_write, check_input_file, check_output_path
-from t2biped.io import RunFileError, load_run, read_header, save_run
+from t2biped.records.safe_files import TEMP_PREFIX, atomic_write, check_input_file, check_output_path
+from t2biped.records.run_files import RunFileError, load_run, read_header, save_run
 from t2biped.viz.demo import demo_record
 
 DEV_NULL = "/dev/null"
@@ -236,7 +237,7 @@ def test_device_and_socket_inputs_are_refused(tmp_path, alarm):
 
 def test_other_readers_refuse_a_fifo(tmp_path, alarm):
     from t2biped.fuzzy import load_preset
-    from t2biped.model import load_urdf
+    from t2biped.robot.model import load_urdf
 
     with pytest.raises(URDFError, match="FIFO"):
         load_urdf(make_special("fifo", tmp_path / "robot.urdf"))
@@ -361,7 +362,7 @@ def test_empty_paths_of_readers_and_folders(tmp_path):
 
 
 def test_save_run_refuses_an_empty_path_before_any_work(record, monkeypatch, tmp_path):
-    import t2biped.io as rio
+    import t2biped.records.run_files as rio
 
     monkeypatch.setattr(rio, "_header", lambda r: pytest.fail("serialized before checking the path"))
     monkeypatch.chdir(tmp_path)

@@ -13,8 +13,8 @@ from t2biped.errors import ParameterError
 from t2biped.gait import (DEFAULT_GAIT, GaitParams, cartesian_plan, leg_fk, leg_ik, leg_ik_derivatives,
                           lift_profile, plan_at, plan_step, planar_fk, set_trunk_pitch, timing_profile,
                           trunk_com_x, trunk_reference)
-from t2biped.model import landmarks
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.model import landmarks
+from t2biped.robot.params import DEFAULT_PARAMS
 
 P = DEFAULT_PARAMS
 PROFILES = [("quintic", "sextic"), ("quintic", "quartic"), ("cubic", "sextic"), ("cubic", "quartic")]

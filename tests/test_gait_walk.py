@@ -13,8 +13,8 @@ import pytest
 from t2biped.errors import ParameterError
 from t2biped.gait import DEFAULT_GAIT, GaitParams, plan_step
 from t2biped.walk_plan import LEGS, plan_walk
-from t2biped.model import total_com
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.model import total_com
+from t2biped.robot.params import DEFAULT_PARAMS
 
 P = DEFAULT_PARAMS
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

@@ -19,7 +19,7 @@ import pytest
 from t2biped.cli import main
 from t2biped.errors import ParameterError
 from t2biped.fuzzy.preset import MAX_PRESET_BYTES, PRESET_DIR, load_preset
-from t2biped.io import RunFileError, load_run, read_header, save_run
+from t2biped.records.run_files import RunFileError, load_run, read_header, save_run
 
 CALIBRATED = (PRESET_DIR / "calibrated.toml").read_text()
 
@@ -161,7 +161,7 @@ def test_other_oversized_declarations_are_refused(tmp_path, member, shape, messa
 
 
 def test_arrays_that_together_exceed_the_record_limit_are_refused(tmp_path):
-    from t2biped.io import MAX_RECORD_BYTES, MAX_SAMPLES
+    from t2biped.records.run_files import MAX_RECORD_BYTES, MAX_SAMPLES
 
     rows = MAX_SAMPLES
     per = rows * 300 * 8  # 2.4 GB, each under the row caps

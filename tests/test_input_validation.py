@@ -14,10 +14,10 @@ import pytest
 
 from t2biped.errors import ParameterError, ShapeError, URDFError
 from t2biped.fuzzy import km_cos, weighted_average
-from t2biped.model import (check_data, forward_dynamics, frame_position, landmarks, load_urdf,
+from t2biped.robot.model import (check_data, forward_dynamics, frame_position, landmarks, load_urdf,
                            mass_matrix, total_com)
-from t2biped.params import BipedParams
-from t2biped.urdf import generate
+from t2biped.robot.params import BipedParams
+from t2biped.robot.urdf import generate
 from t2biped.zmp import ground_wrench, zmp, zmp_from_rnea, zmp_link_sum
 
 

@@ -10,9 +10,9 @@ import zipfile
 import numpy as np
 import pytest
 
-import t2biped.io as rio
+import t2biped.records.run_files as rio
 from t2biped.errors import T2BipedError
-from t2biped.io import (
+from t2biped.records.run_files import (
     HEADER_KEY, REQUIRED_ARRAYS, SCHEMA_VERSION, RunFileError, RunRecord, RunRecordError,
     load_run, read_header, record_differences, records_equal, save_run,
 )

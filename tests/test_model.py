@@ -7,12 +7,12 @@ import yourdfpy
 from scipy.integrate import solve_ivp
 
 from t2biped.errors import ShapeError
-from t2biped.model import (FLOATING_JOINTS, STANCE_JOINTS, STANCE_TO_TRUNK_LINKS, forward_dynamics,
+from t2biped.robot.model import (FLOATING_JOINTS, STANCE_JOINTS, STANCE_TO_TRUNK_LINKS, forward_dynamics,
                            inverse_dynamics, landmarks, mass_matrix, mechanical_energy, nonlinear_effects,
                            stance_to_floating, total_com)
-from t2biped.model import load_urdf
-from t2biped.params import DEFAULT_PARAMS
-from t2biped.urdf import generate
+from t2biped.robot.model import load_urdf
+from t2biped.robot.params import DEFAULT_PARAMS
+from t2biped.robot.urdf import generate
 
 
 def random_stance_state(rng):
@@ -159,5 +159,5 @@ def test_bad_shapes_and_values(stance):
     with pytest.raises(ValueError, match="NaN"):
         forward_dynamics(model, data, np.zeros(6), np.full(6, np.nan), np.zeros(6))
     with pytest.raises(ValueError, match="no frame"):
-        from t2biped.model import frame_position
+        from t2biped.robot.model import frame_position
         frame_position(model, data, np.zeros(6), "l_toe")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from t2biped.errors import ParameterError
-from t2biped.model import stance_model
+from t2biped.robot.model import stance_model
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
-from t2biped.uncertainty import plant_params_for_seed
+from t2biped.robot.uncertainty import plant_params_for_seed
 from t2biped.zmp import zmp
 
 

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from t2biped.errors import ParameterError
 from t2biped.experiments.stats import rate_ci
-from t2biped.model import stance_model
+from t2biped.robot.model import stance_model
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize, torque_noise
 from t2biped.zmp import margin
 
@@ -110,7 +110,7 @@ def test_noise_free_calibrated_walk_does_not_tip_but_the_paper_preset_does():
 
 
 def test_swing_clearance_is_the_swing_soles_lowest_point(runs):
-    from t2biped.model import landmarks
+    from t2biped.robot.model import landmarks
 
     rec = runs["model"]
     heights = [min(landmarks(MODEL, DATA, x[:6])["swing_heel"][2], landmarks(MODEL, DATA, x[:6])["swing_toe"][2])

@@ -16,7 +16,7 @@ import pytest
 
 import t2biped.experiments.output as output
 from t2biped.cli import main
-from t2biped.fileio import TEMP_PREFIX
+from t2biped.records.safe_files import TEMP_PREFIX
 
 OLD = {"table3.csv": "old csv", "table3.md": "old md", "table3_runs.csv": "old runs"}
 

@@ -4,7 +4,7 @@ from dataclasses import fields
 import pytest
 
 from t2biped.errors import ParameterError
-from t2biped.params import BipedParams, DEFAULT_PARAMS
+from t2biped.robot.params import BipedParams, DEFAULT_PARAMS
 
 
 def test_table1_values_and_total_mass():

@@ -20,7 +20,7 @@ from t2biped.config import SimConfig
 from t2biped.control import feedforward_torques
 from t2biped.gait import plan_step
 from t2biped.loop.registry import PLANT_KINDS, plant_kind, resolve
-from t2biped.model import stance_model
+from t2biped.robot.model import stance_model
 from t2biped.plants.plant import Exchange, Plant, PlantStep
 
 B = 3

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from t2biped.cli import main
-from t2biped.io import load_run
+from t2biped.records.run_files import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
 GETTING_STARTED = ROOT / "docs" / "getting-started.md"
@@ -86,7 +86,7 @@ def test_mujoco_noise_free_step_reports_no_tip_and_a_zmp_on_the_measured_cop(tmp
 def test_mujoco_zmp_stays_in_the_loaded_soles_even_in_a_fall(tmp_path, capsys, monkeypatch):
     """The measured CoP cannot leave the soles that carry load: no margin below the edge tolerance,
     no huge ZMP from an unloading foot, and the words say FELL where the plant says so."""
-    from t2biped.metrics import CONTACT_EDGE_TOLERANCE
+    from t2biped.records.metrics import CONTACT_EDGE_TOLERANCE
 
     status, out = _run(["run", "--plant", "mujoco", "--out", "m.npz"], tmp_path, capsys, monkeypatch)
     record = load_run(tmp_path / "m.npz")

@@ -8,8 +8,8 @@ from t2biped.calibrate import calibrated_preset_dict
 from t2biped.errors import ParameterError
 from t2biped.fuzzy import load_preset
 from t2biped.gait import GaitParams
-from t2biped.io import records_equal
-from t2biped.model import stance_model
+from t2biped.records.run_files import records_equal
+from t2biped.robot.model import stance_model
 from t2biped.sim import SimConfig, parse_noise, simulate, summarize
 from t2biped.zmp import margin, zmp, zmp_link_sum
 

@@ -8,7 +8,7 @@ import pytest
 from t2biped.control import PID, PIDGains, feedforward_torques
 from t2biped.dynamics import BipedProcess
 from t2biped.gait import plan_step
-from t2biped.model import stance_model
+from t2biped.robot.model import stance_model
 from t2biped.stability import computed_torque_radius, pid_radius, search_pid_gains
 
 

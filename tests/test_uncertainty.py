@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from t2biped.errors import ParameterError
-from t2biped.model import stance_model
-from t2biped.params import BipedParams
-from t2biped.uncertainty import perturb_params, perturbation_factors, plant_params_for_seed
+from t2biped.robot.model import stance_model
+from t2biped.robot.params import BipedParams
+from t2biped.robot.uncertainty import perturb_params, perturbation_factors, plant_params_for_seed
 
 NOMINAL = BipedParams()
 INERTIAL = [f"{link}_{q}" for link in ("trunk", "thigh", "shank", "foot") for q in ("mass", "inertia")]

@@ -7,9 +7,9 @@ import pytest
 import yourdfpy
 
 from t2biped.errors import ParameterError, URDFError
-from t2biped.model import load_urdf
-from t2biped.params import BipedParams
-from t2biped.urdf import URDF_FILES, generate, write_all
+from t2biped.robot.model import load_urdf
+from t2biped.robot.params import BipedParams
+from t2biped.robot.urdf import URDF_FILES, generate, write_all
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -21,9 +21,9 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-from t2biped.io import RunFileError, load_run, save_run
-from t2biped.model import stance_model
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.records.run_files import RunFileError, load_run, save_run
+from t2biped.robot.model import stance_model
+from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.viz import (ReplayError, add_replay_parser, embedded_commands, export_html,
                          offline_visualizer, render_html, replay, replay_main)
 from t2biped.viz.cli import main as replay_cli

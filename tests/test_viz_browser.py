@@ -20,8 +20,8 @@ import pytest
 import umsgpack
 from PIL import Image
 
-from t2biped.model import stance_model
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.model import stance_model
+from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.viz import export_html, replay
 from t2biped.viz.browser import find_chromium, screenshot
 from t2biped.viz.demo import demo_record

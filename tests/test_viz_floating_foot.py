@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from t2biped.mjcf import generate_mjcf
-from t2biped.params import DEFAULT_PARAMS as P
+from t2biped.robot.mjcf import generate_mjcf
+from t2biped.robot.params import DEFAULT_PARAMS as P
 from t2biped.viz.errors import ReplayError
 from t2biped.viz.record import prepare_run
 from t2biped.viz.scene import _Geometry

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from t2biped.io import save_run
+from t2biped.records.run_files import save_run
 from t2biped.viz import PortInUseError, ReplayError, embedded_commands, replay
 from t2biped.viz.demo import demo_record
 from t2biped.viz.server import launch_server

@@ -18,9 +18,9 @@ import pytest
 import umsgpack
 
 from t2biped.gait import GaitParams
-from t2biped.io import save_run
-from t2biped.model import stance_model
-from t2biped.params import DEFAULT_PARAMS as P
+from t2biped.records.run_files import save_run
+from t2biped.robot.model import stance_model
+from t2biped.robot.params import DEFAULT_PARAMS as P
 from t2biped.sim import SimConfig, simulate
 from t2biped.viz.cli import main as replay_cli
 

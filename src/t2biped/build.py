@@ -19,7 +19,7 @@ from .choices import is_preset_file
 from .config import SimConfig
 from .gait import GaitParams
 from .loop.registry import ESTIMATOR_KINDS, plant_kind, resolve
-from .model import mass_matrix
+from .robot.model import mass_matrix
 
 __all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "make_plant",
            "BATCHED_ESTIMATORS"]

@@ -42,8 +42,8 @@ class UsageError(T2BipedError, ValueError):
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from .fileio import check_output_dir
-    from .urdf import write_all
+    from .records.safe_files import check_output_dir
+    from .robot.urdf import write_all
 
     check_output_dir(args.out, "--out")
     for path in write_all(args.out):
@@ -55,7 +55,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     """Model summary and a ZMP trace along a smooth sway of the stance leg."""
     import numpy as np
 
-    from .model import landmarks, stance_model, summary
+    from .robot.model import landmarks, stance_model, summary
     from .zmp import margin, zmp
 
     # argparse bounds both (MAX_SAMPLES, PERIOD_RANGE); checked again for
@@ -85,7 +85,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
-    from .io import check_run_path, save_run
+    from .records.run_files import check_run_path, save_run
     from .gait import GaitParams
     from .report import run_report
     from .sim import SimConfig, parse_noise, simulate, summarize
@@ -153,7 +153,7 @@ def _auto_filter_q(args: argparse.Namespace, config):
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import write_calibrated
-    from .fileio import check_output_path
+    from .records.safe_files import check_output_path
 
     if args.shipped and args.out is not None:
         raise UsageError("--shipped rewrites the package's own preset: give --shipped or --out, not both")

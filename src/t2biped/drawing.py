@@ -26,10 +26,10 @@ def stick_points(q: np.ndarray, model=None, data=None) -> dict[str, np.ndarray]:
     Keys: ``leg`` (stance ankle, knee, hip, swing knee, swing ankle; (5, 2)),
     ``trunk`` (hip, trunk top; (2, 2)), ``stance_foot`` and ``swing_foot``
     (heel, ankle, toe; (3, 2)), ``trunk_com`` (2,). Pinocchio's forward
-    kinematics of :func:`t2biped.model.stance_model`.
+    kinematics of :func:`t2biped.robot.model.stance_model`.
     """
-    from .model import landmarks, stance_model
-    from .params import DEFAULT_PARAMS
+    from .robot.model import landmarks, stance_model
+    from .robot.params import DEFAULT_PARAMS
 
     if model is None:
         model = stance_model()
@@ -96,7 +96,7 @@ def strip_figure(record: Any, path: str | Path, *, title: str, every: int = 4,
     extent shaded, the believed ZMP dotted, each sample where the true ZMP
     left the sole (margin < 0, a tipping foot) marked in red.
     """
-    from .model import stance_model
+    from .robot.model import stance_model
     from .sim import summarize
 
     heel, toe = float(record.meta["heel_x"]), float(record.meta["toe_x"])
@@ -169,7 +169,7 @@ def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[
     from PIL import Image
 
     from .experiments.output import atomic_write_bytes
-    from .model import stance_model
+    from .robot.model import stance_model
 
     heel, toe = float(record.meta["heel_x"]), float(record.meta["toe_x"])
     t = np.asarray(record["t"])
@@ -250,7 +250,7 @@ def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[
     from PIL import Image
 
     from .experiments.output import atomic_write_bytes
-    from .model import stance_model
+    from .robot.model import stance_model
 
     t = np.asarray(record["t"])
     x_true = np.asarray(record["x_true"])

@@ -2,7 +2,7 @@
 relabelling of the legs, and the same map for estimators.
 
 A walk (:func:`t2biped.walk_plan.plan_walk`) is a chain of single-support
-steps, each in the stance model's coordinates (:func:`t2biped.model.stance_model`,
+steps, each in the stance model's coordinates (:func:`t2biped.robot.model.stance_model`,
 x = [q, qd], q = [stance ankle, knee, hip, swing hip, knee, ankle]). At
 touch-down the swing foot lands flat; the exchange map takes the state just
 before it (old stance labels) to the state just after it (new stance
@@ -17,7 +17,7 @@ The mirror Pi (relabelling)
 Joint angles are relative, so they do not depend on which link is the root;
 only the labels and the sign convention change. The stance leg's chain is
 reversed (q_stance_ankle = -q_l_ankle, etc., see
-:func:`t2biped.model.stance_to_floating`), the swing leg's is not. With the
+:func:`t2biped.robot.model.stance_to_floating`), the swing leg's is not. With the
 trunk-rooted angles (h, k, a) of each leg, old stance = leg l, old swing =
 leg r:
 
@@ -119,9 +119,9 @@ import pinocchio as pin
 
 from .errors import ShapeError
 from .errors import ParameterError
-from .model import as_vector, load_urdf
-from .params import BipedParams, DEFAULT_PARAMS
-from .urdf import generate
+from .robot.model import as_vector, load_urdf
+from .robot.params import BipedParams, DEFAULT_PARAMS
+from .robot.urdf import generate
 
 #: Mirror on q (or qd): q+_i = -q-_(5-i), 6 x 6, an involution.
 PI_Q: np.ndarray = -np.eye(6)[::-1]

@@ -9,7 +9,7 @@ import scipy.linalg
 
 from .errors import ShapeError
 from .exchange import Support, _check_support, _states, impact_map
-from .params import BipedParams
+from .robot.params import BipedParams
 
 __all__ = ["map_mean", "map_covariance", "map_sqrt"]
 

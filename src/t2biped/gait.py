@@ -2,7 +2,7 @@
 
 Single support of ``Tc = 1 s`` sampled every ``T = 0.025 s`` (41 samples),
 stance foot flat on the ground. Positions are in the world frame of the
-stance-rooted model (:func:`t2biped.model.stance_model`): x forward, z up,
+stance-rooted model (:func:`t2biped.robot.model.stance_model`): x forward, z up,
 origin on the ground under the stance ankle, pitch about +y with positive
 pitch turning +z toward +x.
 
@@ -99,7 +99,7 @@ from .errors import ParameterError
 from .ik_box import (DEFAULT_MAX_LEAN, planar_fk, set_trunk_pitch, trunk_com_height,  # noqa: F401
                      trunk_com_x, trunk_reference)
 from .leg_ik import _du, _u, joints_from_links, leg_fk, leg_ik, leg_ik_derivatives  # noqa: F401
-from .params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
+from .robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 
 Profile = Literal["quintic", "cubic"]
 LiftProfile = Literal["sextic", "quartic"]
@@ -111,7 +111,7 @@ LIFT_PROFILES: tuple[str, ...] = ("sextic", "quartic")
 #: Relative tolerance for step_time / dt to count as an integer.
 _SAMPLE_TOL = 1e-9
 #: Most samples of a planned walk (all steps): what a run file may hold
-#: (:data:`t2biped.io.MAX_SAMPLES`), so a plan never outgrows its record.
+#: (:data:`t2biped.records.run_files.MAX_SAMPLES`), so a plan never outgrows its record.
 MAX_WALK_SAMPLES = 1_000_000
 
 

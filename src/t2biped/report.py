@@ -3,7 +3,7 @@
 The text is written for someone who has not read the paper: it says what
 the ZMP and its margin are, why a positive mean margin can sit beside a
 fall, what a tip means on the plant that was run, and which command to try
-next. Every number comes from the record (:func:`t2biped.metrics.summarize`),
+next. Every number comes from the record (:func:`t2biped.records.metrics.summarize`),
 so what is printed is what a saved run file says. Terms are defined once in
 ``docs/glossary.md``.
 """
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .choices import NOISE_READING_TEXT
-from .io import RunRecord
+from .records.run_files import RunRecord
 from .loop.registry import controller_kind, estimator_kind, plant_kind
 
 __all__ = ["run_report", "GLOSSARY", "WIDTH"]
@@ -100,7 +100,7 @@ def run_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: in
     ----------
     record : the run record, as saved.
     config : the :class:`t2biped.config.SimConfig` it was run with.
-    summary : :func:`t2biped.metrics.summarize` of the record.
+    summary : :func:`t2biped.records.metrics.summarize` of the record.
     seed : the run's seed.
     out : the record's path as the user gave it (for the replay command).
     """

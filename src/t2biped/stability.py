@@ -23,7 +23,7 @@ import pinocchio as pin
 
 from .control import ComputedTorqueGains, PID
 from .dynamics import BipedProcess
-from .model import mass_matrix
+from .robot.model import mass_matrix
 
 
 def spectral_radius(matrix: np.ndarray) -> float:

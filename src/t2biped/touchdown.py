@@ -15,8 +15,8 @@ import numpy as np
 import pinocchio as pin
 
 from .exchange import ImpactResult, Support, _check_support, impact_map
-from .model import as_vector, stance_model, total_com
-from .params import BipedParams, DEFAULT_PARAMS
+from .robot.model import as_vector, stance_model, total_com
+from .robot.params import BipedParams, DEFAULT_PARAMS
 
 __all__ = ["Touchdown", "land_flat", "touchdown_map"]
 

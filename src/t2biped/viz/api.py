@@ -9,7 +9,7 @@ from typing import Any, Sequence
 from . import _quiet  # noqa: F401  (first: silences meshcat's import warning)
 import meshcat
 
-from ..fileio import atomic_write, check_output_path
+from ..records.safe_files import atomic_write, check_output_path
 from .errors import ReplayError
 from .offline import OfflineWindow
 from .record import RecordLike, prepare_runs
@@ -38,7 +38,7 @@ def replay(records: RecordLike | Sequence[RecordLike], *, vis: meshcat.Visualize
     Parameters
     ----------
     records:
-        A :class:`t2biped.io.RunRecord` (or any object with its ``arrays``,
+        A :class:`t2biped.records.run_files.RunRecord` (or any object with its ``arrays``,
         ``config`` and ``meta``), a run file path, or a sequence of them
         (compared side by side, ``offset`` m apart in y).
     vis:
@@ -58,7 +58,7 @@ def replay(records: RecordLike | Sequence[RecordLike], *, vis: meshcat.Visualize
 
     A new server stops with ``vis.close()``, or at interpreter exit.
     Raises :class:`ReplayError` (bad record or option, server trouble) or
-    :class:`t2biped.io.RunFileError` (missing, corrupt, wrong-version file).
+    :class:`t2biped.records.run_files.RunFileError` (missing, corrupt, wrong-version file).
     """
     runs = prepare_runs(records, labels)  # check everything before starting a server
     own = vis is None

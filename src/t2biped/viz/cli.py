@@ -2,7 +2,7 @@
 
 The main CLI registers it with :func:`add_replay_parser`; ``python -m
 t2biped.viz`` runs it alone (:func:`main`). :func:`replay_main` lets
-:class:`~t2biped.viz.record.ReplayError` and ``t2biped.io.RunFileError``
+:class:`~t2biped.viz.record.ReplayError` and ``t2biped.records.run_files.RunFileError``
 (both ``ValueError``) propagate, for the caller to print as one line.
 """
 
@@ -76,7 +76,7 @@ def replay_main(args: argparse.Namespace) -> int:
     Serving blocks until Ctrl-C (or ``--serve-for`` seconds), then stops
     the server; ``--html`` writes the page and returns at once.
     """
-    from ..fileio import check_output_path
+    from ..records.safe_files import check_output_path
     from .api import DEFAULT_OFFSET, export_html, replay
 
     paths = _runs(args)

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import inverse_dynamics, landmarks, stance_model
-from ..params import BipedParams, DEFAULT_PARAMS
+from ..robot.model import inverse_dynamics, landmarks, stance_model
+from ..robot.params import BipedParams, DEFAULT_PARAMS
 from ..zmp import margin, zmp
 
 #: Pose and sway amplitude (rad) of the stance-rooted joints.
@@ -23,14 +23,14 @@ SWAY = np.array([0.1, 0.0, 0.0, 0.3, 0.2, 0.0])
 
 def demo_record(n_samples: int = 41, dt: float = 0.025, *, sway: float = 1.0, period: float = 1.0,
                 estimate_offset: np.ndarray | None = None, drift: float = 0.01, seed: int = 0,
-                params: BipedParams | None = None):  # -> t2biped.io.RunRecord
-    """A :class:`t2biped.io.RunRecord` of a swaying biped and a drifting estimate.
+                params: BipedParams | None = None):  # -> t2biped.records.run_files.RunRecord
+    """A :class:`t2biped.records.run_files.RunRecord` of a swaying biped and a drifting estimate.
 
     ``sway`` scales the motion, of ``period`` s; ``estimate_offset`` (6,) is added to the
     estimated joint angles; ``drift`` is the step std (rad) of the random
     walk added on top.
     """
-    from ..io import RunRecord
+    from ..records.run_files import RunRecord
 
     p = DEFAULT_PARAMS if params is None else params
     model = stance_model(p)

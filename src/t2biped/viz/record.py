@@ -1,6 +1,6 @@
 """What the replay needs from a run record, checked once.
 
-A run record (:class:`t2biped.io.RunRecord`, or anything with the same
+A run record (:class:`t2biped.records.run_files.RunRecord`, or anything with the same
 ``arrays`` / ``config`` / ``meta`` attributes) holds the stance-rooted
 state of every sample. The replay draws the trunk-rooted robot, so this
 module maps every sample to the floating model's configuration once, up
@@ -20,12 +20,12 @@ from typing import Any, Union
 
 import numpy as np
 
-from ..model import stance_to_floating
-from ..params import BipedParams, DEFAULT_PARAMS
+from ..robot.model import stance_to_floating
+from ..robot.params import BipedParams, DEFAULT_PARAMS
 from .errors import ReplayError
 
 
-#: A record, or the path of a run file (loaded with :func:`t2biped.io.load_run`).
+#: A record, or the path of a run file (loaded with :func:`t2biped.records.run_files.load_run`).
 RecordLike = Union[Any, str, os.PathLike]
 
 #: Arrays the replay draws, and the shape of one row.
@@ -99,13 +99,13 @@ class ReplayRun:
 
 
 def load_record(path: str | os.PathLike) -> Any:
-    """Load a run file with :func:`t2biped.io.load_run`.
+    """Load a run file with :func:`t2biped.records.run_files.load_run`.
 
     Missing, corrupt and wrong-version files raise
-    :class:`t2biped.io.RunFileError` (a ``ValueError``) naming the file and
+    :class:`t2biped.records.run_files.RunFileError` (a ``ValueError``) naming the file and
     the problem; it is passed through unchanged.
     """
-    from ..io import load_run  # deferred: io is heavy only in what it validates
+    from ..records.run_files import load_run  # deferred: io is heavy only in what it validates
 
     return load_run(path)
 
@@ -216,7 +216,7 @@ def prepare_run(record: RecordLike, label: str | None = None) -> ReplayRun:
 
     Raises :class:`ReplayError` naming the array that is missing, has the
     wrong shape or holds NaN/inf; a path that cannot be loaded raises
-    :class:`t2biped.io.RunFileError`.
+    :class:`t2biped.records.run_files.RunFileError`.
     """
     name = default_label(record) if label is None else str(label)
     if isinstance(record, (str, os.PathLike)):

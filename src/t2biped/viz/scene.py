@@ -43,9 +43,9 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
-from ..model import floating_model
-from ..params import BipedParams
-from ..urdf import generate
+from ..robot.model import floating_model
+from ..robot.params import BipedParams
+from ..robot.urdf import generate
 from .errors import ReplayError
 from .record import ReplayRun
 

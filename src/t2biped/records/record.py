@@ -1,6 +1,6 @@
 """A run record of the biped walking loop: every signal of every sample of one run, with its
 configuration and seed (:class:`RunRecord`), validated on construction; and how two records
-differ. Their files are :mod:`t2biped.io`.
+differ. Their files are :mod:`t2biped.records.run_files`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import T2BipedError
+from ..errors import T2BipedError
 
 __all__ = ["N_STATE", "N_JOINTS", "REQUIRED_ARRAYS", "STEP_ARRAYS", "RunRecordError", "RunFileError", "RunRecord",
            "record_differences", "records_equal"]

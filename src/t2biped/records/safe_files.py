@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Callable, Iterable, Union
 
-from .errors import PathError
+from ..errors import PathError
 
 __all__ = ["check_output_path", "check_output_dir", "check_input_file", "atomic_write",
            "stage", "commit", "discard", "Staged", "file_kind", "TEMP_PREFIX", "TEMP_SUFFIX"]

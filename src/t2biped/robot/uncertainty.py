@@ -1,7 +1,7 @@
 """Model uncertainty: a randomly perturbed plant, drawn from a run's seed.
 
 The controller and the estimators are designed on the nominal
-:class:`~t2biped.params.BipedParams`; the *plant* can be given parameters
+:class:`~t2biped.robot.params.BipedParams`; the *plant* can be given parameters
 that differ from them, as a real robot's do. :func:`perturb_params` draws
 one such plant; :func:`plant_params_for_seed` draws it from a run's seed on
 a stream of its own, so that the same seed always gives the same plant and
@@ -55,7 +55,7 @@ import math
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 from .params import BipedParams
 
 __all__ = ["perturb_params", "plant_params_for_seed", "perturbation_factors", "LINKS", "QUANTITIES",

@@ -1,6 +1,6 @@
 """Pinocchio models of the biped and the few dynamics helpers built on them.
 
-Two models of one robot (see :mod:`t2biped.urdf`):
+Two models of one robot (see :mod:`t2biped.robot.urdf`):
 
 * :func:`stance_model` -- single support, stance (left) foot welded to the
   world, 6 DoF, q = [stance ankle, knee, hip, swing hip, knee, ankle] as in
@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import ShapeError, URDFError
-from .fileio import check_input_file
+from ..errors import ShapeError, URDFError
+from ..records.safe_files import check_input_file
 from .params import BipedParams, DEFAULT_PARAMS
 from .urdf import generate
 

@@ -1,4 +1,4 @@
-"""Run files of the biped walking loop: records (:mod:`t2biped.record`) on disk.
+"""Run files of the biped walking loop: records (:mod:`t2biped.records.record`) on disk.
 
 A *run record* (:class:`RunRecord`) holds every signal of every sample of one
 closed-loop run -- true, measured, estimated a priori and a posteriori,
@@ -63,9 +63,9 @@ from typing import IO, Any
 
 import numpy as np
 
-from . import __version__
-from .fileio import atomic_write, check_input_file, check_output_path
-from .parselimits import nesting_depth
+from .. import __version__
+from .safe_files import atomic_write, check_input_file, check_output_path
+from ..parselimits import nesting_depth
 from .record import (N_JOINTS, N_STATE, REQUIRED_ARRAYS, STEP_ARRAYS, RunFileError, RunRecord,  # noqa: F401
                      RunRecordError, record_differences, records_equal)
 
@@ -149,7 +149,7 @@ def save_run(record: RunRecord, path: str | os.PathLike[str]) -> Path:
     -> ``run1.npz``); the returned :class:`~pathlib.Path` is the file that
     now exists. The parent directory must exist.
 
-    Atomic (:func:`t2biped.fileio.atomic_write`): the archive is written to
+    Atomic (:func:`t2biped.records.safe_files.atomic_write`): the archive is written to
     a short-named temporary file in the same directory (same file system, so
     the rename cannot degrade to a copy), flushed and ``fsync``\\ ed, then
     ``os.replace``\\ d onto the target. If anything fails -- including
@@ -174,7 +174,7 @@ def save_run(record: RunRecord, path: str | os.PathLike[str]) -> Path:
 
 def check_run_path(path: str | os.PathLike[str]) -> Path:
     """The file :func:`save_run` would write for ``path`` (``.npz`` appended),
-    checked as :func:`t2biped.fileio.check_output_path` does; raises
+    checked as :func:`t2biped.records.safe_files.check_output_path` does; raises
     :class:`RunFileError`. Lets a caller refuse a bad path before a long
     simulation rather than after it."""
     raw = check_output_path(path, "run file", RunFileError)

@@ -27,7 +27,7 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 #: Fields that must be strictly positive (lengths, masses, display sizes).
 _POSITIVE = (

@@ -6,9 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from .io import RunRecord
-from .loop.registry import plant_kind
-from .zmp import margin
+from .run_files import RunRecord
+from ..loop.registry import plant_kind
+from ..zmp import margin
 
 __all__ = ["CONTACT_EDGE_TOLERANCE", "run_metrics", "summarize"]
 
