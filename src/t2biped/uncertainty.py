@@ -1,0 +1,6 @@
+"""moved to t2biped.robot.uncertainty"""
+import sys
+
+from .robot import uncertainty as _mod
+
+sys.modules[__name__] = _mod

@@ -1,0 +1,101 @@
+"""The package layout of issue 20: robot/ and records/ stand on their own, and a built wheel carries them.
+
+The old paths' aliases are tested in ``test_layout_aliases.py``; this module stays once they are gone.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import t2biped
+
+SRC = Path(t2biped.__file__).resolve().parent
+REPO = SRC.parent.parent
+
+#: the modules of the two packages (dotted, without the package itself).
+NEW_PACKAGES = {
+    "robot": ("params", "urdf", "mjcf", "_xml", "model", "uncertainty"),
+    "records": ("run_files", "record", "safe_files", "metrics"),
+}
+#: the top-level names they had before the move.
+OLD_NAMES = ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "io", "record", "fileio", "metrics")
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """Every module a file imports (lazy imports included), relative ones resolved, as dotted names.
+
+    ``from X import a`` yields both ``X`` and ``X.a`` (``a`` may be a module)."""
+    package = path.relative_to(SRC.parent).with_suffix("").parts[:-1]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = list(package[: len(package) - node.level + 1]) if node.level else []
+            target = ".".join(base + ([node.module] if node.module else []))
+            out.add(target)
+            out.update(f"{target}.{a.name}" for a in node.names)
+    return out
+
+
+@pytest.mark.parametrize("package, module", [(p, m) for p, ms in NEW_PACKAGES.items() for m in ms])
+def test_moved_module_names_no_old_path(package, module):
+    path = SRC / package / f"{module}.py"
+    old = {f"t2biped.{n}" for n in OLD_NAMES}
+    assert not (_imported_modules(path) & old), f"{path.name} imports through an alias"
+
+
+def test_resolver_sees_a_relative_import_of_an_old_path(tmp_path):
+    # The check above must be able to fail: a file in t2biped/robot/ importing ..io resolves to t2biped.io.
+    probe = SRC / "robot" / "_layout_probe.py"
+    try:
+        probe.write_text("def f():\n    from ..io import load_run\n    from .. import fileio\n")
+        assert {"t2biped.io", "t2biped.fileio"} <= _imported_modules(probe)
+    finally:
+        probe.unlink()
+
+
+def test_new_packages_import_without_loading_any_old_path():
+    # records.metrics reads t2biped.zmp and t2biped.loop.registry, which may still import through the
+    # aliases until the rewrite script has run over every branch: every other module stands alone.
+    mods = [f"t2biped.{p}.{m}" for p, ms in NEW_PACKAGES.items() for m in ms if m != "metrics"]
+    code = ("import importlib, sys\n"
+            f"for m in {mods!r}: importlib.import_module(m)\n"
+            f"print([n for n in {[f't2biped.{n}' for n in OLD_NAMES]!r} if n in sys.modules])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", f"loaded through an alias: {out.stdout}"
+
+
+def test_registry_paths_name_modules_that_exist():
+    import importlib
+
+    from t2biped.loop.registry import GAIT_KINDS, PLANT_KINDS
+
+    paths = [k.factory for k in PLANT_KINDS.values()] + [k.runner for k in GAIT_KINDS.values() if k.runner]
+    assert paths
+    for p in paths:
+        module, _, name = p.partition(":")
+        assert callable(getattr(importlib.import_module(module), name)), p
+
+
+@pytest.mark.slow
+def test_a_built_wheel_carries_the_packages_and_the_presets(tmp_path):
+    """A non-editable install gets what an editable one reads from the tree: the new packages, the
+    aliases and the fuzzy presets (package data)."""
+    env = dict(os.environ, PIP_NO_INPUT="1")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path), str(REPO)], check=True, timeout=600, env=env, capture_output=True)
+    (wheel,) = tmp_path.glob("t2biped-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    want = {f"t2biped/{p}/{m}.py" for p, ms in NEW_PACKAGES.items() for m in ms}
+    want |= {f"t2biped/{p}/__init__.py" for p in NEW_PACKAGES}
+    want |= {f"t2biped/fuzzy/presets/{p.name}" for p in (SRC / "fuzzy" / "presets").glob("*.toml")}
+    want |= {f"t2biped/{p.name}" for p in SRC.glob("*.py")}  # the aliases among them
+    assert len(want) > 20
+    assert not want - names, sorted(want - names)
