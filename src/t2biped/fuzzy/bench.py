@@ -188,81 +188,13 @@ def run_benchmark(
     def draw(n: int) -> tuple[np.ndarray, np.ndarray]:
         return rng.uniform(*pr.hip.universe, n), rng.uniform(*pr.ankle.universe, n)
 
-    # -- ours: single inference on Python floats -----------------------------
-    sh, sa = draw(n_single)
-    pairs = list(zip(sh.tolist(), sa.tolist()))
-
-    def single(flc) -> Callable[[], None]:
-        def run() -> None:
-            for h, a in pairs:
-                flc(h, a)
-
-        return run
-
-    t2_single = _best_time(single(t2), repeats) / n_single * 1e6
-    t1_single = _best_time(single(t1), repeats) / n_single * 1e6
-
-    # -- ours: one batched call ------------------------------------------------
-    bh, ba = draw(n_batch)
-    t2_batch = _best_time(lambda: t2(bh, ba), repeats) / n_batch * 1e6
-    t1_batch = _best_time(lambda: t1(bh, ba), repeats) / n_batch * 1e6
-
-    # -- pyit2fls: the same 35-rule system -------------------------------------
+    # The inputs are drawn in this order (single, batch, pyit2fls, compare): same seed, same inputs.
+    ours = _time_ours(t2, t1, draw(n_single), draw(n_batch), repeats)
     psys = _build_pyit2fls(p, pr, pyit2fls_domain_points, pyit2fls_span_sigmas)
-    ph, pa = draw(n_pyit2fls)
-    p_out = np.empty(n_pyit2fls)
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        t0 = time.perf_counter()
-        for i in range(n_pyit2fls):
-            tr = psys.evaluate({"hip": float(ph[i]), "ankle": float(pa[i])})["trunk"]
-            p_out[i] = 0.5 * (tr[0] + tr[1])
-        p_single = (time.perf_counter() - t0) / n_pyit2fls * 1e6
-    finally:
-        if gc_was:
-            gc.enable()
-    ours = np.asarray(t2(ph, pa))
-    p_diff = float(np.max(np.abs(p_out - ours)))
+    p_single, p_diff = _time_pyit2fls(psys, t2, draw(n_pyit2fls))
+    reducers = _compare_reducers(p, t2, draw(n_compare))
 
-    # -- pyit2fls's type reducers on our firing intervals and centroids -------
-    ch, ca = draw(n_compare)
-    fl, fu = t2.firing(ch, ca)
-    cl, cr = t2.rule_centroids
-    yl, yr = km_cos(fl, fu, cl, cr, method="exact")
-    counts: dict[str, int] = {}
-    max_err: dict[str, float] = {}
-    worst: dict[str, dict[str, Any]] = {}
-    hangs: dict[str, int] = {}
-    for name, fn in (("km", p.KM_algorithm), ("ekm", p.EKM_algorithm)):
-        bad = 0
-        hung = 0
-        emax = 0.0
-        wex: dict[str, Any] = {}
-        for i in range(n_compare):
-            iv = np.column_stack((cl, cr, fl[i], fu[i]))
-            try:
-                ql, qr = _with_timeout(lambda: fn(iv.copy(), []), 5.0)
-                err = max(abs(float(ql) - yl[i]), abs(float(qr) - yr[i]))
-            except _Timeout:  # pragma: no cover - only on a hang
-                hung += 1
-                err = float("inf")
-                ql = qr = float("nan")
-            if not err <= TOLERANCE:
-                bad += 1
-            if err > emax or not wex:
-                emax = max(emax, err)
-                wex = {
-                    "y_hip": float(ch[i]),
-                    "y_ankle": float(ca[i]),
-                    "pyit2fls": (float(ql), float(qr)),
-                    "exact": (float(yl[i]), float(yr[i])),
-                }
-        counts[name] = bad
-        max_err[name] = emax
-        worst[name] = wex
-        hangs[name] = hung
-
+    t2_single, t2_batch = ours["t2flc_single_us"], ours["t2flc_batch_us_per_input"]
     speedup = p_single / t2_single
     result: dict[str, Any] = {
         "preset": pr.name,
@@ -270,10 +202,7 @@ def run_benchmark(
         "seed": seed,
         "n_single": n_single,
         "n_batch": n_batch,
-        "t2flc_single_us": t2_single,
-        "t2flc_batch_us_per_input": t2_batch,
-        "t1flc_single_us": t1_single,
-        "t1flc_batch_us_per_input": t1_batch,
+        **ours,
         "pyit2fls_version": p_version,
         "pyit2fls_domain_points": pyit2fls_domain_points,
         "pyit2fls_span_sigmas": pyit2fls_span_sigmas,
@@ -284,13 +213,7 @@ def run_benchmark(
         "pyit2fls_output_max_abs_diff": p_diff,
         "n_compare": n_compare,
         "tolerance": TOLERANCE,
-        "km_disagreements": counts["km"],
-        "ekm_disagreements": counts["ekm"],
-        "km_max_abs_error": max_err["km"],
-        "ekm_max_abs_error": max_err["ekm"],
-        "km_hangs": hangs["km"],
-        "ekm_hangs": hangs["ekm"],
-        "ekm_worst_case": worst["ekm"],
+        **reducers,
     }
     result["meets_targets"] = {
         "t2flc_single_us": t2_single < TARGETS["t2flc_single_us"],
@@ -298,6 +221,94 @@ def run_benchmark(
         "speedup_single": speedup >= TARGETS["speedup_single"],
     }
     return result
+
+
+def _time_ours(t2: T2FLC, t1: T1FLC, single_inputs: tuple[np.ndarray, np.ndarray],
+               batch_inputs: tuple[np.ndarray, np.ndarray], repeats: int) -> dict[str, float]:
+    """Our controllers' times (us): one inference on Python floats, and per input of one batched call."""
+    sh, sa = single_inputs
+    pairs = list(zip(sh.tolist(), sa.tolist()))
+
+    def single(flc) -> Callable[[], None]:
+        def run() -> None:
+            for h, a in pairs:
+                flc(h, a)
+
+        return run
+
+    bh, ba = batch_inputs
+    t2_single = _best_time(single(t2), repeats) / len(pairs) * 1e6
+    t1_single = _best_time(single(t1), repeats) / len(pairs) * 1e6
+    t2_batch = _best_time(lambda: t2(bh, ba), repeats) / len(bh) * 1e6
+    t1_batch = _best_time(lambda: t1(bh, ba), repeats) / len(bh) * 1e6
+    return {"t2flc_single_us": t2_single, "t2flc_batch_us_per_input": t2_batch,
+            "t1flc_single_us": t1_single, "t1flc_batch_us_per_input": t1_batch}
+
+
+def _time_pyit2fls(psys, t2: T2FLC, inputs: tuple[np.ndarray, np.ndarray]) -> tuple[float, float]:
+    """pyit2fls's time per inference (us, garbage collector off) of the same 35-rule system, and its
+    largest |crisp output - ours| on those inputs."""
+    ph, pa = inputs
+    n = len(ph)
+    p_out = np.empty(n)
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        t0 = time.perf_counter()
+        for i in range(n):
+            tr = psys.evaluate({"hip": float(ph[i]), "ankle": float(pa[i])})["trunk"]
+            p_out[i] = 0.5 * (tr[0] + tr[1])
+        p_single = (time.perf_counter() - t0) / n * 1e6
+    finally:
+        if gc_was:
+            gc.enable()
+    ours = np.asarray(t2(ph, pa))
+    return p_single, float(np.max(np.abs(p_out - ours)))
+
+
+def _compare_reducers(p, t2: T2FLC, inputs: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
+    """pyit2fls's KM_algorithm and EKM_algorithm on our firing intervals and rule centroids, against
+    our exact type reduction: disagreements beyond :data:`TOLERANCE`, largest errors, hangs, EKM's worst."""
+    ch, ca = inputs
+    fl, fu = t2.firing(ch, ca)
+    cl, cr = t2.rule_centroids
+    yl, yr = km_cos(fl, fu, cl, cr, method="exact")
+    out: dict[str, Any] = {}
+    worst: dict[str, dict[str, Any]] = {}
+    for name, fn in (("km", p.KM_algorithm), ("ekm", p.EKM_algorithm)):
+        out[f"{name}_disagreements"], out[f"{name}_max_abs_error"], out[f"{name}_hangs"], worst[name] = \
+            _compare_reducer(fn, ch, ca, fl, fu, cl, cr, yl, yr)
+    keys = ("km_disagreements", "ekm_disagreements", "km_max_abs_error", "ekm_max_abs_error", "km_hangs",
+            "ekm_hangs")
+    return {**{k: out[k] for k in keys}, "ekm_worst_case": worst["ekm"]}
+
+
+def _compare_reducer(fn, ch, ca, fl, fu, cl, cr, yl, yr) -> tuple[int, float, int, dict[str, Any]]:
+    """One pyit2fls reducer on every input: (disagreements, largest error, hangs, the worst input)."""
+    bad = 0
+    hung = 0
+    emax = 0.0
+    wex: dict[str, Any] = {}
+    for i in range(len(ch)):
+        iv = np.column_stack((cl, cr, fl[i], fu[i]))
+        try:
+            ql, qr = _with_timeout(lambda: fn(iv.copy(), []), 5.0)
+            err = max(abs(float(ql) - yl[i]), abs(float(qr) - yr[i]))
+        except _Timeout:  # pragma: no cover - only on a hang
+            hung += 1
+            err = float("inf")
+            ql = qr = float("nan")
+        if not err <= TOLERANCE:
+            bad += 1
+        if err > emax or not wex:
+            emax = max(emax, err)
+            wex = {
+                "y_hip": float(ch[i]),
+                "y_ankle": float(ca[i]),
+                "pyit2fls": (float(ql), float(qr)),
+                "exact": (float(yl[i]), float(yr[i])),
+            }
+    return bad, emax, hung, wex
 
 
 def format_report(result: dict[str, Any]) -> str:
