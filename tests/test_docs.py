@@ -33,7 +33,7 @@ def _public_modules() -> set[str]:
             parts = parts[:-1]
         elif parts[-1] == "__main__" or parts[-1].startswith("_"):
             continue
-        elif path.read_text().startswith('"""moved to '):  # an old path's alias (t2biped.params), not a module
+        elif path.read_text().startswith('"""moved to '):  # an old path's alias, not a module
             continue
         names.add(".".join(parts))
     return names - {"t2biped"}

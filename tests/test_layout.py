@@ -1,6 +1,7 @@
 """The package layout of issue 20: robot/ and records/ stand on their own, and a built wheel carries them.
 
 The old paths' aliases are tested in ``test_layout_aliases.py``; this module stays once they are gone.
+E-rewrite: keep (it names the old paths on purpose: to find them).
 """
 
 from __future__ import annotations
@@ -28,13 +29,11 @@ NEW_PACKAGES = {
 OLD_NAMES = ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "io", "record", "fileio", "metrics")
 
 
-def _imported_modules(path: Path) -> set[str]:
-    """Every module a file imports (lazy imports included), relative ones resolved, as dotted names.
-
-    ``from X import a`` yields both ``X`` and ``X.a`` (``a`` may be a module)."""
-    package = path.relative_to(SRC.parent).with_suffix("").parts[:-1]
+def _imported_modules(text: str, package: tuple[str, ...]) -> set[str]:
+    """Every module a module of ``package`` imports (lazy imports included), relative ones resolved,
+    as dotted names. ``from X import a`` yields both ``X`` and ``X.a`` (``a`` may be a module)."""
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(ast.parse(text)):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -47,19 +46,17 @@ def _imported_modules(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("package, module", [(p, m) for p, ms in NEW_PACKAGES.items() for m in ms])
 def test_moved_module_names_no_old_path(package, module):
-    path = SRC / package / f"{module}.py"
+    text = (SRC / package / f"{module}.py").read_text()
     old = {f"t2biped.{n}" for n in OLD_NAMES}
-    assert not (_imported_modules(path) & old), f"{path.name} imports through an alias"
+    assert not (_imported_modules(text, ("t2biped", package)) & old), f"{package}/{module} imports an alias"
 
 
-def test_resolver_sees_a_relative_import_of_an_old_path(tmp_path):
-    # The check above must be able to fail: a file in t2biped/robot/ importing ..io resolves to t2biped.io.
-    probe = SRC / "robot" / "_layout_probe.py"
-    try:
-        probe.write_text("def f():\n    from ..io import load_run\n    from .. import fileio\n")
-        assert {"t2biped.io", "t2biped.fileio"} <= _imported_modules(probe)
-    finally:
-        probe.unlink()
+def test_resolver_sees_a_relative_import_of_an_old_path():
+    # The check above must be able to fail: in t2biped/robot/, a lazy ..io resolves to t2biped.io.
+    probe = "def f():\n    from ..io import load_run\n    from .. import fileio\n    from .params import X\n"
+    found = _imported_modules(probe, ("t2biped", "robot"))
+    assert {"t2biped.io", "t2biped.fileio", "t2biped.robot.params"} <= found
+    assert "t2biped.params" not in found
 
 
 def test_new_packages_import_without_loading_any_old_path():

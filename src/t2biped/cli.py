@@ -247,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "release (today's table3 grid against the previous release, CPU time; a git checkout)")
     p.set_defaults(func=_cmd_bench)
 
-    from .figures import add_figures_parser  # light: numpy only until it runs
+    from .figures.cli import add_figures_parser  # light: numpy only until it runs
     from .tuning.cli import add_tune_parser
 
     add_figures_parser(sub)

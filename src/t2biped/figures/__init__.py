@@ -39,19 +39,20 @@ From Python::
 from __future__ import annotations
 
 import math
-import sys
+import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 
-from .drawing import (_reading_label, draw_stick, replay_screenshot, step_gif, stick_points,  # noqa: F401
+from ..drawing import (_reading_label, draw_stick, replay_screenshot, step_gif, stick_points,  # noqa: F401
                       strip_figure, walk_gif)
+from ._progress import _Bar
 
 __all__ = ["IMAGES", "TODO", "STRIP_READINGS", "FiguresReport", "make_figures", "stick_points",
            "draw_stick", "strip_figure", "step_gif", "walk_gif", "walk_record", "replay_screenshot", "main_job_config",
-           "strip_config", "add_figures_parser"]
+           "strip_config"]
 
 #: Every image :func:`make_figures` writes, by file name, with what it shows.
 IMAGES: dict[str, str] = {
@@ -114,7 +115,7 @@ SEED = 0
 
 def main_job_config():
     """The README's first command: T2FLC + SRUKF, calibrated, paper noise, ``model`` reading."""
-    from .sim import SimConfig
+    from ..sim import SimConfig
 
     return SimConfig(controller="t2flc", estimator="srukf", preset="calibrated",
                      process_noise=1e-3, measurement_noise=1e-3, process_noise_on="model")
@@ -123,7 +124,7 @@ def main_job_config():
 def strip_config(reading: str | None):
     """The strip's run: calibrated T2FLC + SRUKF, the paper's noise under ``reading``
     (None: noise-free)."""
-    from .sim import SimConfig
+    from ..sim import SimConfig
 
     if reading is None:
         return SimConfig(controller="t2flc", estimator="srukf", preset="calibrated",
@@ -138,8 +139,8 @@ def strip_config(reading: str | None):
 
 def walk_record(steps: int = WALK_GIF_STEPS, plant: str = "mujoco"):
     """The noise-free preview walk of ``steps`` steps on ``plant`` (its run record)."""
-    from .gait import GaitParams
-    from .sim import SimConfig, simulate
+    from ..gait import GaitParams
+    from ..sim import SimConfig, simulate
 
     return simulate(SimConfig(controller="ctc", estimator="none", process_noise=0.0, measurement_noise=0.0,
                               plant=plant, gait_name="preview", gait=GaitParams(steps=int(steps))), SEED)
@@ -148,7 +149,7 @@ def walk_record(steps: int = WALK_GIF_STEPS, plant: str = "mujoco"):
 def gait_sweep_rows(progress: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], str]:
     """The gait sweep's rows, read from :data:`GAIT_SWEEP_CSV` when a full sweep is there, else a reduced
     sweep (MuJoCo, :data:`REDUCED_SWEEP_STEPS` steps a walk, the default grid); and where they came from."""
-    from .experiments.gait_sweep import gait_sweep
+    from ..experiments.gait_sweep import gait_sweep
 
     if GAIT_SWEEP_CSV.is_file():
         import csv
@@ -194,72 +195,43 @@ class FiguresReport:
     wall_s: float = 0.0
 
 
-class _Bar:
-    """Progress on stderr: a tqdm bar on a terminal; without one (a log, CI), plain lines.
+@dataclass
+class _Job:
+    """One :func:`make_figures` call: where the images go, which are wanted, the bar, the report."""
 
-    ``enabled``: True or False forces the bar on or off; None shows the bar
-    on a terminal and writes a line per image and per tenth of the runs
-    otherwise.
-    """
+    out_dir: Path
+    wanted: list[str]
+    seeds: int
+    frame_step: int
+    estimators: list[str]
+    report: FiguresReport
+    bar: _Bar
+    say: Callable[[str], None]
+    t0: float
 
-    def __init__(self, total: int, enabled: bool | None) -> None:
-        from tqdm.auto import tqdm
-
-        self.failed = 0
-        self.total, self.done = total, 0
-        self.lines = enabled is None and not sys.stderr.isatty()
-        self.bar = tqdm(total=total, desc="figures", unit="run", file=sys.stderr, dynamic_ncols=True,
-                        disable=None if enabled is None else not enabled, smoothing=0.1)
-        self.image = ""
-
-    def _line(self, text: str) -> None:
-        if self.lines:
-            print(f"figures: {text}", file=sys.stderr, flush=True)
-
-    def runs(self, n: int, failed: int = 0) -> None:
-        self.failed += failed
-        tenth = max(1, self.total // 10)
-        before, self.done = self.done, self.done + n
-        if self.done // tenth > before // tenth or self.done == self.total:
-            self._line(f"{self.done} of {self.total} runs ({self.failed} failed)")
-        self.bar.update(n)
-        self._postfix()
+    def wants(self, name: str) -> bool:
+        return name in self.wanted
 
     def drawing(self, name: str) -> None:
-        self.image = name
-        if name != "done":
-            self._line(f"{name}...")
-        self._postfix()
+        self.bar.drawing(name)
 
-    def _postfix(self) -> None:
-        self.bar.set_postfix_str(f"failed={self.failed} image={self.image}", refresh=True)
+    def ran(self, n: int = 1) -> None:
+        """``n`` runs made outside the bar's count."""
+        self.report.runs += n
 
-    def write(self, line: str) -> None:
-        """Print ``line`` on stdout above the bar (not into it)."""
-        self.bar.write(line, file=sys.stdout)
+    def wrote(self, path: Path) -> None:
+        self.report.written.append(path)
+        self.say(f"wrote {path} ({path.stat().st_size / 1024:.0f} KB)")
 
-    def close(self) -> None:
-        self.bar.close()
+    def skipped(self, name: str, why: str) -> None:
+        self.report.skipped[name] = why
+        self.say(f"skipped {self.out_dir / name}: {why}")
 
 
-def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: int = 1,
-                 estimators: Sequence[str] | None = None, only: Sequence[str] | None = None,
-                 progress: bool | None = None, log: Callable[[str], None] | None = print) -> FiguresReport:
-    """Write every image of :data:`IMAGES` (or those in ``only``) into ``out``.
-
-    ``seeds``: runs per estimator of Figures 3 and 4; ``estimators``: those
-    of Figure 4 (default all of :data:`t2biped.experiments.filters.FILTERS`);
-    ``frame_step``: one GIF frame every that many samples. ``progress``: a
-    tqdm bar on stderr (runs done, failed, ETA); None shows it on a terminal
-    only. ``log`` gets one line per image written or skipped.
-    """
-    import time
-
-    from .experiments.filters import FILTERS, figure3_record, filters_rows, filters_specs
-    from .experiments.output import ensure_dir
-    from .experiments.plots import figure3, figure4, placeholder_figure
-    from .experiments.runner import Backend, GridResult, run_grid
-    from .sim import simulate
+def _checked_options(seeds: int, frame_step: int, estimators: Sequence[str] | None,
+                     only: Sequence[str] | None) -> tuple[list[str], list[str]]:
+    """The images wanted and the estimators of Figure 4; a bad option raises ValueError naming it."""
+    from ..experiments.filters import FILTERS
 
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
@@ -273,8 +245,184 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
     for est in estimators:
         if est not in FILTERS:
             raise ValueError(f"--estimators: unknown estimator {est!r}; choose from {', '.join(FILTERS)}")
+    return wanted, estimators
+
+
+def _main_job_images(job: _Job) -> None:
+    """step.gif and replay.png, from one run of the README's main job."""
+    from ..sim import simulate
+
+    job.drawing("main job")
+    record = simulate(main_job_config(), SEED)
+    job.ran()
+    job.bar.runs(1)
+    if job.wants("step.gif"):
+        job.drawing("step.gif")
+        job.wrote(step_gif(record, job.out_dir / "step.gif", frame_step=job.frame_step,
+                           title="T2FLC + SRUKF (calibrated), w, v ~ N(0, 1e-3 I), 'model' reading"))
+    if job.wants("replay.png"):
+        job.drawing("replay.png")
+        shot = replay_screenshot(record, job.out_dir / "replay.png")
+        if shot is None:
+            job.skipped("replay.png", "no Chromium found (Debian: apt-get install chromium, or set "
+                                      "T2BIPED_CHROMIUM); the replay screenshot needs a headless browser")
+        else:
+            job.wrote(shot)
+
+
+def _strip_images(job: _Job, strips: list[str | None]) -> None:
+    """One strip figure per noise reading of ``strips``, one run each."""
+    from ..sim import simulate
+
+    for reading in strips:
+        name = f"strip_{reading or 'none'}.png"
+        job.drawing(name)
+        record = simulate(strip_config(reading), SEED)
+        job.ran()
+        job.bar.runs(1)
+        job.wrote(strip_figure(record, job.out_dir / name,
+                               title=f"T2FLC + SRUKF (calibrated), {_reading_label(reading)}, seed {SEED}"))
+
+
+def _filters_grid(job: _Job, specs: list) -> Any:
+    """The ``filters`` runs of Figures 3 and 4, one at a time so that the bar moves with every run."""
+    from ..experiments.runner import Backend, GridResult, run_grid
+
+    backend = Backend(jobs=1)
+    results = []
+    for spec in specs:
+        with warnings.catch_warnings():
+            # The bootstrap PF diverges (README, Figure 4): its overflows
+            # are the expected result, counted as failed runs, not news.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            grid = run_grid([spec], backend, progress=False)
+        r = grid.results[0]
+        r.index = len(results)
+        results.append(r)
+        job.ran()
+        if not r.ok:
+            job.report.runs_failed += 1
+            job.report.failed.append(r.describe_failure())
+        job.bar.runs(1, 0 if r.ok else 1)
+    return GridResult(results=results, wall_s=time.perf_counter() - job.t0, backend=backend.describe(),
+                      n_workers=1)
+
+
+def _filters_images(job: _Job, specs: list) -> None:
+    """figure3.png and figure4.png, from one small ``filters`` grid."""
+    from ..experiments.filters import figure3_record, filters_rows
+    from ..experiments.plots import figure3, figure4, placeholder_figure
+
+    job.drawing("figures 3-4")
+    grid = _filters_grid(job, specs)
+    estimators = job.estimators
+    if job.wants("figure3.png"):
+        job.drawing("figure3.png")
+        fig_est = "srukf" if "srukf" in estimators else estimators[0]
+        rec3 = figure3_record(grid, fig_est)
+        path3 = job.out_dir / "figure3.png"
+        if rec3 is None:
+            job.wrote(placeholder_figure(path3, "Figure 3", f"every {fig_est.upper()} run failed"))
+        else:
+            job.wrote(figure3(rec3, path3, estimator=fig_est,
+                              title_extra=", T2FLC (paper), w, v ~ N(0, 0.001), 'model' reading, "
+                                          "loop driven by SRUKF"))
+    if job.wants("figure4.png"):
+        job.drawing("figure4.png")
+        rows = filters_rows(grid, estimators, controller="t2flc", preset="paper", noise=1e-3,
+                            n_particles=200, driver="srukf")
+        job.wrote(figure4(rows, job.out_dir / "figure4.png"))
+
+
+def _survival_image(job: _Job) -> None:
+    from ..experiments.runner import Backend
+    from ..experiments.walk import run_walk, survival_figure
+
+    job.drawing("survival.png")
+    walk = run_walk(2, steps=10, noise=0.0, presets=("calibrated",), readings=("model",),
+                    plants=("rigid", "mujoco"), backend=Backend(jobs=1), progress=False, store=None)
+    job.ran(len(walk.grid.results))
+    job.wrote(survival_figure(walk.rows, job.out_dir / "survival.png"))
+
+
+def _typecompare_image(job: _Job) -> None:
+    """Redrawn from a finished study's table; never from a reduced study under the same name."""
+    job.drawing("typecompare.png")
+    from ..experiments.typecompare import _figure as typecompare_figure
+
+    if TYPECOMPARE_CSV.is_file():
+        import csv
+
+        rows = [{k: (float(v) if k not in ("reading", "controller", "type", "preset_file") else v)
+                 for k, v in row.items()} for row in csv.DictReader(TYPECOMPARE_CSV.open())]
+        job.say(f"typecompare.png: redrawn from {TYPECOMPARE_CSV}")
+        job.wrote(typecompare_figure(rows, job.out_dir / "typecompare.png"))
+    else:
+        job.skipped("typecompare.png", f"no finished study at {TYPECOMPARE_CSV}; run `t2biped compare-types --out "
+                                       f"{TYPECOMPARE_CSV.parent}` (about 15 min on 2 cores) and then `t2biped "
+                                       "figures --only typecompare.png`")
+
+
+def _walk_gif(job: _Job) -> None:
+    job.drawing("walk.gif")
+    rec = walk_record(WALK_GIF_STEPS, "mujoco")
+    job.ran()
+    s = rec.meta["walk"]
+    job.wrote(walk_gif(rec, job.out_dir / "walk.gif", frame_step=max(4, job.frame_step),
+                       title=f"preview gait, computed torque, MuJoCo: {s['steps_walked']} of "
+                             f"{s['steps_planned']} steps, min single-support CoP margin "
+                             f"{1000 * s['min_margin_single']:.0f} mm"))
+
+
+def _consistency_image(job: _Job) -> None:
+    job.drawing("walk_consistency.png")
+    from ..walk_consistency import plot_consistency, walk_runs
+    from ..walk_sensing import WalkSensing
+
+    walks = walk_runs(CONSISTENCY_STEPS, 2 * job.seeds, "mujoco", "joint-kf",
+                      sensing=WalkSensing(filter_accel_std=CONSISTENCY_ACCEL_STD))
+    job.ran(len(walks))
+    job.wrote(plot_consistency(walks, job.out_dir / "walk_consistency.png",
+                               title=f"MuJoCo, joint-kf, sigma_a = {CONSISTENCY_ACCEL_STD:g} rad/s^2, "
+                                     f"{len(walks)} seeds, {CONSISTENCY_STEPS} steps"))
+
+
+def _gait_sweep_image(job: _Job) -> None:
+    job.drawing("gait_sweep.png")
+    from ..experiments.gait_sweep import gait_sweep_figure
+
+    rows, source = gait_sweep_rows()
+    job.say(f"gait_sweep.png: {source}")
+    job.ran(0 if source.startswith("redrawn") else len(rows))
+    job.wrote(gait_sweep_figure(rows, job.out_dir / "gait_sweep.png"))
+
+
+#: The images drawn after the runs the bar counts, in order, by file name.
+_LATER_IMAGES: dict[str, Callable[[_Job], None]] = {
+    "survival.png": _survival_image,
+    "typecompare.png": _typecompare_image,
+    "walk.gif": _walk_gif,
+    "walk_consistency.png": _consistency_image,
+    "gait_sweep.png": _gait_sweep_image,
+}
+
+
+def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: int = 1,
+                 estimators: Sequence[str] | None = None, only: Sequence[str] | None = None,
+                 progress: bool | None = None, log: Callable[[str], None] | None = print) -> FiguresReport:
+    """Write every image of :data:`IMAGES` (or those in ``only``) into ``out``.
+
+    ``seeds``: runs per estimator of Figures 3 and 4; ``estimators``: those
+    of Figure 4 (default all of :data:`t2biped.experiments.filters.FILTERS`);
+    ``frame_step``: one GIF frame every that many samples. ``progress``: a
+    tqdm bar on stderr (runs done, failed, ETA); None shows it on a terminal
+    only. ``log`` gets one line per image written or skipped.
+    """
+    from ..experiments.filters import filters_specs
+    from ..experiments.output import ensure_dir
+
+    wanted, estimators = _checked_options(seeds, frame_step, estimators, only)
     out_dir = ensure_dir(out)
-    report = FiguresReport()
     t0 = time.perf_counter()
 
     need_main = any(n in wanted for n in ("replay.png", "step.gif"))
@@ -287,181 +435,20 @@ def make_figures(out: str | Path = "docs/img", *, seeds: int = 10, frame_step: i
     bar = _Bar(int(need_main) + len(strips) + len(specs), progress)
     # print goes above the bar; any other logger is called as it is.
     say = bar.write if log is print else (log or (lambda _line: None))
-
-    def wrote(path: Path) -> None:
-        report.written.append(path)
-        say(f"wrote {path} ({path.stat().st_size / 1024:.0f} KB)")
-
+    job = _Job(out_dir, wanted, seeds, frame_step, estimators, FiguresReport(), bar, say, t0)
     try:
         if need_main:
-            bar.drawing("main job")
-            record = simulate(main_job_config(), SEED)
-            report.runs += 1
-            bar.runs(1)
-            if "step.gif" in wanted:
-                bar.drawing("step.gif")
-                wrote(step_gif(record, out_dir / "step.gif", frame_step=frame_step,
-                               title="T2FLC + SRUKF (calibrated), w, v ~ N(0, 1e-3 I), 'model' reading"))
-            if "replay.png" in wanted:
-                bar.drawing("replay.png")
-                shot = replay_screenshot(record, out_dir / "replay.png")
-                if shot is None:
-                    why = ("no Chromium found (Debian: apt-get install chromium, or set "
-                           "T2BIPED_CHROMIUM); the replay screenshot needs a headless browser")
-                    report.skipped["replay.png"] = why
-                    say(f"skipped {out_dir / 'replay.png'}: {why}")
-                else:
-                    wrote(shot)
-        for reading in strips:
-            name = f"strip_{reading or 'none'}.png"
-            bar.drawing(name)
-            record = simulate(strip_config(reading), SEED)
-            report.runs += 1
-            bar.runs(1)
-            wrote(strip_figure(record, out_dir / name,
-                               title=f"T2FLC + SRUKF (calibrated), {_reading_label(reading)}, seed {SEED}"))
+            _main_job_images(job)
+        _strip_images(job, strips)
         if need_filters:
-            bar.drawing("figures 3-4")
-            backend = Backend(jobs=1)
-            results = []
-            for spec in specs:  # one at a time, so that the bar moves with every run
-                with warnings.catch_warnings():
-                    # The bootstrap PF diverges (README, Figure 4): its overflows
-                    # are the expected result, counted as failed runs, not news.
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    grid = run_grid([spec], backend, progress=False)
-                r = grid.results[0]
-                r.index = len(results)
-                results.append(r)
-                report.runs += 1
-                if not r.ok:
-                    report.runs_failed += 1
-                    report.failed.append(r.describe_failure())
-                bar.runs(1, 0 if r.ok else 1)
-            grid = GridResult(results=results, wall_s=time.perf_counter() - t0, backend=backend.describe(),
-                              n_workers=1)
-            if "figure3.png" in wanted:
-                bar.drawing("figure3.png")
-                fig_est = "srukf" if "srukf" in estimators else estimators[0]
-                rec3 = figure3_record(grid, fig_est)
-                path3 = out_dir / "figure3.png"
-                if rec3 is None:
-                    wrote(placeholder_figure(path3, "Figure 3", f"every {fig_est.upper()} run failed"))
-                else:
-                    wrote(figure3(rec3, path3, estimator=fig_est,
-                                  title_extra=", T2FLC (paper), w, v ~ N(0, 0.001), 'model' reading, "
-                                              "loop driven by SRUKF"))
-            if "figure4.png" in wanted:
-                bar.drawing("figure4.png")
-                rows = filters_rows(grid, estimators, controller="t2flc", preset="paper", noise=1e-3,
-                                    n_particles=200, driver="srukf")
-                wrote(figure4(rows, out_dir / "figure4.png"))
-        if "survival.png" in wanted:
-            bar.drawing("survival.png")
-            from .experiments.walk import run_walk, survival_figure
-
-            walk = run_walk(2, steps=10, noise=0.0, presets=("calibrated",), readings=("model",),
-                            plants=("rigid", "mujoco"), backend=Backend(jobs=1), progress=False, store=None)
-            report.runs += len(walk.grid.results)
-            wrote(survival_figure(walk.rows, out_dir / "survival.png"))
-        if "typecompare.png" in wanted:
-            bar.drawing("typecompare.png")
-            from .experiments.typecompare import _figure as typecompare_figure
-
-            if TYPECOMPARE_CSV.is_file():
-                import csv
-
-                rows = [{k: (float(v) if k not in ("reading", "controller", "type", "preset_file") else v)
-                         for k, v in row.items()} for row in csv.DictReader(TYPECOMPARE_CSV.open())]
-                say(f"typecompare.png: redrawn from {TYPECOMPARE_CSV}")
-                wrote(typecompare_figure(rows, out_dir / "typecompare.png"))
-            else:
-                # A reduced study would draw a weaker picture under the same name: never that.
-                why = (f"no finished study at {TYPECOMPARE_CSV}; run `t2biped compare-types --out "
-                       f"{TYPECOMPARE_CSV.parent}` (about 15 min on 2 cores) and then `t2biped figures "
-                       "--only typecompare.png`")
-                report.skipped["typecompare.png"] = why
-                say(f"skipped {out_dir / 'typecompare.png'}: {why}")
-        if "walk.gif" in wanted:
-            bar.drawing("walk.gif")
-            rec = walk_record(WALK_GIF_STEPS, "mujoco")
-            report.runs += 1
-            s = rec.meta["walk"]
-            wrote(walk_gif(rec, out_dir / "walk.gif", frame_step=max(4, frame_step),
-                           title=f"preview gait, computed torque, MuJoCo: {s['steps_walked']} of "
-                                 f"{s['steps_planned']} steps, min single-support CoP margin "
-                                 f"{1000 * s['min_margin_single']:.0f} mm"))
-        if "walk_consistency.png" in wanted:
-            bar.drawing("walk_consistency.png")
-            from .walk_consistency import plot_consistency, walk_runs
-            from .walk_sensing import WalkSensing
-
-            walks = walk_runs(CONSISTENCY_STEPS, 2 * seeds, "mujoco", "joint-kf",
-                              sensing=WalkSensing(filter_accel_std=CONSISTENCY_ACCEL_STD))
-            report.runs += len(walks)
-            wrote(plot_consistency(walks, out_dir / "walk_consistency.png",
-                                   title=f"MuJoCo, joint-kf, sigma_a = {CONSISTENCY_ACCEL_STD:g} rad/s^2, "
-                                         f"{len(walks)} seeds, {CONSISTENCY_STEPS} steps"))
-        if "gait_sweep.png" in wanted:
-            bar.drawing("gait_sweep.png")
-            from .experiments.gait_sweep import gait_sweep_figure
-
-            rows, source = gait_sweep_rows()
-            say(f"gait_sweep.png: {source}")
-            report.runs += 0 if source.startswith("redrawn") else len(rows)
-            wrote(gait_sweep_figure(rows, out_dir / "gait_sweep.png"))
+            _filters_images(job, specs)
+        for name, draw in _LATER_IMAGES.items():
+            if job.wants(name):
+                draw(job)
         bar.drawing("done")
         for name, what, waits in TODO:
             say(f"not yet: {name} ({what}; waits for {waits})")
     finally:
         bar.close()
-    report.wall_s = time.perf_counter() - t0
-    return report
-
-
-def _cmd_figures(args: Any) -> int:
-    only = None
-    if args.only:
-        only = [n.strip() for n in args.only.split(",") if n.strip()]
-    estimators = None
-    if args.estimators:
-        estimators = [e.strip().lower() for e in args.estimators.split(",") if e.strip()]
-    seeds, frame_step = args.seeds, args.frame_step
-    if args.fast:
-        seeds = min(seeds, 2)
-        frame_step = max(frame_step, 8)
-        estimators = estimators or ["ekf", "ukf", "srukf"]
-    report = make_figures(args.out, seeds=seeds, frame_step=frame_step, estimators=estimators, only=only,
-                          progress=False if args.no_progress else None)
-    print(f"figures: {len(report.written)} images written, {len(report.skipped)} skipped"
-          + (f" ({', '.join(report.skipped)})" if report.skipped else "")
-          + f"; {report.runs} runs ({report.runs_failed} failed) in {report.wall_s:.1f} s")
-    if report.failed:
-        print(f"failed runs ({FAILED_RUNS_NOTE}):")
-        for line in report.failed:
-            print(f"  - {line}")
-    return 0
-
-
-def add_figures_parser(subparsers: Any) -> None:
-    """Register ``t2biped figures`` on the main parser's subparsers."""
-    from .argtypes import int_at_least, path_arg
-
-    p = subparsers.add_parser(
-        "figures", help="regenerate every image of the README and the docs site (docs/img)",
-        description="Makes its own runs with fixed seeds and writes " + ", ".join(IMAGES)
-                    + ". replay.png needs Chromium (skipped with a message without it).")
-    p.add_argument("--out", type=path_arg, default=Path("docs/img"), metavar="DIR",
-                   help="folder the images are written to (created; default docs/img)")
-    p.add_argument("--seeds", type=int_at_least(1), default=10, metavar="N",
-                   help="runs per estimator of Figures 3 and 4 (default 10)")
-    p.add_argument("--frame-step", type=int_at_least(1), default=1, metavar="K",
-                   help="one GIF frame every K samples (default 1: all 41)")
-    p.add_argument("--estimators", default=None, metavar="LIST",
-                   help="estimators of Figure 4 (default: ekf,ukf,srukf,pf,pf-optimal)")
-    p.add_argument("--only", default=None, metavar="LIST",
-                   help="comma-separated image names to make (default: all)")
-    p.add_argument("--fast", action="store_true",
-                   help="a quick check: 2 seeds, EKF/UKF/SRUKF only, a GIF frame every 8 samples")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_figures)
+    job.report.wall_s = time.perf_counter() - t0
+    return job.report
