@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ast
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -86,8 +87,13 @@ def test_registry_paths_name_modules_that_exist():
 def test_a_built_wheel_carries_the_packages_and_the_presets(tmp_path):
     """A non-editable install gets what an editable one reads from the tree: the new packages, the
     aliases and the fuzzy presets (package data)."""
+    # Built from a copy: setuptools leaves build/ and *.egg-info in the folder it builds.
+    tree = tmp_path / "tree"
+    shutil.copytree(SRC.parent, tree / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, tree / name)
     env = dict(os.environ, PIP_NO_INPUT="1")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path), str(REPO)], check=True, timeout=600, env=env, capture_output=True)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path), str(tree)], check=True, timeout=600, env=env, capture_output=True)
     (wheel,) = tmp_path.glob("t2biped-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     want = {f"t2biped/{p}/{m}.py" for p, ms in NEW_PACKAGES.items() for m in ms}
