@@ -75,10 +75,12 @@ def test_survival_curves_that_coincide_are_offset_and_say_so(tmp_path, monkeypat
 
 
 def test_walk_preview_gait_files_match_records(tmp_path, capsys):
-    """`t2biped walk --gait preview`: one row per plant, its walk metrics recounted from the saved records
-    (meta["walk"], computed by the walk driver from the plant's measured forces)."""
+    """`t2biped walk --gait preview --noise none`, computed torque on the true state: one row per plant, its
+    walk metrics recounted from the saved records (meta["walk"], computed by the walk driver from the
+    plant's measured forces)."""
     out = tmp_path / "walk"
     code = cli(["walk", "--gait", "preview", "--seeds", "2", "--steps", "2", "--plants", "rigid,mujoco",
+                "--controllers", "ctc", "--estimators", "none", "--readings", "model", "--noise", "none",
                 "--out", str(out), "--jobs", "1", "--save-runs", str(out / "runs"), "--no-progress"])
     assert code == 0
     assert "walked every step" in capsys.readouterr().out
@@ -109,10 +111,4 @@ def test_walk_preview_gait_files_match_records(tmp_path, capsys):
     assert 0.0 < float(rows["mujoco"]["max_flat_foot_pitch_deg"]) <= 1.0
     assert (out / "survival.png").stat().st_size > 5000
     text = (out / "walk.md").read_text()
-    assert "preview gait" in text and "min single-support CoP margin" in text and "scuffs" in text
-
-
-def test_walk_preview_gait_refuses_noise(tmp_path, capsys):
-    code = cli(["walk", "--gait", "preview", "--seeds", "1", "--steps", "1", "--noise", "paper",
-                "--out", str(tmp_path), "--jobs", "1", "--no-progress"])
-    assert code == 2 and "noise-free" in capsys.readouterr().err
+    assert "preview gait" in text and "min margin (m)" in text and "falls (causes)" in text

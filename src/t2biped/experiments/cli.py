@@ -276,20 +276,30 @@ def cmd_walk_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _walk_presets(args: argparse.Namespace) -> list[str]:
+    """``--presets`` of ``t2biped walk``: paper,calibrated on the paper's step, walk on the preview gait
+    ('walk' passes even before it is a preset: the grid then takes 'calibrated' and says so)."""
+    if args.gait == "paper":
+        return preset_list(args.presets or "paper,calibrated")
+    from .walk_preview_grid import DEFAULT_PRESET
+
+    items = [p.strip() for p in (args.presets or DEFAULT_PRESET).split(",") if p.strip()]
+    others = [p for p in items if p != DEFAULT_PRESET]
+    if others:
+        preset_list(",".join(others))
+    if not items or len(set(items)) != len(items):
+        raise ValueError(f"--presets: give distinct presets, got {args.presets!r}")
+    return items
+
+
 def cmd_walk(args: argparse.Namespace) -> int:
     from .walk import run_walk
+    from .walk_preview_grid import PREVIEW_READINGS
 
-    if args.gait == "preview":
-        if args.noise or args.filter_q is not None or args.model_error:
-            print("t2biped walk --gait preview: the preview gait walks noise-free on the nominal plant for now "
-                  "(--noise none; no --filter-q, no --model-error): the T2FLC and the estimators on the walk are "
-                  "the next issue's", file=sys.stderr)
-            return 2
-        presets: list = []
-    else:
-        presets = preset_list(args.presets)
+    presets = _walk_presets(args)
     _check_folders(args)
-    noise = (0.0 if args.gait == "preview" else 1e-3) if args.noise is None else args.noise
+    noise = 1e-3 if args.noise is None else args.noise
+    readings = args.readings or (list(PREVIEW_READINGS) if args.gait == "preview" else ["model", "state"])
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
     if args.model_error:
         extra["model_error"] = args.model_error
@@ -297,9 +307,16 @@ def cmd_walk(args: argparse.Namespace) -> int:
     stored = store_from_args(args)
     result = _run_experiment(args, lambda: run_walk(
         args.seeds, steps=args.steps, first_seed=args.first_seed, noise=noise, presets=presets,
-        readings=args.readings, plants=args.plants, backend=backend, out_dir=args.out,
+        readings=readings, plants=args.plants, backend=backend, out_dir=args.out,
         save_runs=args.save_runs, progress=_progress(args), sim_extra=extra, partial=True, gait=args.gait,
-        **stored))
+        controllers=args.controllers, estimators=args.estimators, **stored))
+    if result.note:
+        print(result.note)
+    if args.gait == "preview":
+        from .walk_preview_grid import skipped_by_reason
+
+        for why, cells in skipped_by_reason(result.rows).items():
+            print(f"skipped {len(cells)} cell(s), {why} (the list in walk.md)")
     status = _finish(result, "walk", args)
     if result.rows and result.grid.n_ok:
         from .walk import endings_line
@@ -397,23 +414,28 @@ def add_parsers(subparsers: Any) -> None:
         "walk", help="walking experiment: steps walked before a fall, survival over many steps",
         description="Every Table 3 configuration walks --steps steps of the periodic gait, per noise "
                     "reading and plant; a tip ends a walk on the rigid plant, the fall criterion on "
-                    "MuJoCo. With --gait preview, the preview-control walk on each plant instead, with its "
-                    "walk metrics. Writes walk.csv, walk.md and survival.png.")
+                    "MuJoCo. With --gait preview, the preview-control walk: --controllers x --estimators x "
+                    "--plants x --readings (a configuration the preview gait does not offer is listed with "
+                    "the reason). Writes walk.csv, walk.md and survival.png.")
     _common(p, seeds=100, out="out")
     p.add_argument("--steps", type=_steps, default=10, metavar="N",
                    help=f"steps to walk, 1 to {MAX_STEPS} (default 10)")
     p.add_argument("--gait", default="paper", choices=["paper", "preview"],
                    help="paper (every Table 3 configuration on the paper's step) or preview (the ZMP "
-                        "preview-control walk with double support: noise-free computed torque, one row per "
-                        "plant with the walk metrics) (default: paper)")
+                        "preview-control walk with double support) (default: paper)")
     p.add_argument("--noise", type=_variance, default=None, metavar="VAR",
-                   help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3; none with "
-                        "--gait preview, the only one it takes)")
-    p.add_argument("--presets", default="paper,calibrated", metavar="LIST",
-                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated; not used by "
-                        "--gait preview)")
-    p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=["model", "state"],
-                   metavar="LIST", help="where w enters, comma-separated (default: model,state)")
+                   help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
+    p.add_argument("--presets", default=None, metavar="LIST",
+                   help="fuzzy presets of the T1FLC/T2FLC rows (default: paper,calibrated; with --gait "
+                        "preview: walk, or calibrated while walk is not a preset)")
+    p.add_argument("--controllers", type=_list_of(CONTROLLERS, "controllers"), default=["pid", "ctc", "t1flc",
+                                                                                        "t2flc"],
+                   metavar="LIST", help="--gait preview: controllers, comma-separated (default: pid,ctc,t1flc,t2flc)")
+    p.add_argument("--estimators", type=_list_of(ESTIMATORS, "estimators"), default=["none", "srukf"],
+                   metavar="LIST", help="--gait preview: estimators, comma-separated (default: none,srukf)")
+    p.add_argument("--readings", type=_list_of(NOISE_READINGS, "readings"), default=None,
+                   metavar="LIST", help="where w enters, comma-separated (default: model,state; with --gait "
+                                        "preview model,torque)")
     p.add_argument("--plants", type=_list_of(PLANTS, "plants"), default=["rigid", "mujoco"], metavar="LIST",
                    help="plants, comma-separated (default: rigid,mujoco)")
     p.add_argument("--filter-q", type=_variance, default=None, metavar="VAR",

@@ -1,4 +1,4 @@
-"""Figures of the experiments, as PNG: Figure 3, Figure 4, the noise sweep.
+"""Figures of the experiments, as PNG: Figure 3, Figure 4, the noise sweep, the walks' survival curves.
 
 Drawn on ``matplotlib.figure.Figure`` with the Agg canvas directly (no
 pyplot, no global backend switch), so they work headless, in workers and
@@ -16,7 +16,7 @@ import numpy as np
 from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_TIME
 from .output import save_figure
 
-__all__ = ["figure3", "figure4", "sweep_figure", "placeholder_figure"]
+__all__ = ["figure3", "figure4", "sweep_figure", "placeholder_figure", "survival_figure", "SURVIVAL_OFFSET"]
 
 _OURS = "#1f77b4"
 _PAPER = "#bbbbbb"
@@ -174,3 +174,62 @@ def sweep_figure(rows: Sequence[dict[str, Any]], configs: Sequence[str], path: s
     ax_fail.set_xlabel(xlabel)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+#: Vertical spacing of coinciding survival curves (fraction of runs).
+SURVIVAL_OFFSET = 0.008
+_LINE_STYLES = ("-", "--", "-.", ":")
+
+
+def survival_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """Fraction of runs still walking at the start of each step, a panel per (plant, reading).
+
+    A row's ``survival`` is the curve (s = 0 .. steps); with ``survival_ci_low`` /
+    ``survival_ci_high`` (the preview walk grid: Wilson 95 % intervals of each point) the
+    band is shaded around it. Rows without runs (a skipped configuration) are not drawn.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    rows = [r for r in rows if r.get("n_ok", 1)]
+    panels = sorted({(r["plant"], r["reading"]) for r in rows})
+    cols = math.ceil(math.sqrt(len(panels))) if panels else 1
+    nrows = max(1, math.ceil(len(panels) / cols))
+    fig = _figure(4.2 * cols, 3.2 * nrows)
+    axes = np.atleast_1d(fig.subplots(nrows, cols, sharey=True, squeeze=False)).ravel()
+    for ax, (plant, reading) in zip(axes, panels):
+        mine = [r for r in rows if (r["plant"], r["reading"]) == (plant, reading)]
+        _survival_panel(ax, mine)
+        preview = any(r.get("gait") == "preview" for r in mine)
+        ax.set_title(f"{plant} plant, preview gait, w on {reading}" if preview else f"{plant} plant, w on {reading}",
+                     fontsize=9)
+        ax.set_xlabel("steps completed (step 0 is the first)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylim(-0.08, 1.08)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("fraction of runs with >= that many steps")
+    for ax in axes[len(panels):]:
+        ax.set_axis_off()
+    if panels:
+        axes[0].legend(fontsize=6, loc="upper right")
+    fig.suptitle(f"Survival over {rows[0]['steps'] if rows else 0} steps (noise {rows[0]['noise'] if rows else 0:g})"
+                 + (", Wilson 95 % bands" if any("survival_ci_low" in r for r in rows) else ""), fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _survival_panel(ax: Any, mine: Sequence[dict[str, Any]]) -> None:
+    # Curves that coincide (often: every run ends in the same step) are drawn with their own
+    # line style and a small vertical offset each, so that none hides another.
+    coincide = len({tuple(np.round(r["survival"], 12)) for r in mine}) < len(mine)
+    for j, r in enumerate(mine):
+        s = np.arange(len(r["survival"]))
+        offset = SURVIVAL_OFFSET * (j - (len(mine) - 1) / 2) if coincide else 0.0
+        color = f"C{j % 10}"
+        ax.step(s, np.asarray(r["survival"]) + offset, where="post", label=r["configuration"], lw=1.4,
+                color=color, linestyle=_LINE_STYLES[(j // 10 + j) % len(_LINE_STYLES)])
+        if "survival_ci_low" in r:
+            ax.fill_between(s, r["survival_ci_low"], r["survival_ci_high"], step="post", color=color, alpha=0.12,
+                            lw=0)
+    if coincide:
+        ax.text(0.98, 0.5, f"coinciding curves offset by {SURVIVAL_OFFSET:g} each", transform=ax.transAxes,
+                fontsize=6, color="0.35", ha="right")

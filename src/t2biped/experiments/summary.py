@@ -11,7 +11,9 @@ __all__ = ["SUMMARY_KEYS", "WALK_METRIC_KEYS", "summary_from_record"]
 #: ``meta["walk"]``, :func:`t2biped.preview_walk.walk_preview`): SI units, pitch in degrees.
 WALK_METRIC_KEYS = ("steps_walked", "steps_planned", "fell", "fall_time", "fall_cause", "distance", "speed",
                     "min_margin_single", "min_margin", "mzsm", "min_foot_margin_double",
-                    "max_flat_foot_pitch_deg", "min_swing_clearance", "scuffs", "early_contacts")
+                    "max_flat_foot_pitch_deg", "min_swing_clearance", "scuffs", "early_contacts",
+                    # a walk under noise (estimator rows): the NEES's mean and share of samples in its band
+                    "nees_mean", "nees_in_band")
 
 #: Keys of a successful simulate-run's summary (all deterministic in the seed).
 SUMMARY_KEYS = ("mzsm", "min_margin", "samples_outside", "n_samples", "frac_outside",

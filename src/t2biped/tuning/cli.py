@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..argtypes import int_at_least, path_arg
-from ..choices import ESTIMATORS, NOISE_READINGS
+from ..choices import ESTIMATORS, NOISE_READINGS, PLANTS
 
 __all__ = ["add_tune_parser"]
 
@@ -44,22 +44,34 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from ..experiments.cli import backend_from_args
-    from ..experiments.typecompare import run_type_comparison
 
-    readings = [r.strip() for r in args.readings.split(",") if r.strip()]
+    default = "model,torque" if args.gait == "preview" else "model,state,torque"
+    readings = [r.strip() for r in (args.readings or default).split(",") if r.strip()]
     bad = [r for r in readings if r not in NOISE_READINGS]
-    if not readings or bad:
-        raise ValueError(f"--readings: give some of {', '.join(NOISE_READINGS)}")
+    if not readings or bad or len(set(readings)) != len(readings):
+        raise ValueError(f"--readings: give distinct values of {', '.join(NOISE_READINGS)}")
     try:
         errors = [float(e) for e in args.model_errors.split(",") if e.strip()]
     except ValueError:
         raise ValueError(f"--model-errors: numbers in [0, 1), got {args.model_errors!r}") from None
     if not errors or any(not 0 <= e < 1 for e in errors):
         raise ValueError(f"--model-errors: numbers in [0, 1), got {args.model_errors!r}")
-    result = run_type_comparison(args.out, readings=readings, model_errors=errors, budget=args.budget,
-                                 popsize=args.popsize, train_seeds=args.seeds, holdout=args.holdout,
-                                 seed=args.seed, estimator=args.estimator, backend=backend_from_args(args),
-                                 progress=False if args.no_progress else None)
+    progress = False if args.no_progress else None
+    if args.gait == "preview":
+        from ..experiments.typecompare_walk import run_walk_type_comparison
+
+        result = run_walk_type_comparison(args.out, plants=args.plants, readings=readings, model_errors=errors,
+                                          steps=args.steps, budget=args.budget, popsize=args.popsize,
+                                          train_seeds=args.seeds, holdout=args.holdout, seed=args.seed,
+                                          estimator=args.estimator, template=args.template,
+                                          backend=backend_from_args(args), progress=progress)
+    else:
+        from ..experiments.typecompare import run_type_comparison
+
+        result = run_type_comparison(args.out, readings=readings, model_errors=errors, budget=args.budget,
+                                     popsize=args.popsize, train_seeds=args.seeds, holdout=args.holdout,
+                                     seed=args.seed, estimator=args.estimator, backend=backend_from_args(args),
+                                     progress=progress)
     for path in result.files:
         print(f"wrote {path}")
     return 0
@@ -67,7 +79,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def add_tune_parser(subparsers: Any) -> None:
     """Register ``t2biped tune``."""
-    from ..experiments.cli import _variance, add_backend_arguments, model_error_arg
+    from ..experiments.cli import _list_of, _variance, add_backend_arguments, model_error_arg
 
     p = subparsers.add_parser(
         "tune", help="tune a fuzzy trunk controller (differential evolution) and write a preset",
@@ -112,8 +124,19 @@ def add_tune_parser(subparsers: Any) -> None:
                     "Writes presets/, typecompare.csv, typecompare.md and typecompare.png. Interrupted, "
                     "the same command resumes from the presets' checkpoints.")
     p.add_argument("--out", type=path_arg, default=Path("out/typecompare"), metavar="DIR", help="output folder")
-    p.add_argument("--readings", default="model,state,torque", metavar="LIST",
-                   help="comma-separated noise readings (state, model, torque)")
+    p.add_argument("--gait", choices=["paper", "preview"], default="paper",
+                   help="paper (the paper's step; default) or preview (the preview walk: objective steps walked, "
+                        "then falls, then MZSM; writes typecompare_walk.csv and typecompare_walk.md)")
+    p.add_argument("--readings", default=None, metavar="LIST",
+                   help="comma-separated noise readings (state, model, torque; default model,state,torque, "
+                        "with --gait preview model,torque)")
+    p.add_argument("--plants", type=_list_of(PLANTS, "plants"), default=["rigid", "mujoco"],
+                   metavar="LIST", help="--gait preview: plants, comma-separated (default rigid,mujoco)")
+    p.add_argument("--steps", type=int_at_least(1), default=10, metavar="N",
+                   help="--gait preview: steps of every walk (default 10)")
+    p.add_argument("--template", default=None, metavar="PRESET",
+                   help="--gait preview: the preset tuned from and compared with (default walk; calibrated "
+                        "while walk is not a preset)")
     p.add_argument("--model-errors", default="0,0.1,0.2", metavar="LIST",
                    help="comma-separated plant model errors, relative half-widths")
     p.add_argument("--budget", type=int_at_least(2), default=240, metavar="N",
