@@ -410,6 +410,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--no-progress", action="store_true", help="no line per walk")
     p.set_defaults(func=cmd_walk_sweep)
 
+    _add_walk_parser(subparsers)
+
+
+def _add_walk_parser(subparsers: Any) -> None:
+    """Register ``walk``: the paper's step or the preview gait's grid."""
     p = subparsers.add_parser(
         "walk", help="walking experiment: steps walked before a fall, survival over many steps",
         description="Every Table 3 configuration walks --steps steps of the periodic gait, per noise "

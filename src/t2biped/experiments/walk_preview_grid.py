@@ -78,8 +78,8 @@ def resolve_presets(presets: Sequence[str] | None) -> tuple[list[str], str]:
     wanted = list(presets) if presets else [DEFAULT_PRESET]
     if DEFAULT_PRESET in wanted and DEFAULT_PRESET not in PRESETS:
         out = list(dict.fromkeys(FALLBACK_PRESET if p == DEFAULT_PRESET else p for p in wanted))
-        return out, (f"The fuzzy rows use the '{FALLBACK_PRESET}' preset: '{DEFAULT_PRESET}' (the walking gait's "
-                     "calibrated preset) is not a preset of this version.")
+        return out, (f"Preset '{DEFAULT_PRESET}' (the walking gait's calibrated preset) is not a preset of this "
+                     f"version: the fuzzy controllers use '{FALLBACK_PRESET}' instead.")
     return wanted, ""
 
 
