@@ -31,14 +31,13 @@ import numpy as np
 
 from ..choices import NOISE_READINGS, PLANTS
 from ..loop.registry import plant_kind
-from .aggregate import group_results
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt_ci, markdown_table
 from .plots import survival_figure
 from .runner import Backend, GridResult, RunSpec
 from .stats import mean_ci, rate_ci
 from .table3 import partial_header, run_line
-from .walk_output import WalkResult, ended_by, endings_line, noise_line, run_and_write
+from .walk_output import WalkResult, ended_by, endings_line, noise_line, run_and_write, walk_cells
 from .walk_preview_grid import PREVIEW_CONTROLLERS, PREVIEW_ESTIMATORS, run_preview_walk
 
 __all__ = ["walk_specs", "walk_rows", "run_walk", "WalkResult", "WALK_COLUMNS", "survival_figure", "endings_line",
@@ -67,38 +66,33 @@ def walk_specs(configs: Sequence[ConfigSpec], seeds: Sequence[int], *, steps: in
 
 def walk_rows(grid: GridResult, configs: Sequence[ConfigSpec], *, steps: int, noise: float,
               readings: Sequence[str], plants: Sequence[str]) -> list[dict[str, Any]]:
-    groups = group_results(grid.results, lambda r: (r.spec.config["plant"], r.spec.config["process_noise_on"],
-                                                    r.group))
     rows = []
-    for plant in plants:
-        for reading in readings:
-            for c in configs:
-                results = groups.get((plant, reading, c.label), [])
-                ok = [r for r in results if r.ok]
-                walked = [int(r.summary["steps_walked"]) for r in ok]
-                ci = mean_ci(walked)
-                done = rate_ci(sum(w >= steps for w in walked), len(ok))
-                survival = [sum(w >= s for w in walked) / len(ok) if ok else math.nan for s in range(steps + 1)]
-                per_step = []
-                for s in range(steps):
-                    vals = [r.summary["mzsm_per_step"][s] for r in ok if len(r.summary["mzsm_per_step"]) > s]
-                    per_step.append(float(np.mean(vals)) if vals else math.nan)
-                losses = [e for r in ok for e in r.summary["impact_energy_loss"]]
-                short = [r for r, w in zip(ok, walked) if w < steps]
-                # Why each walk ended: a tip (rigid plant: the true ZMP off the sole) or a fall
-                # (the vertical reaction gone, or the contact plant's fall criterion).
-                tips = sum(1 for r in short if r.summary["tipped"] and plant_kind(plant).tip_is_fall)
-                rows.append({
-                    "configuration": c.label, "display": c.display, "reading": reading, "plant": plant,
-                    "noise": float(noise), "steps": int(steps),
-                    "seeds": f"{min(r.seed for r in results)}-{max(r.seed for r in results)}" if results else "",
-                    "n_runs": len(results), "n_ok": len(ok), "n_failed": len(results) - len(ok),
-                    "steps_walked_mean": ci.mean, "steps_walked_ci_low": ci.low, "steps_walked_ci_high": ci.high,
-                    "completed_rate": done.rate, "completed_ci_low": done.low, "completed_ci_high": done.high,
-                    "survival": survival, "mzsm_per_step": per_step,
-                    "impact_energy_loss_mean_j": float(np.mean(losses)) if losses else math.nan,
-                    "deduplicated": any(r.deduplicated for r in results),
-                    "ended_tip": tips, "ended_fall": len(short) - tips, "walked_all": len(ok) - len(short)})
+    for plant, reading, c, results in walk_cells(grid, configs, readings, plants):
+        ok = [r for r in results if r.ok]
+        walked = [int(r.summary["steps_walked"]) for r in ok]
+        ci = mean_ci(walked)
+        done = rate_ci(sum(w >= steps for w in walked), len(ok))
+        survival = [sum(w >= s for w in walked) / len(ok) if ok else math.nan for s in range(steps + 1)]
+        per_step = []
+        for s in range(steps):
+            vals = [r.summary["mzsm_per_step"][s] for r in ok if len(r.summary["mzsm_per_step"]) > s]
+            per_step.append(float(np.mean(vals)) if vals else math.nan)
+        losses = [e for r in ok for e in r.summary["impact_energy_loss"]]
+        short = [r for r, w in zip(ok, walked) if w < steps]
+        # Why each walk ended: a tip (rigid plant: the true ZMP off the sole) or a fall
+        # (the vertical reaction gone, or the contact plant's fall criterion).
+        tips = sum(1 for r in short if r.summary["tipped"] and plant_kind(plant).tip_is_fall)
+        rows.append({
+            "configuration": c.label, "display": c.display, "reading": reading, "plant": plant,
+            "noise": float(noise), "steps": int(steps),
+            "seeds": f"{min(r.seed for r in results)}-{max(r.seed for r in results)}" if results else "",
+            "n_runs": len(results), "n_ok": len(ok), "n_failed": len(results) - len(ok),
+            "steps_walked_mean": ci.mean, "steps_walked_ci_low": ci.low, "steps_walked_ci_high": ci.high,
+            "completed_rate": done.rate, "completed_ci_low": done.low, "completed_ci_high": done.high,
+            "survival": survival, "mzsm_per_step": per_step,
+            "impact_energy_loss_mean_j": float(np.mean(losses)) if losses else math.nan,
+            "deduplicated": any(r.deduplicated for r in results),
+            "ended_tip": tips, "ended_fall": len(short) - tips, "walked_all": len(ok) - len(short)})
     return rows
 
 

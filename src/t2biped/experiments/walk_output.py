@@ -5,9 +5,9 @@ the lines that say why the runs ended."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -15,17 +15,26 @@ from .configs import PAPER_NOISE
 from .output import atomic_write_text, ensure_dir, write_csv
 from .plots import survival_figure
 from .runner import Backend, GridResult, RunSpec, run_grid
+from .aggregate import group_results
 from .store import prepare_store
+from .table3 import Table3Result
 
-__all__ = ["WalkResult", "run_and_write", "ended_by", "noise_line", "endings_line"]
+__all__ = ["WalkResult", "run_and_write", "ended_by", "noise_line", "endings_line", "walk_cells"]
+
+
+def walk_cells(grid: GridResult, configs: Sequence[Any], readings: Sequence[str],
+               plants: Sequence[str]) -> Iterator[tuple[str, str, Any, list[Any]]]:
+    """(plant, reading, configuration, its results) of a walk grid, in table order (plant, reading, config)."""
+    groups = group_results(grid.results, lambda r: (r.spec.config["plant"], r.spec.config["process_noise_on"],
+                                                    r.group))
+    for plant in plants:
+        for reading in readings:
+            for c in configs:
+                yield plant, reading, c, groups.get((plant, reading, c.label), [])
 
 
 @dataclass
-class WalkResult:
-    rows: list[dict[str, Any]]
-    grid: GridResult
-    markdown: str
-    files: list[Path] = field(default_factory=list)
+class WalkResult(Table3Result):
     note: str = ""
     """A note on the grid (the preview walk: the preset taken for a missing 'walk' preset)."""
 

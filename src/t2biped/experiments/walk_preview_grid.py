@@ -40,13 +40,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .aggregate import group_results
 from .configs import ConfigSpec
 from .output import ensure_dir, fmt_ci, markdown_table
 from .runner import Backend, GridResult, RunSpec
 from .stats import mean_ci, rate_ci
 from .table3 import partial_header, run_line
-from .walk_output import WalkResult, ended_by, noise_line, run_and_write
+from .walk_output import WalkResult, noise_line, run_and_write, walk_cells
 
 __all__ = ["PREVIEW_CONTROLLERS", "PREVIEW_ESTIMATORS", "PREVIEW_READINGS", "PREVIEW_WALK_COLUMNS", "SKIP_PREFIX",
            "preview_configs", "resolve_presets", "preview_walk_specs", "preview_walk_rows", "run_preview_walk",
@@ -190,19 +189,14 @@ def preview_walk_rows(grid: GridResult, configs: Sequence[ConfigSpec], skipped: 
                       *, steps: int, noise: float, readings: Sequence[str],
                       plants: Sequence[str]) -> list[dict[str, Any]]:
     """One row per (plant, reading, configuration), skipped ones included with their reason."""
-    groups = group_results(grid.results, lambda r: (r.spec.config["plant"], r.spec.config["process_noise_on"],
-                                                    r.group))
     rows = []
-    for plant in plants:
-        for reading in readings:
-            for c in configs:
-                row = {"configuration": c.label, "display": c.display, "gait": "preview",
-                       "controller": c.controller, "estimator": c.estimator,
-                       "preset": c.preset if c.uses_flc else "", "reading": reading, "plant": plant,
-                       "noise": float(noise), "steps": int(steps),
-                       "skipped": skipped.get((plant, reading, c.label), "")}
-                row.update(_cell_row(groups.get((plant, reading, c.label), []), c, steps=steps))
-                rows.append(row)
+    for plant, reading, c, results in walk_cells(grid, configs, readings, plants):
+        row = {"configuration": c.label, "display": c.display, "gait": "preview", "controller": c.controller,
+               "estimator": c.estimator, "preset": c.preset if c.uses_flc else "", "reading": reading,
+               "plant": plant, "noise": float(noise), "steps": int(steps),
+               "skipped": skipped.get((plant, reading, c.label), "")}
+        row.update(_cell_row(results, c, steps=steps))
+        rows.append(row)
     return rows
 
 
@@ -263,6 +257,7 @@ def run_preview_walk(n_seeds: int, *, steps: int, first_seed: int, noise: float,
     """The preview-gait grid of :func:`.walk.run_walk` (module docstring)."""
     presets, note = resolve_presets(presets)
     configs = preview_configs(controllers, estimators, presets)
+    note = note if any(c.uses_flc for c in configs) else ""
     if out_dir is not None:
         ensure_dir(out_dir)
     seeds = range(first_seed, first_seed + n_seeds)
