@@ -155,11 +155,15 @@ def run_walk_type_comparison(out_dir: str | Path, *, plants: Sequence[str] = ("r
                              estimator: str = "srukf", noise: float = 1e-3, template: str | None = None,
                              backend: Any = None, progress: bool | None = None, log: Any = print) -> Any:
     """Tune and compare on the walk (module docstring); returns the rows and writes the files."""
+    from ..choices import PRESETS
+    from ..errors import ParameterError
     from ..tuning.run import HOLDOUT_FIRST_SEED
     from .typecompare import TypeComparison
 
-    out = ensure_dir(out_dir)
     (template,), note = resolve_presets([template] if template else None)
+    if template not in PRESETS:
+        raise ParameterError(f"--template must be one of {', '.join(PRESETS)} (or walk), got {template!r}")
+    out = ensure_dir(out_dir)
     hold = list(range(HOLDOUT_FIRST_SEED, HOLDOUT_FIRST_SEED + holdout))
     rows: list[dict[str, Any]] = []
     for plant in plants:
