@@ -119,8 +119,8 @@ def test_refusal_is_simconfigs_text():
               "process_noise": 0.0, "measurement_noise": 0.0}
     assert refusal(config) is None
     with pytest.raises(ParameterError) as exc:
-        SimConfig.from_dict({**config, "model_error": 0.1, "plant": "mujoco"})
-    assert refusal({**config, "model_error": 0.1, "plant": "mujoco"}) == SKIP_PREFIX + str(exc.value)
+        SimConfig.from_dict({**config, "n_particles": 1})
+    assert refusal({**config, "n_particles": 1}) == SKIP_PREFIX + str(exc.value)
 
 
 def test_resume_takes_every_run_from_the_store(tmp_path):

@@ -176,9 +176,16 @@ def test_compare_types_on_the_walk_end_to_end(tmp_path, fuzzy_walk_stand_in):
                                       steps=2, budget=24, popsize=1, train_seeds=2, holdout=3, log=lambda *_: None,
                                       backend=Backend(jobs=1))  # in this process, where the stand-in is
     ran = [r for r in result.rows if r["model_error"] == 0.0]
-    skipped = [r for r in result.rows if r["model_error"] == 0.1]
+    other = [r for r in result.rows if r["model_error"] == 0.1]
     _check_cell([{k: str(v) for k, v in r.items()} for r in ran])
-    assert len(skipped) == 1 and skipped[0]["skipped"].startswith(SKIP_PREFIX)
+    base = {"controller": "t2flc", "estimator": "srukf", "preset": "calibrated", "process_noise": 1e-3,
+            "measurement_noise": 1e-3, "plant": "rigid", "model_error": 0.1, "gait_name": "preview",
+            "gait": {"steps": 2}}
+    why = refusal(base)  # model error on the walk: refused until it is built
+    if why:
+        assert [r["skipped"] for r in other] == [why] and why.startswith(SKIP_PREFIX)
+    else:
+        _check_cell([{k: str(v) for k, v in r.items()} for r in other])
     by = {r["controller"]: r for r in ran}
     for kind in ("T1", "T2"):
         assert by[f"tuned {kind}"]["steps_walked"] >= by[f"calibrated {kind}"]["steps_walked"] == 1.0
@@ -186,4 +193,4 @@ def test_compare_types_on_the_walk_end_to_end(tmp_path, fuzzy_walk_stand_in):
         assert "A steps missed, F falls" in prov["objective"] and "on the preview walk" in prov["objective"]
         assert prov["walk_steps"] == 2 and prov["train_mean_steps_walked"] >= 1.0
     text = (tmp_path / "typecompare_walk.md").read_text()
-    assert "Answer over the 1 cell(s) that ran" in text and "1 cell(s) skipped" in text
+    assert f"Answer over the {1 if why else 2} cell(s) that ran" in text and f"{1 if why else 0} cell(s) skipped" in text
