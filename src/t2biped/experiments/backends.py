@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-from .runs import DEFAULT_RETRIES, MAX_CHUNK, RunResult, RunSpec, _worker_chunk, run_chunk
+from .runs import DEFAULT_RETRIES, MAX_CHUNK, RunResult, RunSpec, _lockstep_key, _worker_chunk, run_chunk
 from .watchdog import Watched, watch_parent
 
 __all__ = ["Backend"]
@@ -85,11 +85,45 @@ def _option(name: str) -> str:
 
 def _chunks(indexed: Sequence[tuple[int, RunSpec]], n_workers: int,
             chunk_size: int | None) -> list[list[tuple[int, RunSpec]]]:
-    """``(index, spec)`` pairs cut into the tasks sent to workers."""
+    """``(index, spec)`` pairs cut into the tasks sent to workers, at most ``size`` runs each
+    (``chunk_size``, else about four chunks per worker and at most :data:`MAX_CHUNK`).
+
+    Cut where the lockstep batches of :func:`~.runs.run_chunk` end: the consecutive seeds of
+    one configuration (:func:`~.runs._lockstep_key`) are split only when there are more of
+    them than ``size``, then into nearly equal pieces (20 at size 16: 10 + 10, not 16 + 4),
+    and pieces are packed in order into chunks of at most ``size``. A cut through a
+    configuration would step its seeds in two smaller batches, each paying the per-sample
+    overhead of a whole batch (measured: table3's 10-seed grid in 77 lockstep batches
+    instead of 30). Results are the same either way (a run is the same in any batch).
+    """
     if chunk_size is None:
         chunk_size = max(1, min(MAX_CHUNK, math.ceil(len(indexed) / (4 * max(1, n_workers)))))
-    indexed = list(indexed)
-    return [indexed[i:i + chunk_size] for i in range(0, len(indexed), chunk_size)]
+    pieces: list[list[tuple[int, RunSpec]]] = []
+    for group in _key_groups(list(indexed), _lockstep_key):
+        n = math.ceil(len(group) / chunk_size)
+        bounds = [round(i * len(group) / n) for i in range(n + 1)]
+        pieces += [group[a:b] for a, b in zip(bounds, bounds[1:])]
+    chunks: list[list[tuple[int, RunSpec]]] = []
+    for piece in pieces:
+        if chunks and len(chunks[-1]) + len(piece) <= chunk_size:
+            chunks[-1] += piece
+        else:
+            chunks.append(list(piece))
+    return chunks
+
+
+def _key_groups(indexed: list, key) -> list[list]:
+    """Maximal runs of consecutive items with the same ``key(spec)`` (None: each item alone)."""
+    groups: list[list] = []
+    last: Any = None
+    for item in indexed:
+        k = key(item[1])
+        if groups and k is not None and k == last:
+            groups[-1].append(item)
+        else:
+            groups.append([item])
+        last = k
+    return groups
 
 
 def _progress(total: int, desc: str, enabled: bool | None):

@@ -57,7 +57,8 @@ from), ``GridResult.store_fault`` names the cause, and with
 ``grid``.
 
 Tasks are sent in chunks of several runs (``Backend.chunk_size``; by default
-about four chunks per worker, at most :data:`MAX_CHUNK` runs each) so that
+about four chunks per worker, at most :data:`MAX_CHUNK` runs each, cut where a
+configuration's lockstep batch ends) so that
 the ~0.05 s runs are not dominated by dispatch overhead, while the progress
 bar (tqdm, on stderr) still moves every second or so.
 

@@ -1,0 +1,77 @@
+"""The grid's chunking (:func:`t2biped.experiments.backends._chunks`): lockstep batches kept whole.
+
+Checked against brute force: every index once, in order; no chunk over the size; a
+configuration's seeds split only when they do not fit, then into the fewest nearly equal
+pieces; and no two consecutive chunks that could have been one.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from t2biped.experiments.backends import _chunks
+from t2biped.experiments.runs import MAX_CHUNK, RunSpec, _lockstep_key
+
+
+def _specs(group_sizes, kinds=None):
+    specs = []
+    for g, n in enumerate(group_sizes):
+        kind = "simulate" if kinds is None else kinds[g]
+        options = {} if kind == "simulate" else {"replay_estimator": "ukf"}
+        specs += [RunSpec(config={"process_noise": 0.001 * (g + 1)}, seed=s, kind=kind, options=options)
+                  for s in range(n)]
+    return list(enumerate(specs))
+
+
+def _pieces(chunk):
+    """A chunk's lockstep batches as run_chunk forms them (consecutive equal keys)."""
+    out = []
+    for key, group in itertools.groupby(chunk, key=lambda item: _lockstep_key(item[1])):
+        group = list(group)
+        out += [group] if key is not None else [[g] for g in group]
+    return out
+
+
+@pytest.mark.parametrize("sizes,size", [([10] * 7, 16), ([20, 3, 3, 40, 1], 16), ([5] * 9, 4),
+                                        ([1] * 30, 7), ([64, 65, 130], None), ([7, 9, 2], 1)])
+def test_chunks_keep_lockstep_batches_whole_and_equal(sizes, size):
+    indexed = _specs(sizes)
+    chunks = _chunks(indexed, 1, size)
+    cap = size if size is not None else max(1, min(MAX_CHUNK, -(-len(indexed) // 4)))
+    assert [i for chunk in chunks for i, _ in chunk] == list(range(len(indexed)))
+    assert all(1 <= len(c) <= cap for c in chunks)
+    # per configuration: the fewest pieces of at most cap runs, their lengths differing by <= 1
+    by_group: dict = {}
+    for chunk in chunks:
+        for piece in _pieces(chunk):
+            by_group.setdefault(_lockstep_key(piece[0][1]), []).append(len(piece))
+    for n, (key, lengths) in zip(sizes, by_group.items()):
+        assert sum(lengths) == n
+        assert len(lengths) == -(-n // cap)
+        assert max(lengths) - min(lengths) <= 1
+    # greedy packing: the next chunk's first piece would not have fit in the one before
+    for a, b in zip(chunks, chunks[1:]):
+        assert len(a) + len(_pieces(b)[0]) > cap
+
+
+def test_chunks_of_other_kinds_are_packed_one_spec_at_a_time():
+    indexed = _specs([3, 3], kinds=["replay", "replay"])  # no lockstep key: any cut is allowed
+    chunks = _chunks(indexed, 1, 4)
+    assert [len(c) for c in chunks] == [4, 2]
+
+
+def test_table3_grid_runs_one_batch_per_configuration():
+    """The serial 10-seed Table 3 grid: each noisy configuration's 10 seeds in one chunk."""
+    from t2biped.loop.floor import _grid_specs
+    from t2biped.experiments.runs import _deduplicate
+
+    specs = _grid_specs(10, None)
+    to_run = _deduplicate(specs)[0]
+    chunks = _chunks([(i, specs[i]) for i in to_run], 1, None)
+    lengths = sorted(len(p) for c in chunks for p in _pieces(c))
+    n_noisy = sum(1 for i in to_run if specs[i].seed == 9)
+    assert lengths.count(10) == n_noisy and set(lengths) <= {1, 10}
+    assert np.sum(lengths) == len(to_run)
