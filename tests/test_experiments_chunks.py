@@ -75,3 +75,33 @@ def test_table3_grid_runs_one_batch_per_configuration():
     n_noisy = sum(1 for i in to_run if specs[i].seed == 9)
     assert lengths.count(10) == n_noisy and set(lengths) <= {1, 10}
     assert np.sum(lengths) == len(to_run)
+
+
+@pytest.mark.parametrize("controller,estimator", [("t2flc", "srukf"), ("pid", "none"), ("ctc", "ukf")])
+def test_zero_noise_readings_give_the_same_records(controller, estimator):
+    """What lets _deduplicate share one run across the readings: at zero noise on the rigid
+    plant the three readings' records are equal, array by array (the meta names the reading)."""
+    from t2biped.sim import SimConfig, simulate
+
+    records = [simulate(SimConfig(controller=controller, estimator=estimator, process_noise=0.0,
+                                  measurement_noise=0.0, process_noise_on=r), 0) for r in ("model", "state", "torque")]
+    for other in records[1:]:
+        assert records[0].names == other.names
+        for name in records[0].names:
+            assert np.array_equal(np.asarray(records[0][name]), np.asarray(other[name]), equal_nan=True), name
+
+
+def test_deduplicate_shares_readings_only_without_process_noise():
+    from t2biped.experiments.runs import _deduplicate
+
+    def spec(reading, noise, seed=0, plant="rigid"):
+        return RunSpec(config={"controller": "t2flc", "estimator": "srukf", "process_noise": noise,
+                               "measurement_noise": 0.0, "process_noise_on": reading, "plant": plant}, seed=seed)
+
+    zero = [spec(r, 0.0, s) for r in ("model", "state", "torque") for s in (0, 1)]
+    to_run, copies = _deduplicate(zero)
+    assert to_run == [0] and set(copies) == set(range(1, 6)) and set(copies.values()) == {0}
+    noisy = [spec(r, 1e-3) for r in ("model", "state", "torque")]  # process noise: random, all run
+    assert _deduplicate(noisy)[0] == [0, 1, 2]
+    mujoco = [spec(r, 0.0, plant="mujoco") for r in ("model", "state")]  # not the rigid plant: per reading
+    assert _deduplicate(mujoco)[0] == [0, 1]

@@ -393,16 +393,37 @@ def _worker_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
     return run_chunk(chunk)
 
 
-def _deterministic(spec: RunSpec) -> bool:
-    """No random input reaches the run: every seed gives the same summary."""
+def _dedup_key(spec: RunSpec) -> str | None:
+    """The key under which deterministic specs share one run (None: the spec runs itself).
+
+    A deterministic configuration (no random input reaches it) gives every seed the same
+    record, so the seed leaves the key. So does the noise reading, where the configuration
+    has no process noise on the rigid plant (:func:`_reading_free`).
+    """
     if spec.kind != "simulate" or spec.options.get("save_dir"):
-        return False
+        return None
     try:
         from ..sim import SimConfig
 
-        return SimConfig.from_dict(dict(spec.config)).deterministic
+        config = SimConfig.from_dict(dict(spec.config))
     except Exception:  # noqa: BLE001 - a bad config fails in its run, with its message
-        return False
+        return None
+    if not config.deterministic:
+        return None
+    key = dict(spec.config)
+    if _reading_free(config):
+        key.pop("process_noise_on", None)
+    return json.dumps([key, spec.kind], sort_keys=True, default=str)
+
+
+def _reading_free(config: Any) -> bool:
+    """Whether the noise reading cannot enter a run: zero process noise (angles, rates, the
+    torque reading's own variance) on the rigid plant. Each reading then adds exact zeros
+    (the ``state`` reading's w = 0 * draws, the ``torque`` reading's disturbance 0 * draws)
+    and the filters assume the same Q (the noise floor: the torque reading's G 0 G^T is
+    zero); ``tests/test_experiments_chunks.py`` compares the records of the three readings."""
+    return (config.plant == "rigid" and config.process_noise == 0 and config.rate_noise == 0
+            and not config.process_noise_torque)
 
 
 def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
@@ -411,8 +432,8 @@ def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
     copies: dict[int, int] = {}
     to_run = []
     for i, spec in enumerate(specs):
-        if _deterministic(spec):
-            key = json.dumps([spec.config, spec.kind], sort_keys=True, default=str)
+        key = _dedup_key(spec)
+        if key is not None:
             if key in first:
                 copies[i] = first[key]
                 continue
