@@ -406,7 +406,7 @@ class CheckPlant:
     plant: Any
 
     def __call__(self, k: int, state: BatchState) -> None:
-        X_next = self.plant.x
-        for b in state.idx:
-            if not np.all(np.isfinite(X_next[b])):
-                state.fail(b, f"sample {k + 1}: the plant state diverged (NaN or inf)")
+        idx = state.idx
+        # one finiteness test over the batch; the runs that fail it, in order
+        for b in idx[~np.isfinite(self.plant.x[idx]).all(axis=1)]:
+            state.fail(b, f"sample {k + 1}: the plant state diverged (NaN or inf)")
