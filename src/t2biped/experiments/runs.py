@@ -26,7 +26,7 @@ __all__ = ["RunSpec", "RunResult", "GridResult", "GridInterrupted", "run_spec", 
 #: configuration's seeds: about 2 s of CPU at 64). Chosen by measurement: per-run CPU time of
 #: a T2FLC + SRUKF lockstep batch against B = 1 is 0.51x at B = 4, 0.42x at 8, 0.38x at 16,
 #: 0.36x at 32, 0.35x at 64 (one BLAS thread, median of 3 interleaved rounds, 2-core machine
-#: under load; the script is quoted in docs/results.md "Speed"): past 64 there is little left.
+#: under load; docs/results.md "The grid's batches"): past 64 there is little left.
 MAX_CHUNK = 64
 #: Resubmissions of unfinished chunks after joblib/loky workers died, per grid.
 DEFAULT_RETRIES = 2
