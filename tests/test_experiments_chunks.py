@@ -105,3 +105,13 @@ def test_deduplicate_shares_readings_only_without_process_noise():
     assert _deduplicate(noisy)[0] == [0, 1, 2]
     mujoco = [spec(r, 0.0, plant="mujoco") for r in ("model", "state")]  # not the rigid plant: per reading
     assert _deduplicate(mujoco)[0] == [0, 1]
+
+
+def test_deduplicate_keeps_the_readings_of_a_gait_with_its_own_walk():
+    """The preview walk has its own runner: its readings are not shared (only the Figure 2 loop's are)."""
+    from t2biped.experiments.runs import _deduplicate
+
+    specs = [RunSpec(config={"controller": "ctc", "estimator": "none", "gait_name": "preview",
+                             "process_noise": 0.0, "measurement_noise": 0.0, "process_noise_on": r}, seed=0)
+             for r in ("model", "state")]
+    assert _deduplicate(specs)[0] == [0, 1]

@@ -418,12 +418,15 @@ def _dedup_key(spec: RunSpec) -> str | None:
 
 def _reading_free(config: Any) -> bool:
     """Whether the noise reading cannot enter a run: zero process noise (angles, rates, the
-    torque reading's own variance) on the rigid plant. Each reading then adds exact zeros
-    (the ``state`` reading's w = 0 * draws, the ``torque`` reading's disturbance 0 * draws)
-    and the filters assume the same Q (the noise floor: the torque reading's G 0 G^T is
-    zero); ``tests/test_experiments_chunks.py`` compares the records of the three readings."""
-    return (config.plant == "rigid" and config.process_noise == 0 and config.rate_noise == 0
-            and not config.process_noise_torque)
+    torque reading's own variance), the rigid plant, and the Figure 2 loop (not a gait with a
+    walk of its own). Each reading then adds exact zeros (the ``state`` reading's w = 0 * draws,
+    the ``torque`` reading's disturbance 0 * draws) and the filters assume the same Q (the
+    noise floor: the torque reading's G 0 G^T is zero); ``tests/test_experiments_chunks.py``
+    compares the records of the three readings."""
+    from ..loop.registry import gait_kind
+
+    return (config.plant == "rigid" and gait_kind(config.gait_name).runner is None
+            and config.process_noise == 0 and config.rate_noise == 0 and not config.process_noise_torque)
 
 
 def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
