@@ -22,8 +22,12 @@ from .summary import SUMMARY_KEYS, summary_from_record
 __all__ = ["RunSpec", "RunResult", "GridResult", "GridInterrupted", "run_spec", "run_chunk",
            "summary_from_record", "run_file_name", "MAX_CHUNK", "SUMMARY_KEYS", "DEFAULT_RETRIES"]
 
-#: Largest number of runs sent to a worker in one task (about 1 s of work).
-MAX_CHUNK = 16
+#: Largest number of runs sent to a worker in one task (one lockstep batch of one
+#: configuration's seeds: about 2 s of CPU at 64). Chosen by measurement: per-run CPU time of
+#: a T2FLC + SRUKF lockstep batch against B = 1 is 0.51x at B = 4, 0.42x at 8, 0.38x at 16,
+#: 0.36x at 32, 0.35x at 64 (one BLAS thread, median of 3 interleaved rounds, 2-core machine
+#: under load; docs/results.md "The grid's batches"): past 64 there is little left.
+MAX_CHUNK = 64
 #: Resubmissions of unfinished chunks after joblib/loky workers died, per grid.
 DEFAULT_RETRIES = 2
 #: Environment variable (testing aid): seconds every chunk sleeps before it
@@ -389,16 +393,40 @@ def _worker_chunk(chunk: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
     return run_chunk(chunk)
 
 
-def _deterministic(spec: RunSpec) -> bool:
-    """No random input reaches the run: every seed gives the same summary."""
+def _dedup_key(spec: RunSpec) -> str | None:
+    """The key under which deterministic specs share one run (None: the spec runs itself).
+
+    A deterministic configuration (no random input reaches it) gives every seed the same
+    record, so the seed leaves the key. So does the noise reading, where the configuration
+    has no process noise on the rigid plant (:func:`_reading_free`).
+    """
     if spec.kind != "simulate" or spec.options.get("save_dir"):
-        return False
+        return None
     try:
         from ..sim import SimConfig
 
-        return SimConfig.from_dict(dict(spec.config)).deterministic
+        config = SimConfig.from_dict(dict(spec.config))
     except Exception:  # noqa: BLE001 - a bad config fails in its run, with its message
-        return False
+        return None
+    if not config.deterministic:
+        return None
+    key = dict(spec.config)
+    if _reading_free(config):
+        key.pop("process_noise_on", None)
+    return json.dumps([key, spec.kind], sort_keys=True, default=str)
+
+
+def _reading_free(config: Any) -> bool:
+    """Whether the noise reading cannot enter a run: zero process noise (angles, rates, the
+    torque reading's own variance), the rigid plant, and the Figure 2 loop (not a gait with a
+    walk of its own). Each reading then adds exact zeros (the ``state`` reading's w = 0 * draws,
+    the ``torque`` reading's disturbance 0 * draws) and the filters assume the same Q (the
+    noise floor: the torque reading's G 0 G^T is zero); ``tests/test_experiments_chunks.py``
+    compares the records of the three readings."""
+    from ..loop.registry import gait_kind
+
+    return (config.plant == "rigid" and gait_kind(config.gait_name).runner is None
+            and config.process_noise == 0 and config.rate_noise == 0 and not config.process_noise_torque)
 
 
 def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
@@ -407,8 +435,8 @@ def _deduplicate(specs: Sequence[RunSpec]) -> tuple[list[int], dict[int, int]]:
     copies: dict[int, int] = {}
     to_run = []
     for i, spec in enumerate(specs):
-        if _deterministic(spec):
-            key = json.dumps([spec.config, spec.kind], sort_keys=True, default=str)
+        key = _dedup_key(spec)
+        if key is not None:
             if key in first:
                 copies[i] = first[key]
                 continue
