@@ -90,30 +90,41 @@ def _shifted(var, shift: float) -> dict:
             "sets": {label: [m1 + shift, m2 + shift] for label, m1, m2 in var.sets}}
 
 
-def _fit_consequents(target: dict, hip: dict, ankle: dict, paper, c0: np.ndarray,
-                     ridge: float) -> np.ndarray:
-    """Step 3: non-decreasing consequent centres by bounded ridge least squares."""
+def rule_basis(x_hip: np.ndarray, x_ankle: np.ndarray, hip: dict, ankle: dict, paper) -> np.ndarray:
+    """A[k, g]: normalized type-1 firing of the rules whose consequent is the g-th output label."""
     out_labels = [label for label, _, _ in paper.trunk.sets]
     table = paper.rule_table()
 
     def mids(var: dict) -> np.ndarray:
         return np.array([(a + b) / 2 for a, b in var["sets"].values()])
 
-    fh = np.exp(-0.5 * ((target["x_hip"][:, None] - mids(hip)[None, :]) / hip["sigma"]) ** 2)
-    fa = np.exp(-0.5 * ((target["x_ankle"][:, None] - mids(ankle)[None, :]) / ankle["sigma"]) ** 2)
-    A = np.zeros((target["x_hip"].shape[0], len(out_labels)))
+    fh = np.exp(-0.5 * ((x_hip[:, None] - mids(hip)[None, :]) / hip["sigma"]) ** 2)
+    fa = np.exp(-0.5 * ((x_ankle[:, None] - mids(ankle)[None, :]) / ankle["sigma"]) ** 2)
+    A = np.zeros((x_hip.shape[0], len(out_labels)))
     for a, ankle_label in enumerate(ankle["sets"]):
         for h in range(len(hip["sets"])):
             A[:, out_labels.index(table[ankle_label][h])] += fh[:, h] * fa[:, a]
     A /= A.sum(axis=1, keepdims=True)
+    return A
+
+
+def fit_centres(A: np.ndarray, rhs: np.ndarray, c0: np.ndarray, ridge: float) -> np.ndarray:
+    """Non-decreasing consequent centres c minimizing ||A c - rhs||^2 + ridge ||c - c0||^2."""
     # c = L delta with L lower-triangular ones: delta_0 free, delta_i >= 0
     # makes c non-decreasing; ridge rows pull c toward c0.
-    n = len(out_labels)
+    n = A.shape[1]
     L = np.tril(np.ones((n, n)))
     design = np.vstack([A @ L, np.sqrt(ridge) * L])
-    rhs = np.concatenate([target["x_trunk"], np.sqrt(ridge) * c0])
+    rhs = np.concatenate([rhs, np.sqrt(ridge) * c0])
     lower = np.r_[-np.inf, np.zeros(n - 1)]
     return L @ lsq_linear(design, rhs, bounds=(lower, np.full(n, np.inf)), tol=1e-12).x
+
+
+def _fit_consequents(target: dict, hip: dict, ankle: dict, paper, c0: np.ndarray,
+                     ridge: float) -> np.ndarray:
+    """Step 3: non-decreasing consequent centres by bounded ridge least squares."""
+    return fit_centres(rule_basis(target["x_hip"], target["x_ankle"], hip, ankle, paper), target["x_trunk"],
+                       c0, ridge)
 
 
 def _preset(hip: dict, ankle: dict, paper, fm: FrameMap, centres: np.ndarray) -> dict:

@@ -12,7 +12,7 @@ CONTROLLERS = tuple(CONTROLLER_KINDS)
 #: Controllers with fuzzy trunk compensation.
 FLC_CONTROLLERS = tuple(name for name, kind in CONTROLLER_KINDS.items() if kind.fuzzy)
 ESTIMATORS = tuple(ESTIMATOR_KINDS)
-PRESETS = ("paper", "calibrated")
+PRESETS = ("paper", "calibrated", "walk")
 #: Most steps of a walk (``GaitParams.steps``, the CLI's ``--steps``): 1000
 #: steps are 1000 s of the loop, 40,000 samples at the paper's timing.
 MAX_STEPS = 1000

@@ -24,6 +24,8 @@ __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
 
 #: Estimators of the preview walk (:mod:`t2biped.walk_sensing`) and of the paper's step (the stage loop).
 PREVIEW_ESTIMATORS = WALK_ESTIMATORS
+#: Controllers of the preview walk (t2biped.walk_trunk.WALK_CONTROLLERS).
+PREVIEW_CONTROLLERS = ("ctc", "t1flc", "t2flc")
 PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "joint-kf")
 
 #: Named noise levels (variance of every component of w and v).
@@ -191,10 +193,12 @@ class SimConfig:
             raise ParameterError(f"SimConfig.n_particles must be >= 2 (a particle filter needs at least "
                                  f"two particles to resample), got {self.n_particles}")
         if self.gait_name == "preview":
-            if self.controller != "ctc" or self.estimator not in PREVIEW_ESTIMATORS:
-                raise ParameterError("SimConfig.gait_name='preview' runs with controller 'ctc' (the whole-body "
-                                     f"computed torque) and an estimator of {PREVIEW_ESTIMATORS}, got controller "
-                                     f"{self.controller!r}, estimator {self.estimator!r}")
+            if self.controller not in PREVIEW_CONTROLLERS or self.estimator not in PREVIEW_ESTIMATORS:
+                raise ParameterError("SimConfig.gait_name='preview' runs with a controller of "
+                                     f"{PREVIEW_CONTROLLERS} (the whole-body computed torque, alone or with the "
+                                     f"fuzzy trunk control; no PID on the walk) and an estimator of "
+                                     f"{PREVIEW_ESTIMATORS}, got controller {self.controller!r}, estimator "
+                                     f"{self.estimator!r}")
             if (self.process_noise or self.rate_noise or self.process_noise_torque) \
                     and self.process_noise_on != "model":
                 raise ParameterError("SimConfig.gait_name='preview' takes the process noise under the 'model' "

@@ -38,6 +38,8 @@ from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
 from .params import BipedParams, DEFAULT_PARAMS
 from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
                            make_walk_estimator, nees, nees_band, nis, walker_of_channels)
+from .ik_box import set_trunk_pitch
+from .walk_trunk import MAX_TRUNK_RATE, WalkTrunkControl, walk_trunk
 from .whole_body import WholeBodyController, WholeBodyGains
 
 __all__ = ["WalkResult", "walk_preview", "format_walk", "preview_record",
@@ -66,7 +68,9 @@ def _sole_margin(x: float, heel: float, toe: float) -> float:
 def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", params: BipedParams | None = None,
                  gains: WholeBodyGains | None = None, contact=None, scuff_height: float = 1e-3,
                  feedforward: str = "midpoint", measurement_noise: float | None = None,
-                 sensing: WalkSensing | None = None, estimator: str = "none", seed: int = 0) -> WalkResult:
+                 sensing: WalkSensing | None = None, estimator: str = "none", seed: int = 0,
+                 controller: str = "ctc", preset: Any = "walk", frame_map=None,
+                 max_trunk_rate: float = MAX_TRUNK_RATE) -> WalkResult:
     """Walk the preview plan on ``plant`` ("mujoco" or "rigid").
 
     ``measurement_noise`` None (default): noise-free, the true state fed
@@ -92,6 +96,17 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     touch is an early or late contact: counted as ``early_contacts``, with
     the welded plant's deepest penetration in ``max_swing_depth`` (it cannot
     stop a sole going through the floor).
+
+    ``controller``: "ctc" (the whole-body computed torque alone), "t1flc" or
+    "t2flc" (the paper's fuzzy trunk control on top, :mod:`t2biped.walk_trunk`)
+    with ``preset`` (a name -- 'walk', 'calibrated', 'paper' -- a .toml path
+    or a :class:`~t2biped.fuzzy.FuzzyPreset`), ``frame_map`` (None: the
+    preset's own, see :func:`~t2biped.walk_trunk.walk_trunk`) and the rate
+    limit ``max_trunk_rate`` (m/s) of the trunk target. The plan then
+    carries the nominal lean (the CoM kept on the cart); the record gains
+    ``trunk_target`` (world x, m), ``trunk_target_raw`` (before the rate
+    limit), ``lean_ref`` (rad) and ``flc_inputs`` (hip, swing ankle from the
+    stance ankle, m).
     """
     p = DEFAULT_PARAMS if params is None else params
     g = PreviewGaitParams() if gait is None else gait
@@ -101,7 +116,8 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
     if not (isinstance(scuff_height, (int, float)) and math.isfinite(scuff_height) and scuff_height >= 0):
         raise ValueError(f"scuff_height must be a finite number >= 0 (m), got {scuff_height!r}")
-    plan = plan_preview_walk(g, p)
+    trunk = walk_trunk(controller, preset, g, p, frame_map, max_rate=max_trunk_rate)
+    plan = plan_preview_walk(g, p) if trunk is None else plan_preview_walk(g, p, lean=trunk.plan_lean)
     ctrl = WholeBodyController(p, gains)
     if plant == "mujoco":
         from .plants.mujoco_walk import MujocoWalkDriver as Driver
@@ -126,6 +142,11 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     out["step_index"] = plan.step_index.copy()
     out["t"] = plan.t.copy()
     out["closure"] = np.full(N, np.nan)
+    if trunk is not None:
+        control = WalkTrunkControl(trunk, plan, ctrl.model)
+        for name in ("trunk_target", "trunk_target_raw", "lean_ref"):
+            out[name] = np.full(N, np.nan)
+        out["flc_inputs"] = np.full((N, 2), np.nan)
     exchanges: list[dict[str, float]] = []
     touchdowns: list[dict[str, Any]] = []
     touchdown_samples = set(int(i) for i in plan.touchdowns)
@@ -182,6 +203,11 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         else:
             q, v = q_true, v_true
         q_ref = np.concatenate([plan.base[k], plan.q[k]])
+        if trunk is not None:  # the FLC's lean from the look-ahead (the plan's acceleration after an exchange)
+            tc = control(k, q, v, None if (k == 0 or plan.exchange[k]) else ctrl.last_acceleration)
+            q_ref[3:] = tc["q_ref"]
+            out["trunk_target"][k], out["trunk_target_raw"][k] = tc["target"], tc["raw_target"]
+            out["lean_ref"][k], out["flc_inputs"][k] = tc["lean"], tc["inputs"]
         v_ref = np.concatenate([plan.base_d[k], plan.qd[k]])
         a_ref = np.concatenate([plan.base_dd[k], plan.qdd[k]])
         contacts = plan.contacts[k]
@@ -194,7 +220,9 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             T = g.sample_time
             a0 = ctrl.last_acceleration
             qm, vm = q + v * T / 2 + a0 * T * T / 8, v + a0 * T / 2
-            nxt = [np.concatenate([plan.base[k + 1], plan.q[k + 1]]),
+            q_next = plan.q[k + 1] if trunk is None else set_trunk_pitch(plan.q[k + 1],
+                                                                         plan.trunk[k + 1, 2] + tc["dlean"])
+            nxt = [np.concatenate([plan.base[k + 1], q_next]),
                    np.concatenate([plan.base_d[k + 1], plan.qd[k + 1]]),
                    np.concatenate([plan.base_dd[k + 1], plan.qdd[k + 1]])]
             mid = [(a + b) / 2 for a, b in zip((q_ref, v_ref, a_ref), nxt)]
@@ -267,6 +295,12 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         "exchanges": exchanges,
         "touchdowns": touchdowns,
     }
+    summary["controller"] = controller
+    if trunk is not None:
+        tt = out["trunk_target"]
+        summary.update({"preset": getattr(preset, "name", preset), "max_trunk_rate": float(max_trunk_rate),
+                        "max_trunk_step": float(np.max(np.abs(np.diff(tt)))) if tt.size > 1 else 0.0,
+                        "max_abs_lean": float(np.max(np.abs(out["lean_ref"]))) if tt.size else math.nan})
     summary["speed"] = summary["distance"] / (g.steps * g.step_time) if not fell else math.nan
     if sensed:
         lo, hi = nees_band(2 * N_CHANNELS)
@@ -301,7 +335,7 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
-def preview_record(config, seed: int = 0):
+def preview_record(config, seed: int = 0, preset: Any = None):
     """Run ``config`` (``gait_name='preview'``) and return a :class:`~t2biped.io.RunRecord`.
 
     The record keeps the run records' names: ``x_true`` (stance-model state,
@@ -323,7 +357,11 @@ def preview_record(config, seed: int = 0):
     stance ankle), ``contacts``, ``load_share``, ``phase`` (codes of
     :data:`PHASES`), ``zmp_ref``, ``closure``, ``scuff``, ``early_contact``,
     ``swing_depth``, ``q_walker``, ``v_walker``. ``meta['walk']`` holds the
-    walk's summary (:func:`format_walk`).
+    walk's summary (:func:`format_walk`). ``config.controller`` 't1flc' /
+    't2flc' run the fuzzy trunk control with ``config.preset``, or with
+    ``preset`` (an in-memory :class:`~t2biped.fuzzy.FuzzyPreset`, a tuner's)
+    when given; the record then gains ``trunk_target``, ``lean_ref`` and
+    ``flc_inputs``.
     """
     from .io import RunRecord
     from .metrics import run_metrics
@@ -331,7 +369,8 @@ def preview_record(config, seed: int = 0):
     g = config.preview.replace(steps=int(config.gait.steps))
     sensed = config.preview_sensed
     r = walk_preview(g, config.plant, config.biped, measurement_noise=config.measurement_noise if sensed else None,
-                     sensing=config.walk_sensing, estimator=config.estimator, seed=seed)
+                     sensing=config.walk_sensing, estimator=config.estimator, seed=seed,
+                     controller=config.controller, preset=config.preset if preset is None else preset)
     a, plan = r.arrays, r.plan
     n = len(a["t"])
     x_st = a["q"][:, 0]
@@ -359,6 +398,9 @@ def preview_record(config, seed: int = 0):
         "early_contact": a["early_contact"], "swing_depth": a["swing_depth"], "q_walker": a["q"],
         "v_walker": a["v"], "trunk_pitch": a["trunk_pitch"],
     }
+    for name in ("trunk_target", "trunk_target_raw", "lean_ref", "flc_inputs"):
+        if name in a:
+            arrays[name] = a[name]
     if sensed:
         for name in ("chan_true", "chan_meas", "chan_est", "chan_prior", "nees", "nees_prior", "nis"):
             arrays[name] = a[name]

@@ -251,6 +251,14 @@ class PreviewPlan:
     """(N,) str: "stand", "single" or "double"."""
     gait: PreviewGaitParams
     params: BipedParams
+    blend: np.ndarray | None = None
+    """(N,) weight of the front (swing-labelled) foot's frame for a controller that
+    blends the two feet's frames: the load share's ramp through smoothstep,
+    end_share * smoothstep(share / end_share), zero slope and curvature at both
+    ends of each double support (0 in single support)."""
+    hip_upright: np.ndarray | None = None
+    """(N,) hip x of the same plan with the trunk at ``gait.trunk_pitch`` (m): equal
+    to ``trunk[:, 0]`` unless the plan carries a trunk lean."""
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -303,6 +311,12 @@ def _share_ramp(elapsed: np.ndarray, duration: float) -> np.ndarray:
     return np.clip(elapsed / duration, 0.0, 1.0)
 
 
+def smoothstep(x):
+    """x^3 (10 - 15 x + 6 x^2) on [0, 1]: 0 -> 1 with zero slope and curvature at both ends."""
+    x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+    return x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
 def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[str, np.ndarray]:
     """Footholds, phases, swing trajectory, ZMP reference and load share at times t."""
     L, Tss, Tds = g.step_length, g.single_support, g.double_support
@@ -318,6 +332,7 @@ def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[
     sw_d = np.zeros((n, 2))
     sw_dd = np.zeros((n, 2))
     share = np.zeros(n)
+    blend = np.zeros(n)
     zref = np.full(n, c)
     sw[:, 1] = h
     # Step s (0-based): stance foot s % 2 at x = s L (0 for s = 0), the swing
@@ -350,6 +365,7 @@ def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[
         if last:
             phase[in_ds & (t >= ts + g.step_time - eps)] = "stand"
         share[in_ds] = end_share * _share_ramp(t[in_ds] - ts - Tss, Tds)
+        blend[in_ds] = end_share * smoothstep(_share_ramp(t[in_ds] - ts - Tss, Tds))
         zref[in_ds] = xs + c + (x_to - xs) * end_share * lam
     before = t < t0 - eps
     sw[before] = (0.0, h)
@@ -357,8 +373,9 @@ def _timeline(g: PreviewGaitParams, params: BipedParams, t: np.ndarray) -> dict[
     # foot over the last double_support of the stand (the ZMP does not move:
     # both soles are at the same x)
     share[before] = 0.5 * (1.0 - _share_ramp(t[before] - (t0 - Tds), Tds))
+    blend[before] = 0.5 * (1.0 - smoothstep(_share_ramp(t[before] - (t0 - Tds), Tds)))
     return {"stance": stance, "step": step, "phase": phase, "stance_x": st_x, "swing": sw, "swing_d": sw_d,
-            "swing_dd": sw_dd, "share": share, "zmp_ref": zref}
+            "swing_dd": sw_dd, "share": share, "blend": blend, "zmp_ref": zref}
 
 
 @lru_cache(maxsize=4)
@@ -369,9 +386,9 @@ def _stance(params: BipedParams) -> tuple[pin.Model, pin.Data]:
     return model, model.createData()
 
 
-def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarray, theta: float,
+def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarray, theta,
             hip_d: np.ndarray | None = None, hip_dd: np.ndarray | None = None, sw_d: np.ndarray | None = None,
-            sw_dd: np.ndarray | None = None):
+            sw_dd: np.ndarray | None = None, theta_d=0.0, theta_dd=0.0):
     L1, L2, h = params.thigh_length, params.shank_length, params.ankle_height
     ds = np.stack([st_x - hip[:, 0], h - hip[:, 1]], axis=1)
     dw = sw - hip
@@ -382,8 +399,8 @@ def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarr
         return q
     std, stdd = leg_ik_derivatives(st1, st2, -hip_d, -hip_dd, L1, L2, "stance ankle")
     swd, swdd = leg_ik_derivatives(sw1, sw2, sw_d - hip_d, sw_dd - hip_dd, L1, L2, "swing ankle")
-    qd = joints_from_links(std, swd, 0.0)
-    qdd = joints_from_links(stdd, swdd, 0.0)
+    qd = joints_from_links(std, swd, theta_d)
+    qdd = joints_from_links(stdd, swdd, theta_dd)
     return q, qd, qdd
 
 
@@ -398,19 +415,21 @@ def _multibody_com(params: BipedParams, q: np.ndarray, st_x: np.ndarray) -> np.n
     return out
 
 
-def hip_for_com(params: BipedParams, com: np.ndarray, st_x: np.ndarray, sw: np.ndarray, theta: float,
+def hip_for_com(params: BipedParams, com: np.ndarray, st_x: np.ndarray, sw: np.ndarray, theta,
                 tol: float = 1e-10, iterations: int = 60) -> np.ndarray:
     """Hip (x, z) per row putting the multibody CoM at ``com`` (K, 2), by fixed point.
 
-    ``st_x`` (K,): stance ankle x; ``sw`` (K, 2): swing ankle (x, z); trunk pitch theta.
+    ``st_x`` (K,): stance ankle x; ``sw`` (K, 2): swing ankle (x, z); trunk
+    pitch theta (rad): a scalar or one per row (K,).
     """
+    per_row = np.ndim(theta) > 0
     hip = com - np.array([0.0, 0.014])
     active = np.ones(com.shape[0], bool)
     for _ in range(iterations):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        q = _joints(params, hip[idx], st_x[idx], sw[idx], theta)
+        q = _joints(params, hip[idx], st_x[idx], sw[idx], theta[idx] if per_row else theta)
         err = com[idx] - _multibody_com(params, q, st_x[idx])
         hip[idx] += err
         active[idx[np.max(np.abs(err), axis=1) < tol]] = False
@@ -419,8 +438,60 @@ def hip_for_com(params: BipedParams, com: np.ndarray, st_x: np.ndarray, sw: np.n
     return hip
 
 
-def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams | None = None) -> PreviewPlan:
-    """Plan the preview-control walk (see the module docstring)."""
+def _segment_derivatives(x: np.ndarray, stance: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """First and second time derivatives of x on the grid (second-order
+    differences), piecewise between support exchanges, where the stance label
+    (hence the meaning of hip offsets) stays the same."""
+    x_d, x_dd = np.zeros_like(x), np.zeros_like(x)
+    cut = np.flatnonzero(np.diff(stance) != 0) + 1
+    for seg in np.split(np.arange(x.shape[0]), cut):
+        if seg.size >= 3:
+            x_d[seg] = np.gradient(x[seg], dt, axis=0, edge_order=2)
+            x_dd[seg] = np.gradient(x_d[seg], dt, axis=0, edge_order=2)
+    return x_d, x_dd
+
+
+def _hip_and_lean(g: PreviewGaitParams, p: BipedParams, tl: dict, com: np.ndarray, lean):
+    """(hip (K, 2) holding the multibody CoM on the cart, trunk pitch, upright hip (K, 2)).
+
+    The pitch is ``g.trunk_pitch`` (lean None), or lean(frames of the
+    upright plan): the lean is read from the hip the upright trunk needs, not
+    from the hip it moves. Read from the moved hip, theta = lean(hip(theta))
+    is an algebraic loop of gain (1 - f') m_trunk / m_moved (f' the FLC's
+    slope in the hip input), above 1 where the FLC is steep: it has several
+    roots there, and the root followed jumps (measured with the paper preset:
+    the lean swinging 28 deg within two samples of double support).
+    """
+    upright = hip_for_com(p, com, tl["stance_x"], tl["swing"], g.trunk_pitch, g.com_tolerance, g.com_iterations)
+    if lean is None:
+        return upright, g.trunk_pitch, upright
+    frames = {"hip": upright, "stance_x": tl["stance_x"], "swing": tl["swing"], "blend": tl["blend"]}
+    theta = np.asarray(lean(frames), dtype=float)
+    if theta.shape != (com.shape[0],) or not np.all(np.isfinite(theta)):
+        raise ParameterError(f"the trunk lean must give {com.shape[0]} finite pitches (rad)")
+    try:
+        hip = hip_for_com(p, com, tl["stance_x"], tl["swing"], theta, g.com_tolerance, g.com_iterations)
+    except ValueError as exc:  # leg_ik: the lean's CoM correction moved the hip out of a leg's reach
+        raise ParameterError(f"the trunk lean ({np.degrees(theta.min()):+.1f} .. {np.degrees(theta.max()):+.1f} "
+                             f"deg) needs a hip out of the legs' reach: {exc}") from None
+    return hip, theta, upright
+
+
+def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams | None = None,
+                      lean=None) -> PreviewPlan:
+    """Plan the preview-control walk (see the module docstring).
+
+    ``lean``: None (the trunk at ``gait.trunk_pitch``), or a callable
+    ``lean(frames) -> theta`` giving the absolute trunk pitch (rad, (K,))
+    on the planning grid from ``frames`` = {"hip": (K, 2) world hip,
+    "stance_x": (K,) stance ankle x, "swing": (K, 2) swing ankle, "blend":
+    (K,) the weight of the front foot's frame (``PreviewPlan.blend``)}, the
+    frames of the upright plan. The hip is then solved per grid point so the multibody CoM (trunk
+    leaning) stays on the cart: the ZMP of the cart-table stays where the
+    cart puts it. The pitch's rate and acceleration enter qd, qdd through the
+    stance and swing hip joints, differentiated on the grid like the hip's
+    CoM correction; ``hip_upright`` keeps the upright plan's hip x.
+    """
     g = PreviewGaitParams() if gait is None else gait
     p = DEFAULT_PARAMS if params is None else params
     dt = g.plan_dt
@@ -431,23 +502,21 @@ def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams
     com = np.stack([states[:, 0], np.full(K, g.com_height)], axis=1)
     com_d = np.stack([states[:, 1], np.zeros(K)], axis=1)
     com_dd = np.stack([states[:, 2], np.zeros(K)], axis=1)
-    hip = hip_for_com(p, com, tl["stance_x"], tl["swing"], g.trunk_pitch, g.com_tolerance, g.com_iterations)
-    delta = hip - com
+    hip, theta, upright = _hip_and_lean(g, p, tl, com, lean)
     # The hip's offset from the CoM moves with the legs; differentiate it on the
-    # grid (second order), piecewise between support exchanges, where the
-    # stance label (hence the offset's meaning) stays the same.
-    delta_d, delta_dd = np.zeros_like(delta), np.zeros_like(delta)
-    cut = np.flatnonzero(np.diff(tl["stance"]) != 0) + 1
-    for seg in np.split(np.arange(K), cut):
-        if seg.size >= 3:
-            delta_d[seg] = np.gradient(delta[seg], dt, axis=0, edge_order=2)
-            delta_dd[seg] = np.gradient(delta_d[seg], dt, axis=0, edge_order=2)
+    # grid (second order), piecewise between support exchanges.
+    delta_d, delta_dd = _segment_derivatives(hip - com, tl["stance"], dt)
     hip_d, hip_dd = com_d + delta_d, com_dd + delta_dd
     every = int(round(g.sample_time / dt))
     pick = np.arange(0, K, every)
-    q, qd, qdd = _joints(p, hip[pick], tl["stance_x"][pick], tl["swing"][pick], g.trunk_pitch, hip_d[pick],
-                         hip_dd[pick], tl["swing_d"][pick], tl["swing_dd"][pick])
     N = pick.size
+    if lean is None:  # bit for bit the upright plan: a scalar pitch, zero pitch rates
+        pitch, pitch_d, pitch_dd = g.trunk_pitch, 0.0, 0.0
+    else:
+        pitch_d, pitch_dd = (d[pick] for d in _segment_derivatives(theta, tl["stance"], dt))
+        pitch = theta[pick]
+    q, qd, qdd = _joints(p, hip[pick], tl["stance_x"][pick], tl["swing"][pick], pitch, hip_d[pick], hip_dd[pick],
+                         tl["swing_d"][pick], tl["swing_dd"][pick], pitch_d, pitch_dd)
     stance = tl["stance"][pick]
     phase = tl["phase"][pick].astype(str)
     st_x = tl["stance_x"][pick]
@@ -460,13 +529,14 @@ def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams
     zeros3 = np.zeros((N, 3))
     ankles = np.stack([np.stack([st_x, np.full(N, p.ankle_height)], 1), sw], axis=1)
     ankles_d = np.stack([np.zeros((N, 2)), tl["swing_d"][pick]], axis=1)
-    theta = np.full(N, g.trunk_pitch)
     return PreviewPlan(
         t=t[pick], q=q, qd=qd, qdd=qdd,
         base=np.stack([st_x, np.zeros(N), np.zeros(N)], 1), base_d=zeros3.copy(), base_dd=zeros3.copy(),
-        trunk=np.column_stack([hip[pick], theta]), trunk_d=np.column_stack([hip_d[pick], np.zeros(N)]),
-        trunk_dd=np.column_stack([hip_dd[pick], np.zeros(N)]),
+        trunk=np.column_stack([hip[pick], np.broadcast_to(pitch, (N,))]),
+        trunk_d=np.column_stack([hip_d[pick], np.broadcast_to(pitch_d, (N,))]),
+        trunk_dd=np.column_stack([hip_dd[pick], np.broadcast_to(pitch_dd, (N,))]),
         com=com[pick], com_d=com_d[pick], com_dd=com_dd[pick], zmp_ref=tl["zmp_ref"][pick], zmp_cart=zmp[pick],
         stance_foot=stance, ankles=ankles, ankles_d=ankles_d, contacts=contacts,
         load_share=np.where(contacts[:, 1], tl["share"][pick], 0.0), support=np.stack([lo, hi], 1),
-        step_index=tl["step"][pick], exchange=exchange, phase=phase, gait=g, params=p)
+        step_index=tl["step"][pick], exchange=exchange, phase=phase, gait=g, params=p,
+        blend=np.where(contacts[:, 1], tl["blend"][pick], 0.0), hip_upright=upright[pick, 0])
