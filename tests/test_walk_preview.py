@@ -103,8 +103,8 @@ def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
     from t2biped.sim import simulate
 
     assert "gait_name" not in SimConfig().to_dict() and "preview" not in SimConfig().to_dict()
-    with pytest.raises(ParameterError, match="ctc"):
-        SimConfig(gait_name="preview", process_noise=0, measurement_noise=0)
+    with pytest.raises(ParameterError, match="no PID on the walk"):  # t1flc / t2flc walk since issue 22 item 4
+        SimConfig(gait_name="preview", controller="pid", process_noise=0, measurement_noise=0)
     with pytest.raises(ParameterError, match="'model' reading"):  # noise is allowed (issue 22), on the filter's Q
         SimConfig(gait_name="preview", controller="ctc", estimator="none", process_noise_on="state")
     with pytest.raises(ParameterError, match="gait_name"):

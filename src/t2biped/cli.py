@@ -94,7 +94,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     check_run_path(args.out)  # before the simulation, not after
     variance = parse_noise(args.noise)
-    config = SimConfig(controller=args.controller, estimator=args.estimator, preset=args.preset,
+    preset = args.preset if args.preset is not None else ("walk" if args.gait == "preview" else "calibrated")
+    config = SimConfig(controller=args.controller, estimator=args.estimator, preset=preset,
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
                        filter_process_noise=None if args.filter_q == "auto" else args.filter_q,
@@ -153,17 +154,19 @@ def _auto_filter_q(args: argparse.Namespace, config):
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import write_calibrated
+    from .calibrate_walk import write_walk_preset
     from .fileio import check_output_path
 
+    name = "walk" if args.gait == "preview" else "calibrated"
     if args.shipped and args.out is not None:
         raise UsageError("--shipped rewrites the package's own preset: give --shipped or --out, not both")
-    out = None if args.shipped else (args.out if args.out is not None else Path("calibrated.toml"))
+    out = None if args.shipped else (args.out if args.out is not None else Path(f"{name}.toml"))
     if out is not None:
         check_output_path(out, "--out")  # before the calibration, not after
-    path = write_calibrated(out)
+    path = (write_walk_preset if name == "walk" else write_calibrated)(out)
     print(f"wrote {path}")
     if out is not None:
-        print(f"use it with: t2biped run --preset {out}")
+        print(f"use it with: t2biped run --preset {out}" + (" --gait preview" if name == "walk" else ""))
     return 0
 
 
@@ -212,24 +215,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimator", choices=ESTIMATORS, default="srukf",
                    help="state estimator the controllers act on: srukf (the paper's), ukf, ekf, pf, pf-optimal, "
                         "or none (the raw measurement)")
-    p.add_argument("--preset", type=preset_arg, default="calibrated",
-                   help="fuzzy preset (t1flc/t2flc only): paper, calibrated (default: the one that "
-                        "keeps this robot's foot flat noise-free) or a tuned PRESET.toml")
+    p.add_argument("--preset", type=preset_arg, default=None,
+                   help="fuzzy preset (t1flc/t2flc only): paper, calibrated (default with --gait paper: the one "
+                        "that keeps this robot's foot flat noise-free), walk (default with --gait preview: "
+                        "calibrated on the walk) or a tuned PRESET.toml")
     p.add_argument("--noise", default="paper",
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)
     _allow_auto_filter_q(p)
     p.add_argument("--gait", choices=GAITS, default="paper",
                    help="paper (the paper's step, repeated with --steps) or preview (ZMP preview control with "
-                        "double support; ctc, estimator none, --noise none)")
+                        "double support; controller ctc, t1flc or t2flc)")
     p.add_argument("--seed", type=int_at_least(0), default=0,
                    help="seed of the run's noise draws; one run per call (table3 runs many seeds)")
     p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("calibrate", help="recompute the calibrated fuzzy preset from our model")
+    p = sub.add_parser("calibrate", help="recompute the calibrated (or, --gait preview, the walk) fuzzy preset "
+                                         "from our model")
+    p.add_argument("--gait", choices=GAITS, default="paper",
+                   help="paper: the 'calibrated' preset, on the paper's step; preview: the 'walk' preset, on the "
+                        "preview walk (t2biped.calibrate_walk)")
     p.add_argument("--out", type=path_arg, default=None,
-                   help="output preset file (default: calibrated.toml in the current folder)")
+                   help="output preset file (default: calibrated.toml, or walk.toml with --gait preview, in the "
+                        "current folder)")
     p.add_argument("--shipped", action="store_true",
                    help="rewrite the preset shipped inside the package instead (for maintainers)")
     p.set_defaults(func=_cmd_calibrate)

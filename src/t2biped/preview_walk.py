@@ -430,6 +430,10 @@ def format_walk(result) -> str:
              f"min swing clearance {s['min_swing_clearance']:.2e} m, scuffs {s['scuffs']}, "
              f"early/late swing contacts {s['early_contacts']} (deepest {s['max_swing_depth']:.1e} m)",
              f"  distance {s['distance']:.3f} m, speed {s['speed']:.4f} m/s, CPU {s['cpu_seconds']:.1f} s"]
+    if "max_trunk_step" in s:
+        lines.append(f"  trunk control {s['controller']} (preset {s['preset']}): largest lean {s['max_abs_lean']:.3f} rad, "
+                     f"largest trunk-target step {s['max_trunk_step']:.2e} m per sample (limit "
+                     f"{s['max_trunk_rate']:g} m/s)")
     if "nees_mean" in s:
         lo, hi = s["nees_band"]
         lines.append(f"  estimator {s['estimator']} (joint noise variance {s['measurement_noise']:g}, seed {s['seed']}): "
