@@ -13,6 +13,8 @@ from ..errors import ParameterError
 from ..gait import joints_from_links, leg_ik, leg_ik_derivatives
 from ..params import BipedParams
 
+__all__ = ["hip_for_com"]
+
 
 @lru_cache(maxsize=4)
 def _stance(params: BipedParams) -> tuple[pin.Model, pin.Data]:
