@@ -154,3 +154,19 @@ def test_simconfig_runs_the_fuzzy_walk_and_takes_a_preset_object():
     assert by_name.meta["walk"]["controller"] == "t1flc" and by_name.meta["walk"]["steps_walked"] == 1
     for key in ("steps_walked", "fell", "fall_cause", "mzsm", "min_margin"):
         assert key in by_name.meta["walk"]
+
+
+def test_cli_calibrate_preview_writes_the_walk_preset_and_run_refuses_pid(tmp_path, monkeypatch, capsys):
+    import t2biped.calibrate_walk as cw
+    from t2biped.cli import main
+    from t2biped.fuzzy import load_preset
+
+    shipped = load_preset("walk")
+    monkeypatch.setattr(cw, "walk_preset_dict", lambda: shipped.to_dict())  # the procedure: the slow test
+    out = tmp_path / "w.toml"
+    assert main(["calibrate", "--gait", "preview", "--out", str(out)]) == 0
+    assert load_preset(str(out)).to_dict()["output"] == shipped.to_dict()["output"]
+    assert "--gait preview" in capsys.readouterr().out
+    assert main(["run", "--gait", "preview", "--controller", "pid", "--noise", "none", "--estimator", "none",
+                 "--out", str(tmp_path / "r.npz")]) == 2
+    assert "no PID on the walk" in capsys.readouterr().err
