@@ -69,11 +69,13 @@ from .trunk import FrameMap, TrunkCompensator, paper_frame_map
 __all__ = ["MAX_TRUNK_RATE", "WALK_CONTROLLERS", "WalkTrunk", "WalkTrunkControl", "walk_trunk",
            "walk_paths"]
 
-#: Rate limit of the world trunk-centroid target (m/s): 0.2 m/s, 5 mm per
-#: 25 ms sample, 2.5 times the walk's mean speed (0.1 m per 1.25 s step), so
-#: the nominal target (hip speed at most ~0.15 m/s, the blend's increments
-#: below it: measured in tests/test_walk_trunk.py) is never limited; a
-#: choice, not the paper's.
+#: Rate limit of the world trunk-centroid target (m/s): 0.3 m/s, 7.5 mm per
+#: 25 ms sample, just above the hip's fastest speed (0.27 m/s, mid double
+#: support of the default gait): a lower limit would drag the trunk behind
+#: the hip. Measured on the 10-step nominal plan, the blended targets step by
+#: at most 5.5 mm (paper preset), 7.51 mm (walk: 9 of 599 samples over the
+#: limit, by < 0.01 mm) and 10.3 mm (calibrated: 46 samples), all in double
+#: support (tests/test_walk_trunk.py). A choice, not the paper's.
 MAX_TRUNK_RATE = 0.3
 #: Controllers of the walk: computed torque alone, or with the fuzzy trunk control.
 WALK_CONTROLLERS = ("ctc", "t1flc", "t2flc")
