@@ -134,7 +134,8 @@ class SimConfig:
     control with double support, ``preview``; :mod:`t2biped.preview_walk`).
     The preview walk takes its number of steps from ``gait.steps`` (what
     ``--steps`` sets for both gaits) and runs with the whole-body computed
-    torque (controller 'ctc'). With ``measurement_noise`` = 0 and estimator
+    torque, alone (controller 'ctc') or under the fuzzy trunk control
+    ('t1flc', 't2flc' with ``preset``; :mod:`t2biped.walk_trunk`). With ``measurement_noise`` = 0 and estimator
     'none' it feeds back the true state (issue 21's walk); otherwise the
     controller sees the joints with v of variance ``measurement_noise``, the
     trunk IMU of ``walk_sensing`` and the base rebuilt from the stance leg,
