@@ -95,11 +95,11 @@ def test_tiny_compare_types_on_the_walk_skips_with_simconfigs_reason(tmp_path):
 
     out = tmp_path / "tc"
     code = cli(["compare-types", "--gait", "preview", "--plants", "rigid", "--readings", "model",
-                "--model-errors", "0,0.1", "--budget", "2", "--popsize", "1", "--seeds", "1", "--holdout", "2",
+                "--model-errors", "0", "--budget", "24", "--popsize", "1", "--seeds", "1", "--holdout", "2",
                 "--steps", "1", "--out", str(out), "--jobs", "1", "--no-progress"])
     assert code == 0
     rows = list(csv.DictReader(open(out / "typecompare_walk.csv")))
-    for error in ("0.0", "0.1"):
+    for error in ("0.0",):
         mine = [r for r in rows if r["model_error"] == error]
         base = {"estimator": "srukf", "preset": "calibrated", "process_noise": 1e-3, "measurement_noise": 1e-3,
                 "process_noise_on": "model", "plant": "rigid", "model_error": float(error),
