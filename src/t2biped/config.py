@@ -18,13 +18,14 @@ from .gait import GaitParams
 from .loop.registry import controller_kind, estimator_kind, plant_kind
 from .gaits.preview import PreviewGaitParams
 from .params import BipedParams, reject_unknown_fields
+from .walk_readings import WALK_READINGS
 from .walk_sensing import WALK_ESTIMATORS, WalkSensing
 
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
 
 #: Estimators of the preview walk (:mod:`t2biped.walk_sensing`) and of the paper's step (the stage loop).
 PREVIEW_ESTIMATORS = WALK_ESTIMATORS
-PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if e != "joint-kf")
+PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if estimator_kind(e).paper_step)
 
 #: Named noise levels (variance of every component of w and v).
 NOISE_LEVELS = {"none": 0.0, "paper": 1e-3}
@@ -165,9 +166,12 @@ class SimConfig:
                 raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
         if not self.model_error < 1:
             raise ParameterError(f"SimConfig.model_error must lie in [0, 1), got {self.model_error!r}")
-        if not plant_kind(self.plant).model_error and (self.model_error or self.payload):
-            raise ParameterError("SimConfig.model_error and payload need plant='rigid' (the MuJoCo plant "
-                                 "builds one model for its batch; a perturbed MuJoCo plant is not built yet)")
+        kind = plant_kind(self.plant)
+        if not (kind.walk_model_error if self.gait_name == "preview" else kind.model_error) \
+                and (self.model_error or self.payload):
+            raise ParameterError("SimConfig.model_error and payload need plant='rigid' on the paper's step "
+                                 "(the MuJoCo plant builds one model for its batch; the preview walk takes "
+                                 "them on both plants)")
         if not self.noise_floor > 0:
             raise ParameterError(f"SimConfig.noise_floor must be > 0, got {self.noise_floor!r}")
         for name in ("process_noise_rates", "process_noise_torque", "filter_process_noise"):
@@ -196,13 +200,9 @@ class SimConfig:
                                      f"computed torque) and an estimator of {PREVIEW_ESTIMATORS}, got controller "
                                      f"{self.controller!r}, estimator {self.estimator!r}")
             if (self.process_noise or self.rate_noise or self.process_noise_torque) \
-                    and self.process_noise_on != "model":
-                raise ParameterError("SimConfig.gait_name='preview' takes the process noise under the 'model' "
-                                     f"reading only (not on the plant), got process_noise_on "
-                                     f"{self.process_noise_on!r}")
-            if self.model_error or self.payload:
-                raise ParameterError("SimConfig.gait_name='preview' runs on the nominal plant "
-                                     "(model_error = payload = 0)")
+                    and self.process_noise_on not in WALK_READINGS:  # (helper B: t2biped.walk_readings)
+                raise ParameterError(f"SimConfig.gait_name='preview' takes the process noise under the "
+                                     f"readings {WALK_READINGS}, got process_noise_on {self.process_noise_on!r}")
         elif self.estimator not in PAPER_ESTIMATORS:
             raise ParameterError(f"SimConfig.estimator {self.estimator!r} runs on the preview walk only "
                                  f"(gait_name='preview'); the paper's step takes one of {PAPER_ESTIMATORS}")

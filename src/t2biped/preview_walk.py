@@ -66,7 +66,8 @@ def _sole_margin(x: float, heel: float, toe: float) -> float:
 def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", params: BipedParams | None = None,
                  gains: WholeBodyGains | None = None, contact=None, scuff_height: float = 1e-3,
                  feedforward: str = "midpoint", measurement_noise: float | None = None,
-                 sensing: WalkSensing | None = None, estimator: str = "none", seed: int = 0) -> WalkResult:
+                 sensing: WalkSensing | None = None, estimator: str = "none", seed: int = 0,
+                 torque_noise: float | None = None, model_error: float = 0.0, payload: float = 0.0) -> WalkResult:
     """Walk the preview plan on ``plant`` ("mujoco" or "rigid").
 
     ``measurement_noise`` None (default): noise-free, the true state fed
@@ -92,6 +93,12 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     touch is an early or late contact: counted as ``early_contacts``, with
     the welded plant's deepest penetration in ``max_swing_depth`` (it cannot
     stop a sole going through the floor).
+
+    ``torque_noise`` (helper B, the ``torque`` reading): a variance ((N m)^2): w ~ N(0, VAR I_6) added
+    to the applied joint torque over every hold, drawn from the run's generator after the
+    measurement. ``model_error``, ``payload``: the plant built from the perturbed robot of
+    :func:`t2biped.uncertainty.plant_params_for_seed` for ``seed``; the plan, the controller and the
+    filters keep ``params``.
     """
     p = DEFAULT_PARAMS if params is None else params
     g = PreviewGaitParams() if gait is None else gait
@@ -107,7 +114,10 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
         from .plants.mujoco_walk import MujocoWalkDriver as Driver
     else:
         from .plants.rigid_walk import RigidWalkPlant as Driver
-    sim = Driver(p, dt=g.sample_time, contact=contact) if plant == "mujoco" else Driver(p, dt=g.sample_time)
+    from .walk_readings import plant_robot  # (helper B: the model error's plant)
+    pp = plant_robot(p, model_error, payload, seed)
+    sim = Driver(pp, dt=g.sample_time, contact=contact) if plant == "mujoco" else Driver(pp, dt=g.sample_time)
+    rng = np.random.default_rng(seed)  # the run's generator: measurement, then torque noise
     N = len(plan)
     out = {name: np.full(N, np.nan) for name in (
         "margin", "foot_pitch", "swing_clearance", "hull_margin", "trunk_pitch", "ground_fz")}
@@ -131,8 +141,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     touchdown_samples = set(int(i) for i in plan.touchdowns)
     sensed = measurement_noise is not None
     if sensed:
-        sensors = WalkSensors(float(measurement_noise), WalkSensing() if sensing is None else sensing,
-                              np.random.default_rng(seed))
+        sensors = WalkSensors(float(measurement_noise), WalkSensing() if sensing is None else sensing, rng)
         est = None
         h_ankle = p.ankle_height
         for name in ("chan_true", "chan_meas", "chan_est", "chan_prior"):
@@ -167,9 +176,9 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
                 sn = sensors.sensing
                 q0 = np.concatenate([plan.base[0], plan.q[0]])
                 v0 = np.concatenate([plan.base_d[0], plan.qd[0]])
-                est = make_walk_estimator(estimator, sensors.R, channels_of_walker(q0, v0),
+                est = make_walk_estimator(estimator, sensors.R, channels_of_walker(q0, v0),  # (helper B)
                                           sn.initial_std ** 2 * np.eye(2 * N_CHANNELS), g.sample_time,
-                                          sn.filter_accel_std)
+                                          sn.accel_std(False), q_variance=sn.filter_q, seed=seed)
             est.update(y)
             b = plan.base[k]
             ankle = (b[0] + h_ankle * math.sin(b[2]), b[1] + h_ankle * math.cos(b[2]))  # planned stance ankle
@@ -203,7 +212,8 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             tau = ctrl(qm, vm, *mid, contacts, share)
         if sensed:
             a_cmd = channel_accel(ctrl.last_acceleration)
-        rep = sim.step(tau, contacts, float(plan.load_share[k]))
+        tau_plant = tau if not torque_noise else tau + math.sqrt(torque_noise) * rng.standard_normal(6)  # (helper B)
+        rep = sim.step(tau_plant, contacts, float(plan.load_share[k]))
         k_done = k + 1
         out["tau"][k], out["q"][k], out["v"][k] = tau, q_true, v_true
         heel_toe = rep["soles"]  # (2, 2) [heel x, toe x] of [stance, swing]
@@ -330,8 +340,9 @@ def preview_record(config, seed: int = 0):
 
     g = config.preview.replace(steps=int(config.gait.steps))
     sensed = config.preview_sensed
+    from .walk_readings import walk_run_options  # (helper B: readings, model error, --filter-q VAR)
     r = walk_preview(g, config.plant, config.biped, measurement_noise=config.measurement_noise if sensed else None,
-                     sensing=config.walk_sensing, estimator=config.estimator, seed=seed)
+                     estimator=config.estimator, seed=seed, **walk_run_options(config))
     a, plan = r.arrays, r.plan
     n = len(a["t"])
     x_st = a["q"][:, 0]
@@ -420,10 +431,19 @@ def format_walk(result) -> str:
 def format_choice(choice: dict[str, Any]) -> str:
     """The grid and the choice of :func:`auto_walk_sensing`, a line per sigma_a."""
     lo, hi = choice.get("nis_mc_band", (math.nan, math.nan))
-    lines = [f"--filter-q auto ({choice.get('criterion', 'nis').upper()}): sigma_a = {choice['accel_std']:g} rad/s^2 "
-             f"(mean NIS {choice['nis_mean']:.2f}, "
-             f"dimension {choice['dim']}; {100 * choice['nis_mc_in_band']:.1f} % of samples with the training "
-             f"runs' mean NIS in [{lo:.2f}, {hi:.2f}]), training seeds {choice.get('train_seeds')}",
+    if "channel_accel_std" in choice:  # per channel and hold class (helper B: t2biped.walk_consistency)
+        def fmt(v):
+            return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+        head = (f"--filter-q auto ({choice['criterion'].upper()}): sigma_a per channel (6 joints, trunk) single "
+                f"{fmt(choice['channel_accel_std'])}, double {fmt(choice['channel_accel_std_double'])} rad/s^2; "
+                f"training NEES mean {choice['nees_mean']:.2f}, {100 * choice['nees_in_band']:.1f} % in the 95 % "
+                f"band, NIS mean {choice['nis_mean']:.2f}")
+    else:
+        head = (f"--filter-q auto ({choice.get('criterion', 'nis').upper()}): sigma_a = {choice['accel_std']:g} "
+                f"rad/s^2 (mean NIS {choice['nis_mean']:.2f}, dimension {choice['dim']}; "
+                f"{100 * choice['nis_mc_in_band']:.1f} % of samples with the training runs' mean NIS in "
+                f"[{lo:.2f}, {hi:.2f}])")
+    lines = [head + f", training seeds {choice.get('train_seeds')}",
              "  sigma_a  NIS-mean  NIS-MC-in-band  NEES-mean  NEES-in-band  walked"]
     for r in choice["table"]:
         lines.append(f"  {r['accel_std']:7.2f}  {r['nis_mean']:8.2f}  {r['nis_mc_in_band']:14.3f}  "

@@ -95,32 +95,140 @@ def choose_accel_std(evaluate: Callable[[float], Any], grid: Sequence[float] = D
 def auto_walk_sensing(gait=None, plant: str = "mujoco", estimator: str = "joint-kf",
                       measurement_noise: float = 1e-3, sensing: WalkSensing | None = None,
                       train_seeds: Sequence[int] | None = None, grid: Sequence[float] | None = None,
-                      params=None, criterion: str = "nis") -> tuple[WalkSensing, dict[str, Any]]:
-    """``--filter-q auto`` on the walk: walk ``train_seeds`` with each sigma_a of ``grid`` (one for every
-    phase), choose by :func:`choose_accel_std`, return (``sensing`` with the choice, the choice's record).
-    None: :data:`AUTO_TRAIN_SEEDS`, :data:`DEFAULT_GRID`."""
+                      params=None, criterion: str | None = None) -> tuple[WalkSensing, dict[str, Any]]:
+    """``--filter-q auto`` on the walk: walk ``train_seeds`` with each sigma_a of ``grid`` on every
+    channel, choose, return (``sensing`` with the choice, the choice's record). None:
+    :data:`AUTO_TRAIN_SEEDS`, :data:`DEFAULT_GRID`, :data:`DEFAULT_CRITERION`.
+
+    ``criterion`` 'nis' / 'nees': one sigma_a for every channel and phase, the grid point whose mean
+    14-dimensional NIS / NEES is nearest 14 (:func:`choose_accel_std`). 'channel-nees' /
+    'channel-nis': one sigma_a per channel and hold class (single support or standing; double
+    support and the hold into an exchange), the grid point whose mean 2-dimensional NEES / NIS of
+    that channel over those samples is nearest 2 (:func:`choose_channel_accel_std`,
+    :func:`channel_consistency`); the chosen vector is walked once more on the training seeds and
+    its consistency recorded. The NEES rules use the true state: a simulation's choice, not one a
+    robot could make; the NIS ones need no truth (but the NIS is not consistent with the NEES on the
+    walk: docs/walking.md "Under noise")."""
     from .gaits.preview import PreviewGaitParams
     from .preview_walk import walk_preview
+    from .walk_sensing import WalkSensors
 
+    criterion = DEFAULT_CRITERION if criterion is None else criterion
+    if criterion not in CRITERIA:
+        raise ParameterError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
     if estimator == "none":
-        raise ParameterError("--filter-q auto needs a filter (estimator joint-kf or srukf), not 'none'")
+        raise ParameterError("--filter-q auto needs a filter (an estimator other than 'none')")
     g = PreviewGaitParams() if gait is None else gait
-    base = WalkSensing() if sensing is None else sensing
+    base = replace(WalkSensing() if sensing is None else sensing, filter_q=None)
     seeds = [int(s) for s in (AUTO_TRAIN_SEEDS if train_seeds is None else train_seeds)]
     grid = DEFAULT_GRID if grid is None else grid
+    R = WalkSensors(float(measurement_noise), base, np.random.default_rng(0)).R
+    per_channel: list[dict[str, Any]] = []
+
+    def walk(sn: WalkSensing) -> list:
+        return [walk_preview(g, plant, params, measurement_noise=measurement_noise, sensing=sn,
+                             estimator=estimator, seed=k) for k in seeds]
 
     def evaluate(s: float) -> dict[str, Any]:
-        sn = replace(base, filter_accel_std=s, filter_accel_std_double=None)
-        rs = [walk_preview(g, plant, params, measurement_noise=measurement_noise, sensing=sn,
-                           estimator=estimator, seed=k) for k in seeds]
+        sn = replace(base, filter_accel_std=s, filter_accel_std_double=None, channel_accel_std=None,
+                     channel_accel_std_double=None)
+        rs = walk(sn)
+        if criterion.startswith("channel"):
+            per_channel.append({"accel_std": s, **_class_means(rs, sn, R)})
         return {"nis": [r.arrays["nis"] for r in rs], "nees": [r.arrays["nees"] for r in rs],
                 "walked": [r.summary["steps_walked"] for r in rs]}
 
-    choice = choose_accel_std(evaluate, grid, criterion=criterion)
-    choice.update(train_seeds=seeds, plant=plant, estimator=estimator, steps=int(g.steps),
+    choice = choose_accel_std(evaluate, grid, criterion="nis" if criterion.startswith("channel") else criterion)
+    choice.update(criterion=criterion, train_seeds=seeds, plant=plant, estimator=estimator, steps=int(g.steps),
                   measurement_noise=float(measurement_noise),
                   nis_mc_band=list(nees_band(2 * N_CHANNELS, len(seeds))))
-    return replace(base, filter_accel_std=choice["accel_std"], filter_accel_std_double=None), choice
+    if not criterion.startswith("channel"):
+        return replace(base, filter_accel_std=choice["accel_std"], filter_accel_std_double=None,
+                       channel_accel_std=None, channel_accel_std_double=None), choice
+    picked = choose_channel_accel_std(per_channel, criterion.split("-")[1])
+    out = replace(base, channel_accel_std=tuple(picked["single"]), channel_accel_std_double=tuple(picked["double"]))
+    rs = walk(out)
+    nees_all, nis_all = (np.concatenate([r.arrays[k] for r in rs]) for k in ("nees", "nis"))
+    lo, hi = nees_band(2 * N_CHANNELS)
+    choice.update(channel_accel_std=picked["single"], channel_accel_std_double=picked["double"],
+                  channel_table=[{k: (list(map(float, v)) if k != "accel_std" else v) for k, v in _flat(row).items()}
+                                 for row in per_channel],
+                  nees_mean=float(np.mean(nees_all)), nis_mean=float(np.mean(nis_all)),
+                  nees_in_band=float(np.mean((nees_all >= lo) & (nees_all <= hi))),
+                  nis_in_band=float(np.mean((nis_all >= lo) & (nis_all <= hi))),
+                  nis_mc_in_band=_stats([r.arrays["nis"] for r in rs], 2 * N_CHANNELS)["mc_in_band"],
+                  walked_chosen=[int(r.summary["steps_walked"]) for r in rs])
+    choice.pop("accel_std")
+    return out, choice
+
+
+def _class_means(results: Sequence[Any], sensing: WalkSensing, R: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """Mean per-channel 2-dimensional NEES and NIS over the samples of each hold class of ``results``."""
+    ne, ni, dbl = [], [], []
+    for r in results:
+        e, i = channel_consistency(r, sensing, R)
+        ne.append(e), ni.append(i), dbl.append(hold_is_double(r.plan, len(e)))
+    ne, ni, dbl = np.concatenate(ne), np.concatenate(ni), np.concatenate(dbl)
+    return {cls: {"nees": ne[m].mean(0), "nis": ni[m].mean(0)} for cls, m in (("single", ~dbl), ("double", dbl))}
+
+
+def _flat(row: dict[str, Any]) -> dict[str, Any]:
+    return {"accel_std": row["accel_std"], **{f"{k}_{cls}": row[cls][k] for cls in ("single", "double")
+                                                for k in ("nees", "nis")}}
+
+
+#: ``--filter-q auto``'s default rule: sigma_a per channel and hold class by the NEES (the truth).
+DEFAULT_CRITERION = "channel-nees"
+CRITERIA = ("channel-nees", "channel-nis", "nees", "nis")
+
+
+def hold_is_double(plan, n: int) -> np.ndarray:
+    """(n,) whether sample k's prediction ran over a double-support hold (or the hold into an
+    exchange): the holds that take ``WalkSensing.accel_std(True)``; False at sample 0."""
+    return np.array([False] + [bool(plan.phase[k - 1] == "double" or plan.exchange[k]) for k in range(1, n)])
+
+
+def channel_consistency(result, sensing: WalkSensing, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(NEES, NIS), each (N, 7): per sample and channel, the 2-dimensional NEES of the posterior
+    (angle and rate error) and NIS of the update's innovation, of a sensed walk ``result``. The
+    covariances are replayed with :class:`~t2biped.walk_sensing.JointKF` on the walk's schedule of
+    holds and exchanges: a linear filter's P does not depend on the data, so they are the covariances
+    of the joint-kf, the SRUKF, UKF and EKF (to rounding); for a particle filter, the Kalman filter's."""
+    from .walk_sensing import JointKF
+
+    a, plan = result.arrays, result.plan
+    n, m = len(a["nees"]), N_CHANNELS
+    kf = JointKF(R, np.zeros(2 * m), sensing.initial_std ** 2 * np.eye(2 * m), float(plan.t[1] - plan.t[0]),
+                 sensing.accel_std(False), sensing.filter_q)
+    e, r = a["chan_true"] - a["chan_est"], a["chan_meas"] - a["chan_prior"]
+    dbl = hold_is_double(plan, n)
+    ne, ni = np.empty((n, m)), np.empty((n, m))
+    blocks = [np.array([c, c + m]) for c in range(m)]
+    for k in range(n):
+        if k > 0:
+            kf.predict(np.zeros(m), sensing.accel_std(bool(dbl[k])))
+        if plan.exchange[k]:
+            kf.relabel()
+        S = kf.P + R
+        kf.update(np.zeros(2 * m))
+        for c, ix in enumerate(blocks):
+            ni[k, c] = r[k, ix] @ np.linalg.solve(S[np.ix_(ix, ix)], r[k, ix])
+            ne[k, c] = e[k, ix] @ np.linalg.solve(kf.P[np.ix_(ix, ix)], e[k, ix])
+    return ne, ni
+
+
+def choose_channel_accel_std(table: Sequence[dict[str, Any]], key: str = "nees") -> dict[str, Any]:
+    """Per channel and hold class, the sigma_a of ``table`` whose mean 2-dimensional ``key`` ('nees' or
+    'nis') over the training samples is nearest 2 (log ratio; ties to the smaller sigma_a). ``table``:
+    one dict per grid point, ``{'accel_std': s, 'single': {'nees': (7,), 'nis': (7,)}, 'double': ...}``
+    (the means over the samples of that hold class with every channel at s; :func:`auto_walk_sensing`).
+    Returns ``{'single': [7 sigma_a], 'double': [7 sigma_a]}``."""
+    out = {}
+    for cls in ("single", "double"):
+        M = np.array([row[cls][key] for row in table])        # (grid, 7)
+        gap = np.where(M > 0, np.abs(np.log(np.where(M > 0, M, 1.0) / 2.0)), np.inf)
+        out[cls] = [float(table[i]["accel_std"]) for i in np.argmin(gap, axis=0)]
+    return out
 
 
 def consistency_series(results: Sequence[Any], key: str) -> tuple[np.ndarray, np.ndarray]:

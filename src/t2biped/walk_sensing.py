@@ -56,16 +56,17 @@ from typing import Any
 import numpy as np
 
 from .errors import ParameterError
+from .loop.registry import ESTIMATOR_KINDS
 from .params import reject_unknown_fields
 
-__all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WALK_ESTIMATORS",
+__all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WalkFilter", "PF_PARTICLES", "WALK_ESTIMATORS",
            "channels_of_walker", "walker_of_channels", "mirror_channels", "channel_accel", "make_walk_estimator",
            "nees", "nis", "nees_band", "N_CHANNELS"]
 
 #: Angles per state: the six joints and the trunk pitch.
 N_CHANNELS = 7
-#: Estimators of the preview walk (names of :data:`t2biped.loop.registry.ESTIMATOR_KINDS`).
-WALK_ESTIMATORS = ("none", "joint-kf", "srukf")
+#: Estimators of the preview walk: the entries of :data:`t2biped.loop.registry.ESTIMATOR_KINDS` marked ``walk``.
+WALK_ESTIMATORS = tuple(k.name for k in ESTIMATOR_KINDS.values() if k.walk)
 
 
 @dataclass(frozen=True)
@@ -94,14 +95,40 @@ class WalkSensing:
     paper's S(0) = diag(1e-3). (Started at the first measurement instead,
     with P(0) = R, the first torque acts on the raw noise and 3 of 10 seeds
     fell in the first 75 ms.)"""
+    channel_accel_std: tuple[float, ...] | None = None
+    """sigma_a per channel (7: the six joints in [stance, swing] labels, then the trunk pitch; rad/s^2)
+    for the holds not in double support; None = ``filter_accel_std`` on every channel. The walk's
+    unmodelled acceleration differs by an order of magnitude between the channels (the swing leg's
+    far more than the stance leg's and the trunk's; docs/walking.md "Under noise")."""
+    channel_accel_std_double: tuple[float, ...] | None = None
+    """``channel_accel_std`` for the holds in double support and into an exchange; None = the
+    single-support values (``channel_accel_std``)."""
+    filter_q: float | None = None
+    """A fixed process noise Q = filter_q I_14 instead of the sigma_a model: the variance, per 25 ms
+    sample, of an independent disturbance on every channel's angle (rad^2) and rate ((rad/s)^2) —
+    the paper's Q = 1e-3 (or 1e-9) read on the walk's 14 channels (``SimConfig.filter_process_noise``,
+    ``--filter-q VAR``). None: the sigma_a model."""
 
     def __post_init__(self) -> None:
-        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std", "initial_std", "filter_accel_std_double"):
+        for name in ("imu_pitch_std", "imu_gyro_std", "filter_accel_std", "initial_std", "filter_accel_std_double",
+                     "filter_q"):
             v = getattr(self, name)
-            if v is None and name == "filter_accel_std_double":
+            if v is None and name in ("filter_accel_std_double", "filter_q"):
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"WalkSensing.{name} must be a finite number > 0, got {v!r}")
+        for name in ("channel_accel_std", "channel_accel_std_double"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            try:
+                t = tuple(float(x) for x in v)
+            except (TypeError, ValueError):
+                raise ParameterError(f"WalkSensing.{name} must be {N_CHANNELS} numbers > 0, got {v!r}") from None
+            if len(t) != N_CHANNELS or not all(math.isfinite(x) and x > 0 for x in t) \
+                    or any(isinstance(x, bool) for x in v):
+                raise ParameterError(f"WalkSensing.{name} must be {N_CHANNELS} finite numbers > 0, got {v!r}")
+            object.__setattr__(self, name, t)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -111,8 +138,13 @@ class WalkSensing:
         reject_unknown_fields(cls, values)
         return cls(**values)
 
-    def accel_std(self, double: bool) -> float:
-        """The filters' sigma_a for a hold in double support (``double``) or not."""
+    def accel_std(self, double: bool) -> float | np.ndarray:
+        """The filters' sigma_a for a hold in double support (``double``) or not: a number, or (7,)
+        one per channel when ``channel_accel_std`` is set."""
+        if self.channel_accel_std is not None:
+            if double and self.channel_accel_std_double is not None:
+                return np.array(self.channel_accel_std_double)
+            return np.array(self.channel_accel_std)
         if double and self.filter_accel_std_double is not None:
             return float(self.filter_accel_std_double)
         return float(self.filter_accel_std)
@@ -188,15 +220,21 @@ class WalkSensors:
 
 # --- estimators ----------------------------------------------------------------
 
-def _model(T: float, accel_std: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _model(T: float, accel_std, q_variance: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, G, Q) of the channels' double integrator over a hold of ``T`` s. ``accel_std``: sigma_a,
+    one number for every channel or (7,) one per channel (rad/s^2); ``q_variance`` not None:
+    Q = q_variance I_14 instead (:attr:`WalkSensing.filter_q`)."""
     n = N_CHANNELS
     F = np.block([[np.eye(n), T * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
     G = np.vstack([0.5 * T * T * np.eye(n), T * np.eye(n)])
+    if q_variance is not None:
+        return F, G, float(q_variance) * np.eye(2 * n)
+    s = np.broadcast_to(np.asarray(accel_std, float), (n,))
     # continuous white-noise acceleration of spectral density accel_std^2 T (Bar-Shalom, Li,
     # Kirubarajan 6.2.2): full rank, unlike the piecewise-constant G G^T, whose rank-1 Q would
     # tie every angle increment to its rate increment exactly
-    block = accel_std ** 2 * np.array([[T ** 4 / 3, T ** 3 / 2], [T ** 3 / 2, T ** 2]])
-    Q = np.kron(block, np.eye(n))
+    block = np.array([[T ** 4 / 3, T ** 3 / 2], [T ** 3 / 2, T ** 2]])
+    Q = np.kron(block, np.diag(s ** 2))
     return F, G, Q
 
 
@@ -205,13 +243,14 @@ class RawFeedback:
 
     name = "none"
 
-    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
+    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std,
+                 q_variance: float | None = None, seed: int = 0) -> None:
         self.R = R
         self.x, self.P = np.array(x0, float), R.copy()
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.innovation, self.innovation_cov = np.zeros(len(self.x)), self.P_prior + R
 
-    def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
+    def predict(self, a: np.ndarray, accel_std=None) -> None:
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def update(self, y: np.ndarray) -> None:
@@ -225,7 +264,25 @@ class RawFeedback:
         self.x = mirror_channels(self.x)
 
 
-class JointKF:
+class _ChannelNoise:
+    """The process noise of a walk filter: sigma_a (scalar or per channel) switched per hold, or a
+    fixed Q = q_variance I."""
+
+    def _init_noise(self, T: float, accel_std, q_variance: float | None) -> np.ndarray:
+        self.T, self.q_variance = T, q_variance
+        self.accel_std = np.array(accel_std, float)
+        self.F, self.G, Q = _model(T, self.accel_std, q_variance)
+        return Q
+
+    def _new_Q(self, accel_std) -> np.ndarray | None:
+        """The Q of this hold's ``accel_std`` if it changes Q (None: keep it)."""
+        if accel_std is None or self.q_variance is not None or np.array_equal(accel_std, self.accel_std):
+            return None
+        self.accel_std = np.array(accel_std, float)
+        return _model(self.T, self.accel_std)[2]
+
+
+class JointKF(_ChannelNoise):
     """Per-joint (per-channel) Kalman filter on the double integrator driven by the commanded acceleration.
 
     The model is block-diagonal over the seven channels (module docstring),
@@ -234,19 +291,20 @@ class JointKF:
 
     name = "joint-kf"
 
-    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
-        self.F, self.G, self.Q = _model(T, accel_std)
-        self.T, self.accel_std = T, float(accel_std)
+    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std,
+                 q_variance: float | None = None, seed: int = 0) -> None:
+        self.Q = self._init_noise(T, accel_std, q_variance)
         self.R = np.asarray(R, float)
         self.x, self.P = np.array(x0, float), np.array(P0, float)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.innovation, self.innovation_cov = np.zeros(len(self.x)), self.P + self.R
 
-    def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
+    def predict(self, a: np.ndarray, accel_std=None) -> None:
         """Time update with the commanded channel accelerations ``a`` (7); ``accel_std`` sets sigma_a
-        from this hold on (None: keep it)."""
-        if accel_std is not None and accel_std != self.accel_std:
-            self.accel_std, self.Q = float(accel_std), _model(self.T, accel_std)[2]
+        (a number or one per channel) from this hold on (None: keep it)."""
+        Q = self._new_Q(accel_std)
+        if Q is not None:
+            self.Q = Q
         self.x = self.F @ self.x + self.G @ a
         self.P = self.F @ self.P @ self.F.T + self.Q
         self.P = 0.5 * (self.P + self.P.T)
@@ -270,19 +328,58 @@ class JointKF:
         self.x_prior, self.P_prior = M @ self.x_prior, M @ self.P_prior @ M.T
 
 
-class WalkSRUKF:
-    """The project's SRUKF (:class:`t2biped.estimation.srukf.SRUKF`, the paper's alpha = 1, beta = 2,
-    kappa = 0) on the same process model as :class:`JointKF` (f batched over sigma points, h = identity)."""
+def _build_srukf(f, h, Q, R, x0, P0, F, seed):
+    from .estimation.srukf import SRUKF
+    return SRUKF(f, h, Q, R, x0, P0=P0)
 
-    name = "srukf"
 
-    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float) -> None:
-        from .estimation.srukf import SRUKF
+def _build_ukf(f, h, Q, R, x0, P0, F, seed):
+    from .estimation.ukf import UKF
+    return UKF(f, h, Q, R, x0, P0=P0)
 
-        F, G, Q = _model(T, accel_std)
-        self.F, self.G = F, G
-        self.T, self.accel_std = T, float(accel_std)
-        FT, GT = F.T.copy(), G.T.copy()
+
+def _build_ekf(f, h, Q, R, x0, P0, F, seed):
+    from .estimation.ekf import EKF
+    eye = np.eye(len(x0))
+    # the model's exact Jacobians (it is linear), not finite differences
+    return EKF(f, h, Q, R, x0, P0=P0, F_jac=lambda x, u: F, H_jac=lambda x: eye)
+
+
+def _pf_builder(proposal: str):
+    def build(f, h, Q, R, x0, P0, F, seed):
+        from .estimation.pf import ParticleFilter
+        # its own generator from the run's seed, apart from the measurement's: the noise drawn for
+        # a seed is the same whichever estimator runs
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7066]))
+        return ParticleFilter(f, h, Q, R, x0, P0=P0, n_particles=PF_PARTICLES, seed=rng, proposal=proposal,
+                              H=np.eye(len(x0)) if proposal == "optimal" else None)
+    return build
+
+
+#: Particles of the walk's particle filter ('pf').
+PF_PARTICLES = 500
+
+
+class WalkFilter(_ChannelNoise):
+    """One of the project's filters (:mod:`t2biped.estimation`: SRUKF, UKF, EKF, particle filter)
+    through its public API on the same process model as :class:`JointKF` (f batched over sigma points
+    or particles, h = identity), relabelled at the exchange by the same mirror map. The Gaussian
+    filters reduce to the Kalman filter on this linear model (to rounding); the particle filter
+    (:data:`PF_PARTICLES`, its generator seeded from the run's seed) to within its Monte Carlo error.
+    The NIS uses r = y - x^- and S = P^- + R (exact for h = identity; for the particle filter its
+    prior moments)."""
+
+    # 'pf' on the walk draws from the optimal importance density (the measurement is linear, H = I):
+    # the bootstrap proposal collapses to one particle at the first update (measured: a singular
+    # particle covariance at sample 1 with 500 particles; the likelihood is ~7 times tighter than the
+    # prior on each of the 7 rates), which the module docstring of t2biped.estimation.pf describes
+    _BUILD = {"srukf": _build_srukf, "ukf": _build_ukf, "ekf": _build_ekf, "pf": _pf_builder("optimal")}
+
+    def __init__(self, name: str, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std,
+                 q_variance: float | None = None, seed: int = 0) -> None:
+        self.name = name
+        Q = self._init_noise(T, accel_std, q_variance)
+        FT, GT = self.F.T.copy(), self.G.T.copy()
 
         def f(X: np.ndarray, u: np.ndarray) -> np.ndarray:
             return X @ FT + u @ GT
@@ -290,8 +387,10 @@ class WalkSRUKF:
         def h(X: np.ndarray) -> np.ndarray:
             return X
 
-        self.filter = SRUKF(f, h, Q, R, np.array(x0, float), P0=np.asarray(P0, float))
+        self.R = np.asarray(R, float)
+        self.filter = self._BUILD[name](f, h, Q, self.R, np.array(x0, float), np.asarray(P0, float), self.F, seed)
         self.x_prior, self.P_prior = self.x, self.P
+        self.innovation, self.innovation_cov = np.zeros(len(x0)), self.P + self.R
 
     @property
     def x(self) -> np.ndarray:
@@ -301,25 +400,21 @@ class WalkSRUKF:
     def P(self) -> np.ndarray:
         return np.array(self.filter.P)
 
-    def predict(self, a: np.ndarray, accel_std: float | None = None) -> None:
-        if accel_std is not None and accel_std != self.accel_std:
-            self.accel_std = float(accel_std)
-            self.filter.Q = _model(self.T, accel_std)[2]
+    @property
+    def Q(self) -> np.ndarray:
+        return np.array(self.filter.Q)
+
+    def predict(self, a: np.ndarray, accel_std=None) -> None:
+        Q = self._new_Q(accel_std)
+        if Q is not None:
+            self.filter.Q = Q
         self.filter.predict(np.asarray(a, float))
         self.x_prior, self.P_prior = self.x, self.P
 
     def update(self, y: np.ndarray) -> None:
-        self.filter.update(np.asarray(y, float))
-
-    @property
-    def innovation(self) -> np.ndarray:
-        """The last update's innovation z - z^ (the SRUKF's ``y``)."""
-        return np.array(self.filter.y)
-
-    @property
-    def innovation_cov(self) -> np.ndarray:
-        """The last update's innovation covariance Pyy (the SRUKF's ``S``)."""
-        return np.array(self.filter.S)
+        y = np.asarray(y, float)
+        self.innovation, self.innovation_cov = y - self.x_prior, self.P_prior + self.R
+        self.filter.update(y)
 
     def relabel(self) -> None:
         self.filter.relabel(mirror_channels, _MIRROR)
@@ -327,16 +422,27 @@ class WalkSRUKF:
         self.x_prior, self.P_prior = M @ self.x_prior, M @ self.P_prior @ M.T
 
 
-_ESTIMATORS = {"none": RawFeedback, "joint-kf": JointKF, "srukf": WalkSRUKF}
+class WalkSRUKF(WalkFilter):
+    """The project's SRUKF (:class:`t2biped.estimation.srukf.SRUKF`, the paper's alpha = 1, beta = 2,
+    kappa = 0) on the walk's channel model (:class:`WalkFilter`)."""
+
+    def __init__(self, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std,
+                 q_variance: float | None = None, seed: int = 0) -> None:
+        super().__init__("srukf", R, x0, P0, T, accel_std, q_variance, seed)
 
 
-def make_walk_estimator(name: str, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std: float):
-    """The walk estimator called ``name`` (one of :data:`WALK_ESTIMATORS`) at (x0, P0), before its first update."""
-    try:
-        cls = _ESTIMATORS[name]
-    except KeyError:
-        raise ParameterError(f"the preview walk's estimator must be one of {WALK_ESTIMATORS}, got {name!r}") from None
-    return cls(R, x0, P0, T, accel_std)
+def make_walk_estimator(name: str, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, T: float, accel_std,
+                        q_variance: float | None = None, seed: int = 0):
+    """The walk estimator called ``name`` (one of :data:`WALK_ESTIMATORS`) at (x0, P0), before its first
+    update; ``accel_std`` its sigma_a (a number or one per channel), ``q_variance`` a fixed
+    Q = q_variance I instead, ``seed`` the run's (the particle filters draw from it)."""
+    if name not in WALK_ESTIMATORS:
+        raise ParameterError(f"the preview walk's estimator must be one of {WALK_ESTIMATORS}, got {name!r}")
+    if name == "none":
+        return RawFeedback(R, x0, P0, T, accel_std)
+    if name == "joint-kf":
+        return JointKF(R, x0, P0, T, accel_std, q_variance)
+    return WalkFilter(name, R, x0, P0, T, accel_std, q_variance, seed)
 
 
 # --- consistency ---------------------------------------------------------------
@@ -361,3 +467,4 @@ def nees_band(dim: int, runs: int = 1, level: float = 0.95) -> tuple[float, floa
 
     lo, hi = chi2.ppf([(1 - level) / 2, (1 + level) / 2], dim * runs)
     return float(lo / runs), float(hi / runs)
+

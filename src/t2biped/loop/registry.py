@@ -38,9 +38,12 @@ class PlantKind:
     a tip and counts as a fall; False on a contact plant, where the CoP cannot
     leave the sole and a tip is measured (the foot turns)."""
     model_error: bool
-    """Can draw a perturbed robot per run (``SimConfig.model_error``, ``payload``)."""
+    """Can draw a perturbed robot per run (``SimConfig.model_error``, ``payload``) on the paper's step."""
     text: str
     """How the reports name it."""
+    walk_model_error: bool = True
+    """The preview walk's plant of this kind is built from the run's perturbed robot
+    (:func:`t2biped.walk_readings.plant_robot`; MuJoCo's MJCF from it, :mod:`t2biped.mjcf`)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,10 @@ class EstimatorKind:
     invariant) rather than one per run (the particle filters draw from per-run
     generators)."""
     text: str
+    walk: bool = True
+    """Runs on the preview walk (:mod:`t2biped.walk_sensing`, on its 14 channels)."""
+    paper_step: bool = True
+    """Runs on the paper's step (the stage loop, :mod:`t2biped.estimation`)."""
 
 
 @dataclass(frozen=True)
@@ -96,12 +103,14 @@ ESTIMATOR_KINDS: dict[str, EstimatorKind] = {
     "srukf": EstimatorKind("srukf", filters=True, random=False, batched=True, text="SRUKF predictions"),
     "ukf": EstimatorKind("ukf", filters=True, random=False, batched=True, text="UKF predictions"),
     "ekf": EstimatorKind("ekf", filters=True, random=False, batched=True, text="EKF predictions"),
+    # on the preview walk 'pf' draws from the optimal proposal (t2biped.walk_sensing.WalkFilter)
     "pf": EstimatorKind("pf", filters=True, random=True, batched=False, text="particle-filter predictions"),
     "pf-optimal": EstimatorKind("pf-optimal", filters=True, random=True, batched=False,
-                                text="optimal-proposal particle-filter predictions"),
+                                text="optimal-proposal particle-filter predictions", walk=False),
     # the preview walk's own (t2biped.walk_sensing; refused on the paper's step)
     "joint-kf": EstimatorKind("joint-kf", filters=True, random=False, batched=False,
-                              text="per-joint Kalman filter driven by the commanded acceleration"),
+                              text="per-joint Kalman filter driven by the commanded acceleration",
+                              paper_step=False),
 }
 CONTROLLER_KINDS: dict[str, ControllerKind] = {
     "pid": ControllerKind("pid", fuzzy=False, joint="pid", text="the PID baseline"),
