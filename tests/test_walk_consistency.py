@@ -133,8 +133,8 @@ def test_auto_choice_is_deterministic_and_recorded(monkeypatch):
 
     monkeypatch.setattr(wc, "AUTO_TRAIN_SEEDS", (1000, 1001))
     g = PreviewGaitParams(steps=1)
-    s1, c1 = wc.auto_walk_sensing(g, "mujoco", grid=(2.0, 8.0))
-    s2, c2 = wc.auto_walk_sensing(g, "mujoco", grid=(2.0, 8.0))
+    s1, c1 = wc.auto_walk_sensing(g, "mujoco", grid=(2.0, 8.0), criterion="nis")
+    s2, c2 = wc.auto_walk_sensing(g, "mujoco", grid=(2.0, 8.0), criterion="nis")
     assert c1 == c2 and s1 == s2 and s1.filter_accel_std == c1["accel_std"] and s1.filter_accel_std_double is None
     assert c1["train_seeds"] == [1000, 1001] and c1["nis_mc_band"] == list(nees_band(14, 2))
     r = walk_preview(g, "mujoco", measurement_noise=1e-3, sensing=s1, estimator="joint-kf", seed=0)
@@ -161,8 +161,40 @@ def test_cli_filter_q_auto_for_the_walk_and_a_variance_as_before(monkeypatch, tm
                  "--plant", "mujoco", "--steps", "1", "--filter-q", "auto", "--out", str(out)]) == 0
     rec = load_run(out)
     ch = rec.meta["walk"]["filter_q_auto"]
-    assert ch["accel_std"] in (4.0, 16.0) and rec.meta["walk"]["sensing"]["filter_accel_std"] == ch["accel_std"]
-    assert "--filter-q auto" in capsys.readouterr().out
+    # the default rule: sigma_a per channel and hold class, recorded with the walk that used it
+    assert ch["criterion"] == "channel-nees"
+    assert set(ch["channel_accel_std"]) <= {4.0, 16.0} and len(ch["channel_accel_std_double"]) == 7
+    assert rec.meta["walk"]["sensing"]["channel_accel_std"] == ch["channel_accel_std"]
+    assert "--filter-q auto (CHANNEL-NEES)" in capsys.readouterr().out
+    # a variance: Q = VAR I_14 in the walk's filters, recorded in the sensing
+    out2 = tmp_path / "q.npz"
+    assert main(["run", "--gait", "preview", "--controller", "ctc", "--estimator", "srukf", "--noise", "paper",
+                 "--plant", "rigid", "--steps", "1", "--filter-q", "1e-3", "--out", str(out2)]) in (0, 1)
+    assert load_run(out2).meta["walk"]["sensing"]["filter_q"] == pytest.approx(1e-3)
+
+
+def test_channel_consistency_replays_the_filters_covariance():
+    """The per-channel NEES and NIS of a walk, with the covariances replayed on the walk's schedule, add
+    up to the 14-dimensional ones the walk recorded with the filter's own P (the model is block-diagonal
+    over the channels and the mirror map permutes them, so P stays block-diagonal): equal to rounding."""
+    from t2biped.preview_walk import walk_preview
+    from t2biped.walk_consistency import channel_consistency, choose_channel_accel_std
+    from t2biped.walk_sensing import WalkSensors
+
+    sn = WalkSensing(channel_accel_std=(8, 4, 2, 4, 4, 11, 1), channel_accel_std_double=(6, 2, 4, 8, 16, 16, 1.4))
+    r = walk_preview(PreviewGaitParams(steps=2), "rigid", measurement_noise=1e-3, sensing=sn, estimator="srukf",
+                     seed=4)
+    assert r.plan.exchange[:len(r.arrays["nees"])].any()
+    R = WalkSensors(1e-3, sn, np.random.default_rng(0)).R
+    ne, ni = channel_consistency(r, sn, R)
+    np.testing.assert_allclose(ne.sum(1), r.arrays["nees"], rtol=1e-6)
+    np.testing.assert_allclose(ni.sum(1), r.arrays["nis"], rtol=1e-6)
+    # the choice per channel and class: the grid point whose mean is nearest 2 in log ratio
+    table = [{"accel_std": s, "single": {"nees": np.full(7, 8.0 / s)}, "double": {"nees": np.full(7, 32.0 / s)}}
+             for s in (1.0, 2.0, 4.0, 8.0, 16.0)]
+    table[2]["single"]["nees"][6] = 0.1
+    got = choose_channel_accel_std(table, "nees")
+    assert got["single"] == [4.0] * 6 + [2.0] and got["double"] == [16.0] * 7
 
 
 def test_consistency_figure_draws_nees_and_nis_against_their_bands(tmp_path):

@@ -197,9 +197,10 @@ def test_noise_free_walk_is_unchanged():
 def test_config_refuses_what_the_walk_does_not_do():
     from t2biped.sim import SimConfig
 
-    with pytest.raises(ParameterError, match="'model' reading"):
+    with pytest.raises(ParameterError, match="readings"):
         SimConfig(gait_name="preview", controller="ctc", estimator="none", process_noise_on="state")
     with pytest.raises(ParameterError, match="preview walk only"):
         SimConfig(estimator="joint-kf")
+    SimConfig(gait_name="preview", controller="ctc", estimator="ukf")  # the walk takes the UKF now
     with pytest.raises(ParameterError, match="estimator"):
-        SimConfig(gait_name="preview", controller="ctc", estimator="ukf")
+        SimConfig(gait_name="preview", controller="ctc", estimator="pf-optimal")

@@ -280,28 +280,17 @@ def walk_runs(steps: int = 10, seeds: int = 20, plant: str = "mujoco", estimator
               sensing: WalkSensing | None = None, measurement_noise: float = 1e-3, first_seed: int = 0,
               filter_q: float | None = None) -> list:
     """The walks of seeds ``first_seed ..``; ``filter_q`` a variance: the filters' Q is that
-    variance times the identity on every channel, angles and rates (the paper's Q = 1e-3 read per
-    channel, outside the sigma_a family) instead of the sigma_a model."""
-    from unittest import mock
-
-    from . import walk_sensing as ws
+    variance times the identity on the 14 channels, angles and rates (:attr:`WalkSensing.filter_q`,
+    the paper's Q = 1e-3 read per channel, outside the sigma_a family) instead of the sigma_a model."""
     from .gaits.preview import PreviewGaitParams
     from .preview_walk import walk_preview
 
     g = PreviewGaitParams(steps=steps)
-
-    def run():
-        return [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sensing, estimator=estimator,
-                             seed=s) for s in range(first_seed, first_seed + seeds)]
-    if filter_q is None:
-        return run()
-    model = ws._model
-
-    def diag_q(T, accel_std):
-        F, G, _ = model(T, accel_std)
-        return F, G, float(filter_q) * np.eye(2 * N_CHANNELS)
-    with mock.patch.object(ws, "_model", diag_q):
-        return run()
+    sn = WalkSensing() if sensing is None else sensing
+    if filter_q is not None:
+        sn = replace(sn, filter_q=float(filter_q))
+    return [walk_preview(g, plant, measurement_noise=measurement_noise, sensing=sn, estimator=estimator, seed=s)
+            for s in range(first_seed, first_seed + seeds)]
 
 
 def format_runs(results: Sequence[Any]) -> str:
@@ -323,15 +312,22 @@ def format_runs(results: Sequence[Any]) -> str:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    # python -m t2biped.walk_consistency STEPS SEEDS PLANT (SIGMA_A | q=VAR) [FIGURE.png]
+    # python -m t2biped.walk_consistency STEPS SEEDS PLANT (SIGMA_A | q=VAR | auto[-CRITERION]) [ESTIMATOR] [FIGURE.png]
     import sys
 
     a = sys.argv[1:]
     steps, seeds, plant, how = int(a[0]), int(a[1]), a[2], a[3]
+    est = a[4] if len(a) > 4 else "joint-kf"
     if how.startswith("q="):
-        rs = walk_runs(steps, seeds, plant, filter_q=float(how[2:]))
+        rs = walk_runs(steps, seeds, plant, est, filter_q=float(how[2:]))
+    elif how.startswith("auto"):
+        from .gaits.preview import PreviewGaitParams
+        sn, choice = auto_walk_sensing(PreviewGaitParams(steps=steps), plant, est,
+                                       criterion=how[5:] or None)
+        print(format_choice(choice))
+        rs = walk_runs(steps, seeds, plant, est, sensing=sn)
     else:
-        rs = walk_runs(steps, seeds, plant, sensing=WalkSensing(filter_accel_std=float(how)))
-    print(f"{plant}, {how}: {format_runs(rs)}")
-    if len(a) > 4:
-        print("wrote", plot_consistency(rs, a[4], title=f"preview walk, {plant}, joint-kf, {how}"))
+        rs = walk_runs(steps, seeds, plant, est, sensing=WalkSensing(filter_accel_std=float(how)))
+    print(f"{plant}, {est}, {how}, seeds 0-{seeds - 1}: {format_runs(rs)}")
+    if len(a) > 5:
+        print("wrote", plot_consistency(rs, a[5], title=f"preview walk, {plant}, {est}, {how}"))
