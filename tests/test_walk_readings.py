@@ -69,10 +69,18 @@ def test_config_takes_the_walk_readings_and_model_error_on_both_plants():
         c = SimConfig(gait_name="preview", controller="ctc", estimator="srukf", plant=plant, model_error=0.1,
                       process_noise_on="torque", gait=GaitParams(steps=1))
         o = walk_run_options(c)
-        assert o["model_error"] == 0.1 and o["torque_noise"] == pytest.approx(1e-3)
+        assert o["model_error"] == 0.1
+    # the default scale: sigma_j T / M_jj is the paper's rate std, M the walker's inertia at the start
+    import pinocchio as pin
+    from t2biped.gaits.preview import plan_preview_walk
+    from t2biped.whole_body import walker_model
+    plan = plan_preview_walk(c.preview.replace(steps=1), c.biped)
+    m = walker_model(c.biped)
+    Mjj = np.diag(pin.crba(m, m.createData(), np.concatenate([plan.base[0], plan.q[0]])))[3:]
+    np.testing.assert_allclose(np.sqrt(o["torque_noise"]) * 0.025 / Mjj, np.sqrt(1e-3), rtol=1e-12)
     c = SimConfig(gait_name="preview", controller="ctc", estimator="srukf", process_noise_on="torque",
                   process_noise_torque=0.04)
-    assert walk_torque_variance(c) == pytest.approx(0.04)
+    np.testing.assert_allclose(walk_torque_variance(c), 0.04)
     assert walk_torque_variance(SimConfig(gait_name="preview", controller="ctc")) is None
     assert walk_run_options(SimConfig(gait_name="preview", controller="ctc", filter_process_noise=1e-9)
                             )["sensing"].filter_q == pytest.approx(1e-9)

@@ -121,8 +121,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
-    """``t2biped run --filter-q``: a variance as before, or ``auto`` (the preview walk: sigma_a chosen
-    from the NIS on training seeds, :mod:`t2biped.walk_consistency`)."""
+    """``t2biped run --filter-q``: a variance as before (on the preview walk Q = VAR I_14), or ``auto``
+    (the preview walk: sigma_a per channel chosen by the NEES on training seeds, :mod:`t2biped.walk_consistency`)."""
     action = next(a for a in p._actions if a.dest == "filter_q")
     variance = action.type
 
@@ -130,7 +130,8 @@ def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
         return "auto" if text == "auto" else variance(text)
 
     action.type = variance_or_auto
-    action.help += "; 'auto' with --gait preview: the walk filter's sigma_a whose NIS is consistent on training seeds"
+    action.help += ("; 'auto' with --gait preview: the walk filter's sigma_a per channel whose NEES is consistent "
+                    "on training seeds")
 
 
 def _auto_filter_q(args: argparse.Namespace, config):
@@ -143,7 +144,7 @@ def _auto_filter_q(args: argparse.Namespace, config):
 
     if config.gait_name != "preview" or config.estimator == "none":
         raise UsageError("--filter-q auto chooses the preview walk's filter noise: give --gait preview and "
-                         "--estimator joint-kf or srukf")
+                         "an --estimator other than none")
     sensing, choice = auto_walk_sensing(config.preview.replace(steps=int(config.gait.steps)), config.plant,
                                         config.estimator, config.measurement_noise, config.walk_sensing,
                                         params=config.biped)

@@ -94,7 +94,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     the welded plant's deepest penetration in ``max_swing_depth`` (it cannot
     stop a sole going through the floor).
 
-    ``torque_noise`` (helper B, the ``torque`` reading): a variance ((N m)^2): w ~ N(0, VAR I_6) added
+    ``torque_noise`` (helper B, the ``torque`` reading): a variance ((N m)^2, a number or one per joint): w added
     to the applied joint torque over every hold, drawn from the run's generator after the
     measurement. ``model_error``, ``payload``: the plant built from the perturbed robot of
     :func:`t2biped.uncertainty.plant_params_for_seed` for ``seed``; the plan, the controller and the
@@ -212,7 +212,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
             tau = ctrl(qm, vm, *mid, contacts, share)
         if sensed:
             a_cmd = channel_accel(ctrl.last_acceleration)
-        tau_plant = tau if not torque_noise else tau + math.sqrt(torque_noise) * rng.standard_normal(6)  # (helper B)
+        tau_plant = tau if torque_noise is None else tau + np.sqrt(torque_noise) * rng.standard_normal(6)  # (helper B)
         rep = sim.step(tau_plant, contacts, float(plan.load_share[k]))
         k_done = k + 1
         out["tau"][k], out["q"][k], out["v"][k] = tau, q_true, v_true

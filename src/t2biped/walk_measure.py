@@ -1,6 +1,6 @@
 """The walk's measurements, printed: the noise-free bench, its variants, and the walk under noise
 with each estimator (and ``--filter-q auto``), over seeds. ``python -m t2biped.walk_measure``
-(``--variants``, ``--noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-nees] ...``);
+(``--variants``, ``--noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-CRITERION] ...``);
 the numbers of docs/walking.md come from it.
 """
 
@@ -10,7 +10,7 @@ import numpy as np
 
 from .gaits.preview import PreviewGaitParams
 from .preview_walk import PHASES, format_walk, walk_preview
-from .walk_consistency import auto_walk_sensing, format_choice
+from .walk_consistency import CRITERIA, auto_walk_sensing, format_choice
 from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
 
 __all__ = ["bench_walk", "measure_variants", "measure_noise", "VARIANTS"]
@@ -45,18 +45,23 @@ def measure_variants(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigi
     return "\n".join(lines)
 
 
+def _accel_text(a) -> str:
+    """sigma_a as printed: a number, or one per channel."""
+    return "[" + ", ".join(f"{x:g}" for x in np.atleast_1d(a)) + "]" if np.ndim(a) else f"{float(a):g}"
+
+
 def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] = ("none", "joint-kf", "srukf"),
                   plant: str = "mujoco", measurement_noise: float = 1e-3, sensing: WalkSensing | None = None,
                   gait: PreviewGaitParams | None = None, first_seed: int = 0, filter_q: str | None = None) -> str:
     """The walk under noise, one line per estimator over seeds ``first_seed ..``: steps walked, margins, NEES.
 
-    ``python -m t2biped.walk_measure --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-nees]
+    ``python -m t2biped.walk_measure --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-CRITERION]
     [ACCEL_STD_DOUBLE] [FIRST_SEED]`` (with ``auto``, ACCEL_STD_DOUBLE is a placeholder: give ``-``).
     NEES columns: the mean over every sample of every run, the share of
     samples whose NEES lies in the single-run 95 % band chi^2_14, and the
     share of samples (while every run is up) whose average over the runs
     lies in the Monte Carlo band chi^2_(14 R) / R. ``filter_q`` 'auto'
-    (or 'auto-nees'): sigma_a is first chosen on the training seeds
+    (the default rule, per channel by the NEES; or 'auto-nis', 'auto-nees', 'auto-channel-nis'): sigma_a is first chosen on the training seeds
     (:func:`t2biped.walk_consistency.auto_walk_sensing`, with the first
     filter of ``estimators``), its table printed, and every estimator then
     walks the evaluation seeds with it. NIS columns (the
@@ -68,15 +73,15 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
     sn = WalkSensing() if sensing is None else sensing
     head = []
     if filter_q is not None:
-        if filter_q not in ("auto", "auto-nees"):
-            raise ValueError(f"filter_q must be 'auto' or 'auto-nees', got {filter_q!r}")
+        if filter_q != "auto" and not (filter_q.startswith("auto-") and filter_q[5:] in CRITERIA):
+            raise ValueError(f"filter_q must be 'auto' or 'auto-' and one of {CRITERIA}, got {filter_q!r}")
         trained = next((e for e in estimators if e != "none"), "joint-kf")
         sn, choice = auto_walk_sensing(g, plant, trained, measurement_noise, sn,
-                                       criterion="nees" if filter_q == "auto-nees" else "nis")
+                                       criterion=filter_q[5:] or None)
         head = [format_choice(choice)]
     lines = head + [f"{steps} steps, {seeds} seeds (from {first_seed}), plant {plant}, joint noise variance "
              f"{measurement_noise:g}, IMU pitch {sn.imu_pitch_std:g} rad, gyro {sn.imu_gyro_std:g} rad/s, filter "
-             f"accel std {sn.filter_accel_std:g} rad/s^2 (double support {sn.accel_std(True):g})",
+             f"accel std {_accel_text(sn.accel_std(False))} rad/s^2 (double support {_accel_text(sn.accel_std(True))})",
              "estimator  walked-all  steps-walked(min/median)  min-SS-margin(all/median)  NEES-mean  in-band  "
              "MC-in-band  NEES(stand/single/double)  NIS-mean  NIS-in-band  NIS-MC-in-band  rms-angle  rms-rate  falls-at(s)"]
     for est in estimators:

@@ -4,10 +4,10 @@ estimator: the plant's robot under model error, the ``torque`` reading, the filt
 Readings of the process noise w on the walk (``SimConfig.process_noise_on``):
 
 * ``model``: w only in the filters' Q (the plant is deterministic);
-* ``torque``: a random joint torque w ~ N(0, VAR I_6) added to the applied torque over every
+* ``torque``: a random joint torque w ~ N(0, diag(VAR)) added to the applied torque over every
   25 ms hold, on both plants, drawn from the run's generator after that sample's measurement
-  (so a ``model`` run draws exactly what it drew before); VAR is ``process_noise_torque``, else
-  ``process_noise`` read as (N m)^2.
+  (so a ``model`` run draws exactly what it drew before); VAR is ``process_noise_torque`` on every
+  joint, else per joint the paper loop's scale (:func:`walk_torque_variance`).
 
 ``state`` (w added to the true state) is not offered on the walk: a contact plant's state cannot be
 moved without breaking its contacts.
@@ -15,7 +15,10 @@ moved without breaking its contacts.
 
 from __future__ import annotations
 
+import math
 from typing import Any
+
+import numpy as np
 
 __all__ = ["WALK_READINGS", "plant_robot", "walk_torque_variance", "walk_run_options"]
 
@@ -34,14 +37,31 @@ def plant_robot(params, model_error: float = 0.0, payload: float = 0.0, seed: in
     return plant_params_for_seed(params, float(model_error), float(payload), int(seed))
 
 
-def walk_torque_variance(config) -> float | None:
-    """The ``torque`` reading's variance on the walk ((N m)^2 per joint, per hold), or None (other
-    readings): ``process_noise_torque`` if given, else ``process_noise`` read as a torque variance
-    (w ~ N(0, VAR I_6) added to the applied torque; the paper's 1e-3 is 0.03 N m std)."""
+def walk_torque_variance(config):
+    """The ``torque`` reading's variance on the walk ((N m)^2, per joint and hold: (6,)), or None (other
+    readings, or no noise). ``process_noise_torque`` if given (every joint); else the paper loop's
+    scale (:func:`t2biped.build.torque_noise`): sigma_j = sqrt(q_r) M_jj(q0) / T, q_r the rate
+    variance (``rate_noise``, paper 1e-3), M_jj the walker's joint inertia at the plan's initial
+    state: over one hold its direct effect on joint j's rate, the others locked, is the paper's
+    0.032 rad/s. (One variance for all joints would be meaningless here: the foot's inertia is
+    hundreds of times the trunk-side joints' smaller, so 1e-3 (N m)^2 tips the robot at once.)"""
     if config.process_noise_on != "torque":
         return None
-    v = config.process_noise if config.process_noise_torque is None else config.process_noise_torque
-    return float(v) if v else None
+    if config.process_noise_torque is not None:
+        return np.full(6, float(config.process_noise_torque)) if config.process_noise_torque else None
+    if not config.rate_noise:
+        return None
+    import pinocchio as pin
+
+    from .gaits.preview import plan_preview_walk
+    from .whole_body import walker_model
+
+    g = config.preview.replace(steps=1)
+    plan = plan_preview_walk(g, config.biped)
+    m = walker_model(config.biped)
+    M = pin.crba(m, m.createData(), np.concatenate([plan.base[0], plan.q[0]]))
+    sigma = math.sqrt(config.rate_noise) * np.diag(M)[3:9] / g.sample_time
+    return sigma ** 2
 
 
 def walk_run_options(config) -> dict[str, Any]:
