@@ -13,7 +13,7 @@ from .preview_walk import PHASES, format_walk, walk_preview
 from .walk_consistency import CRITERIA, auto_walk_sensing, format_choice
 from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
 
-__all__ = ["bench_walk", "measure_variants", "measure_noise", "VARIANTS"]
+__all__ = ["bench_walk", "measure_variants", "measure_noise", "measure_readings", "VARIANTS"]
 
 
 def bench_walk(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
@@ -111,9 +111,35 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
     return "\n".join(lines)
 
 
+def measure_readings(steps: int = 10, seeds: int = 10, plant: str = "mujoco", estimator: str = "srukf",
+                     model_error: float = 0.1) -> str:
+    """The walk under the ``torque`` reading (the paper loop's scale) and under model error, with the
+    filters' sigma_a chosen by ``--filter-q auto`` (training seeds 1000-1004), over seeds 0 ..:
+    ``python -m t2biped.walk_measure --readings STEPS SEEDS [PLANT] [ESTIMATOR] [MODEL_ERROR]``."""
+    from .sim import SimConfig
+    from .walk_consistency import format_runs
+    from .walk_readings import walk_torque_variance
+
+    g = PreviewGaitParams(steps=steps)
+    sn, choice = auto_walk_sensing(g, plant, estimator)
+    tv = walk_torque_variance(SimConfig(gait_name="preview", controller="ctc", process_noise_on="torque"))
+    lines = [format_choice(choice).splitlines()[0]]
+    for name, kw in (("model", {}), ("torque (paper scale)", {"torque_noise": tv}),
+                     (f"model error {model_error:g}", {"model_error": model_error})):
+        rs = [walk_preview(g, plant, measurement_noise=1e-3, sensing=sn, estimator=estimator, seed=s, **kw)
+              for s in range(seeds)]
+        falls = sorted(round(r.summary["fall_time"], 2) for r in rs if r.summary["fell"])
+        lines.append(f"{plant}, {estimator}, {name}: {format_runs(rs)}; falls at {falls}")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
+    if "--readings" in sys.argv:
+        args = [a for a in sys.argv[1:] if a != "--readings"]
+        print(measure_readings(int(args[0]), int(args[1]), *(args[2:4]), *(float(a) for a in args[4:5])))
+        sys.exit(0)
     if "--noise" in sys.argv:
         args = [a for a in sys.argv[1:] if a != "--noise"]
         steps, seeds = (int(args[0]) if args else 10), (int(args[1]) if len(args) > 1 else 20)
