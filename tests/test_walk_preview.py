@@ -105,7 +105,7 @@ def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
     assert "gait_name" not in SimConfig().to_dict() and "preview" not in SimConfig().to_dict()
     with pytest.raises(ParameterError, match="ctc"):
         SimConfig(gait_name="preview", process_noise=0, measurement_noise=0)
-    with pytest.raises(ParameterError, match="'model' reading"):  # noise is allowed (issue 22), on the filter's Q
+    with pytest.raises(ParameterError, match="readings"):  # noise is allowed (issue 22): 'model' and 'torque' on the walk
         SimConfig(gait_name="preview", controller="ctc", estimator="none", process_noise_on="state")
     with pytest.raises(ParameterError, match="gait_name"):
         SimConfig(gait_name="kajita")
