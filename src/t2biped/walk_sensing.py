@@ -36,10 +36,16 @@ sigma_a^2 T: ``Q = sigma_a^2 [[T^4/3, T^3/2], [T^3/2, T^2]]`` per channel
 (full rank; the piecewise-constant ``sigma_a^2 G G^T``, ``G = [T^2/2, T]``,
 is rank 1 and ties each angle increment to its rate increment exactly,
 which the walk's truth does not obey: its NEES stayed at 25 for dimension
-14 however large sigma_a). :class:`JointKF` is this model's Kalman
-filter (block-diagonal, so one 2-state filter per channel, the DESIGN.md
-prototype); :class:`WalkSRUKF` runs the project's SRUKF on the same model
-(it reduces to the same filter on a linear model, to rounding). At the
+14 however large sigma_a). sigma_a may be one number or one per channel
+(:attr:`WalkSensing.channel_accel_std`: the walk's unmodelled acceleration
+differs by an order of magnitude between the stance leg, the swing leg and
+the trunk), per hold class (single / double support); or Q is fixed at
+``filter_q`` I_14 (the paper's Q read per channel). :class:`JointKF` is
+this model's Kalman filter (block-diagonal, so one 2-state filter per
+channel, the DESIGN.md prototype); :class:`WalkFilter` runs the project's
+SRUKF, UKF, EKF or particle filter (:mod:`t2biped.estimation`, public API)
+on the same model (the Gaussian ones reduce to the same filter on a linear
+model, to rounding). At the
 exchange the channels are relabelled by the plant's mirror map (joints
 ``q+_i = -q-_(5-i)``, the trunk pitch is absolute and stays).
 
