@@ -173,7 +173,7 @@ def test_compare_types_on_the_walk_end_to_end(tmp_path, fuzzy_walk_stand_in):
     from t2biped.fuzzy import load_preset
 
     result = run_walk_type_comparison(tmp_path, plants=["rigid"], readings=["model"], model_errors=[0.0, 0.1],
-                                      steps=2, budget=24, popsize=1, train_seeds=2, holdout=3, log=lambda *_: None,
+                                      steps=2, budget=24, popsize=1, train_seeds=2, holdout=3, log=lambda *_: None, template="calibrated",
                                       backend=Backend(jobs=1))  # in this process, where the stand-in is
     ran = [r for r in result.rows if r["model_error"] == 0.0]
     other = [r for r in result.rows if r["model_error"] == 0.1]

@@ -134,4 +134,7 @@ def test_the_cli_walks_with_each_new_estimator(estimator, tmp_path, capsys):
                "--noise", "paper", "--steps", "1", "--seed", "2", "--out", str(tmp_path / "r.npz")])
     out = capsys.readouterr().out
     assert rc == 0, out
-    assert f"estimator {estimator}" in out and "NEES mean" in out and "walked 1 of 1" in out
+    from t2biped.loop.registry import estimator_kind
+
+    assert f"on {estimator_kind(estimator).text}" in out and "NEES (consistency" in out
+    assert "verdict: WALKED 1 OF 1 STEPS" in out
