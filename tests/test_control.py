@@ -2,7 +2,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.control import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
+from t2biped.control.joint import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from t2biped.errors import ParameterError
 from t2biped.gait import plan_step
 from t2biped.robot.model import mass_matrix

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import RK45, solve_ivp
 
-from t2biped.dynamics import TABLEAUS, BipedProcess, MeasurementModel
+from t2biped.dynamics.process import TABLEAUS, BipedProcess, MeasurementModel
 from t2biped.errors import ParameterError, ShapeError
 from t2biped.robot.model import stance_model
 

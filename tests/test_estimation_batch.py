@@ -172,7 +172,7 @@ def test_batch_srukf_gain_equals_single() -> None:
 
 @pytest.fixture(scope="module")
 def biped():
-    from t2biped.dynamics import BipedProcess
+    from t2biped.dynamics.process import BipedProcess
 
     return BipedProcess()
 

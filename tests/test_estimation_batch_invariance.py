@@ -22,7 +22,7 @@ Q, R = 1e-3 * np.eye(12), 1e-3 * np.eye(12)
 
 @pytest.fixture(scope="module")
 def biped():
-    from t2biped.dynamics import BipedProcess
+    from t2biped.dynamics.process import BipedProcess
 
     return BipedProcess()
 

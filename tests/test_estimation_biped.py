@@ -1,4 +1,4 @@
-"""The estimators on the biped's process model (t2biped.dynamics), and the benchmark."""
+"""The estimators on the biped's process model (t2biped.dynamics.process), and the benchmark."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from scipy.stats import chi2
 
-from t2biped.dynamics import BipedProcess, MeasurementModel
+from t2biped.dynamics.process import BipedProcess, MeasurementModel
 from t2biped.estimation import EKF, SRUKF, UKF
 from t2biped.estimation.bench import format_report, run_benchmark
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import _loop_reference as ref
-from t2biped.io import load_run, record_differences
+from t2biped.records.run_files import load_run, record_differences
 from t2biped.sim import simulate
 
 #: Arrays the records gained after the base commit (new quantities, new names): the

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from t2biped.dynamics import MeasurementModel
+from t2biped.dynamics.process import MeasurementModel
 from t2biped.errors import ParameterError
 from t2biped.estimation import SRUKF, ParticleFilter
 

@@ -1,4 +1,4 @@
-"""Tests of t2biped.exchange (support exchange at touch-down) against
+"""Tests of t2biped.dynamics.exchange (support exchange at touch-down) against
 independent truth: Pinocchio FK of the old and the new stance model, the
 trunk-rooted floating model with a directly solved impact (CRBA, frame
 Jacobian, KKT), closed forms (energy, momentum), finite differences."""
@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 
 from t2biped.errors import ParameterError, ShapeError
-from t2biped.exchange import (PI, PI_Q, SUPPORTS, exchange_jacobian, impact_map, impact_velocity_derivatives,
+from t2biped.dynamics.exchange import (PI, PI_Q, SUPPORTS, exchange_jacobian, impact_map, impact_velocity_derivatives,
                               mirror_q, mirror_state, released_model)
-from t2biped.exchange_maps import map_covariance, map_mean, map_sqrt
+from t2biped.dynamics.exchange_maps import map_covariance, map_mean, map_sqrt
 from t2biped.gait import joints_from_links, leg_ik, plan_step
 from t2biped.robot.model import mass_matrix, stance_to_floating, total_com
 from t2biped.robot.params import DEFAULT_PARAMS
@@ -325,7 +325,7 @@ def tracked_touchdown():
     """The true state at the first touch-down of a noise-free 3-step paper
     walk on the welded plant (computed torque): the tracking error leaves
     the landing foot about 1 mm through the floor, pitched about 1 deg."""
-    import t2biped.touchdown as exchange_module
+    import t2biped.dynamics.touchdown as exchange_module
     from t2biped.gait import GaitParams
     from t2biped.sim import SimConfig, simulate
 
@@ -351,7 +351,7 @@ def _world_com(model, data, q, shift=0.0):
 
 
 def test_tracked_touchdown_lands_flat_pushes_and_keeps_the_com(stance, tracked_touchdown):
-    from t2biped.touchdown import touchdown_map
+    from t2biped.dynamics.touchdown import touchdown_map
 
     model, data = stance
     x, rec = tracked_touchdown
@@ -396,7 +396,7 @@ def test_tracked_touchdown_lands_flat_pushes_and_keeps_the_com(stance, tracked_t
 
 
 def test_tracked_touchdown_of_a_flat_landing_is_the_impact_map(states):
-    from t2biped.touchdown import touchdown_map
+    from t2biped.dynamics.touchdown import touchdown_map
 
     for name in ("nominal", "down", "random0"):
         x = states[name]

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from t2biped.records.run_files import load_run
-from t2biped.zmp import margin
+from t2biped.robot.zmp import margin
 
 from t2biped.experiments.cli import add_parsers
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from t2biped.cli import main as cli
-from t2biped.io import load_run
+from t2biped.records.run_files import load_run
 from t2biped.sim import summarize
 
 

@@ -133,7 +133,7 @@ def test_world_geometry_is_continuous_at_every_exchange(stance, gait):
         assert np.allclose(after["ankle", 1 - walk.stance_leg[k]], walk.swing_ankle[k], atol=1e-12)
         assert np.allclose(after["hip", None, "v"], walk.hip_d[k], atol=1e-12)
         assert np.allclose(before["hip", None, "v"], one.hip_d[-1], atol=1e-12)
-        # the joint angles relabel by the mirror q' = -reverse(q) (t2biped.exchange)
+        # the joint angles relabel by the mirror q' = -reverse(q) (t2biped.dynamics.exchange)
         assert np.allclose(walk.q[k], -one.q[-1][::-1], atol=1e-14)
         assert np.allclose(walk.qd[k], -one.qd[-1][::-1], atol=1e-12)
 

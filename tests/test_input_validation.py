@@ -18,7 +18,7 @@ from t2biped.robot.model import (check_data, forward_dynamics, frame_position, l
                            mass_matrix, total_com)
 from t2biped.robot.params import BipedParams
 from t2biped.robot.urdf import generate
-from t2biped.zmp import ground_wrench, zmp, zmp_from_rnea, zmp_link_sum
+from t2biped.robot.zmp import ground_wrench, zmp, zmp_from_rnea, zmp_link_sum
 
 
 # --- 10. km_cos: firing strengths are scale-invariant ------------------------------------

@@ -2,8 +2,8 @@
 
 import pytest
 
-from t2biped.dynamics import DEFAULT_SUBSTEPS
-from t2biped.integration import FILTER_BAR, PLANT_BAR, choose, measure, sample_states
+from t2biped.dynamics.process import DEFAULT_SUBSTEPS
+from t2biped.dynamics.integration import FILTER_BAR, PLANT_BAR, choose, measure, sample_states
 from t2biped.sim import SimConfig
 
 

@@ -1,4 +1,5 @@
-"""The package layout of issue 20: robot/ and records/ stand on their own, and a built wheel carries them.
+"""The package layout of issue 20: robot/, records/, dynamics/ and control/ stand on their own, and a built
+wheel carries them.
 
 The old paths' aliases are tested in ``test_layout_aliases.py``; this module stays once they are gone.
 E-rewrite: keep (it names the old paths on purpose: to find them).
@@ -23,11 +24,17 @@ REPO = SRC.parent.parent
 
 #: the modules of the two packages (dotted, without the package itself).
 NEW_PACKAGES = {
-    "robot": ("params", "urdf", "mjcf", "_xml", "model", "uncertainty"),
+    "robot": ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "zmp"),
     "records": ("run_files", "record", "safe_files", "metrics"),
+    "dynamics": ("process", "integration", "exchange", "exchange_maps", "touchdown"),
+    "control": ("joint", "ik_box", "stability"),
 }
-#: the top-level names they had before the move.
-OLD_NAMES = ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "io", "record", "fileio", "metrics")
+#: the top-level names they had before the move (aliases at the old paths).
+OLD_NAMES = ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "io", "record", "fileio", "metrics",
+             "integration", "exchange", "exchange_maps", "touchdown", "zmp", "ik_box", "stability")
+#: old modules whose names are now packages: the package re-exports the old module's names until the
+#: rewrite; a moved module imports them from the new module, never through the package.
+OLD_MODULES_NOW_PACKAGES = ("dynamics", "control")
 
 
 def _imported_modules(text: str, package: tuple[str, ...]) -> set[str]:
@@ -50,6 +57,27 @@ def test_moved_module_names_no_old_path(package, module):
     text = (SRC / package / f"{module}.py").read_text()
     old = {f"t2biped.{n}" for n in OLD_NAMES}
     assert not (_imported_modules(text, ("t2biped", package)) & old), f"{package}/{module} imports an alias"
+    assert not _names_from_reexporting_packages(text, ("t2biped", package)), \
+        f"{package}/{module} imports a name through a package's re-exports"
+
+
+def _names_from_reexporting_packages(text: str, package: tuple[str, ...]) -> set[str]:
+    """``pkg.name`` for every ``from <dynamics|control> import name`` of a name that is no submodule."""
+    out = set()
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.ImportFrom):
+            base = list(package[: len(package) - node.level + 1]) if node.level else []
+            target = ".".join(base + ([node.module] if node.module else []))
+            for pkg in OLD_MODULES_NOW_PACKAGES:
+                if target == f"t2biped.{pkg}":
+                    out.update(f"{target}.{a.name}" for a in node.names if a.name not in NEW_PACKAGES[pkg])
+    return out
+
+
+def test_reexport_check_sees_a_name_through_the_package():
+    probe = ("from ..dynamics import BipedProcess\nfrom ..dynamics import integration\n"
+             "from .joint import PID\nfrom ..control.joint import PID\n")
+    assert _names_from_reexporting_packages(probe, ("t2biped", "control")) == {"t2biped.dynamics.BipedProcess"}
 
 
 def test_resolver_sees_a_relative_import_of_an_old_path():

@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.control import computed_torque
-from t2biped.model import landmarks, stance_model
+from t2biped.control.joint import computed_torque
+from t2biped.robot.model import landmarks, stance_model
 from t2biped.sim import SimConfig, simulate, simulate_many
-from t2biped.zmp import _ground_wrench_unchecked, _wrench_constants, ground_wrench
+from t2biped.robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_wrench
 
 SEEDS = list(range(16))
 

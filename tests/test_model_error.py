@@ -7,7 +7,7 @@ from t2biped.errors import ParameterError
 from t2biped.robot.model import stance_model
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
 from t2biped.robot.uncertainty import plant_params_for_seed
-from t2biped.zmp import zmp
+from t2biped.robot.zmp import zmp
 
 
 def test_zero_width_is_the_nominal_run_bit_for_bit():

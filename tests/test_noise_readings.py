@@ -15,7 +15,7 @@ from t2biped.errors import ParameterError
 from t2biped.experiments.stats import rate_ci
 from t2biped.robot.model import stance_model
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize, torque_noise
-from t2biped.zmp import margin
+from t2biped.robot.zmp import margin
 
 MODEL = stance_model()
 DATA = MODEL.createData()
@@ -79,7 +79,7 @@ def test_torque_reading_q_is_the_induced_covariance():
     np.testing.assert_allclose(sigma, np.sqrt(1e-3) * np.diag(M) / config.gait.dt, rtol=1e-12)
     rng = np.random.default_rng(1)
     n = 4000
-    from t2biped.dynamics import BipedProcess
+    from t2biped.dynamics.process import BipedProcess
 
     f = BipedProcess(MODEL, dt=config.gait.dt)
     dtau = rng.standard_normal((n, 6)) * sigma

@@ -17,7 +17,7 @@ import pytest
 
 from t2biped.build import make_plant
 from t2biped.config import SimConfig
-from t2biped.control import feedforward_torques
+from t2biped.control.joint import feedforward_torques
 from t2biped.gait import plan_step
 from t2biped.loop.registry import PLANT_KINDS, plant_kind, resolve
 from t2biped.robot.model import stance_model

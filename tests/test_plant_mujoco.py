@@ -9,14 +9,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.control import computed_torque, feedforward_torques
+from t2biped.control.joint import computed_torque, feedforward_torques
 from t2biped.errors import ParameterError, ShapeError
 from t2biped.gait import plan_at, plan_step
 from t2biped.robot.mjcf import MJCF_FILE, ContactParams, generate_mjcf
 from t2biped.robot.model import STANCE_JOINTS, total_com
 from t2biped.robot.params import BipedParams
 from t2biped.plants.mujoco import FallCriterion, MujocoPlant
-from t2biped.zmp import ground_wrench, zmp
+from t2biped.robot.zmp import ground_wrench, zmp
 
 REPO = Path(__file__).resolve().parents[1]
 LINKS = ("stance_foot", "stance_shank", "stance_thigh", "trunk", "swing_thigh", "swing_shank", "swing_foot")

@@ -11,7 +11,7 @@ from t2biped.gait import GaitParams
 from t2biped.records.run_files import records_equal
 from t2biped.robot.model import stance_model
 from t2biped.sim import SimConfig, parse_noise, simulate, summarize
-from t2biped.zmp import margin, zmp, zmp_link_sum
+from t2biped.robot.zmp import margin, zmp, zmp_link_sum
 
 NOISE_FREE = dict(process_noise=0.0, measurement_noise=0.0)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
-from t2biped.zmp import margin
+from t2biped.robot.zmp import margin
 
 
 @pytest.fixture(scope="module")

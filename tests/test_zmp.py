@@ -4,7 +4,7 @@ import pytest
 
 from t2biped.errors import ShapeError
 from t2biped.robot.model import stance_to_floating, total_com
-from t2biped.zmp import margin, mzsm, zmp, zmp_from_rnea, zmp_link_sum
+from t2biped.robot.zmp import margin, mzsm, zmp, zmp_from_rnea, zmp_link_sum
 
 G = 9.81
 

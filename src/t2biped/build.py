@@ -58,7 +58,7 @@ def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
         inertia = np.diag(mass_matrix(model, model.createData(), x0[:6]))
         sigma = math.sqrt(config.rate_noise) * inertia / config.gait.dt
     if process is None:
-        from .dynamics import BipedProcess
+        from .dynamics.process import BipedProcess
 
         process = BipedProcess(model, dt=config.gait.dt)
     _, G = process.jacobian(x0, tau0)

@@ -46,7 +46,7 @@ plan repeated in each step's own stance frame (the gait is periodic there,
 checked by :meth:`GaitParams.check_periodic`), world positions shifted by
 the stance ankle, which advances ``step_advance`` = swing_end = 0.1 m per
 step. Each touch-down is kept once, as the first sample of the step it
-starts (after the support exchange of :mod:`t2biped.exchange`); see
+starts (after the support exchange of :mod:`t2biped.dynamics.exchange`); see
 :class:`WalkPlan`.
 
 Joint angles (analytic two-link IK, knee forward)
@@ -96,7 +96,7 @@ import numpy as np
 
 from .choices import MAX_STEPS
 from .errors import ParameterError
-from .ik_box import (DEFAULT_MAX_LEAN, planar_fk, set_trunk_pitch, trunk_com_height,  # noqa: F401
+from .control.ik_box import (DEFAULT_MAX_LEAN, planar_fk, set_trunk_pitch, trunk_com_height,  # noqa: F401
                      trunk_com_x, trunk_reference)
 from .leg_ik import _du, _u, joints_from_links, leg_fk, leg_ik, leg_ik_derivatives  # noqa: F401
 from .robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields

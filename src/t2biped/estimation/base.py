@@ -192,7 +192,7 @@ class Estimator(FilterpyReadouts, abc.ABC):
     def relabel(self, g: Callable[[np.ndarray], np.ndarray], jacobian: Any) -> None:
         r"""Carry the current estimate across a known map :math:`x \mapsto g(x)`.
 
-        Used at a support exchange (:mod:`t2biped.exchange`): the impact and
+        Used at a support exchange (:mod:`t2biped.dynamics.exchange`): the impact and
         the relabelling of the legs act on the state between two samples.
         Mean :math:`\hat x \leftarrow g(\hat x)`; covariance
         :math:`P \leftarrow J P J^T`, :math:`J = \partial g/\partial x` at

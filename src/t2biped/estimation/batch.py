@@ -50,7 +50,7 @@ runs only and counted in their ``n_recoveries``. With
 update only (counted in ``n_skipped_updates``).
 
 The process model must accept per-state inputs ``u`` of shape (N, nu)
-when ``U`` is given per run (``t2biped.dynamics.BipedProcess`` does); a
+when ``U`` is given per run (``t2biped.dynamics.process.BipedProcess`` does); a
 1-D ``U`` is passed unchanged, as the single filters pass ``u``.
 
 Particle filter: not vectorized yet. Run B :class:`~.pf.ParticleFilter`

@@ -9,7 +9,7 @@ particle filter on
     kappa = 0) measured in the same run as the peer;
 (a') ``linear12_m12``: the same model with the whole state measured,
     y = x + v (m = 12, the biped's measurement), filterpy again the peer;
-(b) ``biped``: the biped's process model :class:`t2biped.dynamics.BipedProcess`
+(b) ``biped``: the biped's process model :class:`t2biped.dynamics.process.BipedProcess`
     (12 states, 6 torques, defaults) with the paper's y = x + v and
     Q = R = 1e-3 I. The truth follows a computed-torque loop around a bent
     pose; every filter sees the same torques and measurements.
@@ -198,7 +198,7 @@ def _bench_linear(repeats: int, seed: int, rounds: int, m: int = 6) -> dict[str,
 def _bench_biped(repeats: int, seed: int, rounds: int) -> dict[str, Any]:
     import pinocchio as pin
 
-    from ..dynamics import BipedProcess, MeasurementModel
+    from ..dynamics.process import BipedProcess, MeasurementModel
 
     proc = BipedProcess()
     meas = MeasurementModel(dim_x=proc.nx)
@@ -277,7 +277,7 @@ def _bench_batched(repeats: int, seed: int, rounds: int, batch_sizes: tuple[int,
     on B (2n+1) states (``BipedProcess.acceleration``), measured in the same
     round as the filter. Steps per pass: min(repeats, max(5, 2000 // B)).
     """
-    from ..dynamics import BipedProcess
+    from ..dynamics.process import BipedProcess
     from .batch import BatchSRUKF
 
     proc = BipedProcess()

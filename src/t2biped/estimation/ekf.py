@@ -14,9 +14,9 @@ semidefinite under rounding and for any gain)::
     P   = (I - K H) P^- (I - K H)^T + K R K^T
 
 Jacobians: pass ``F_jac(x, u) -> (n, n)`` and ``H_jac(x) -> (m, n)`` (for
-the biped, :meth:`t2biped.dynamics.BipedProcess.state_jacobian`, which
+the biped, :meth:`t2biped.dynamics.process.BipedProcess.state_jacobian`, which
 differentiates the integrator analytically through Pinocchio's ABA
-derivatives, and :meth:`t2biped.dynamics.MeasurementModel.jacobian`). If
+derivatives, and :meth:`t2biped.dynamics.process.MeasurementModel.jacobian`). If
 omitted, they are central finite differences, evaluated together with
 the nominal point in a single batched call of the model on 2n + 1
 states; step :math:`h_j = \epsilon^{1/3} \max(1, |x_j|)`

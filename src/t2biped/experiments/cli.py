@@ -132,7 +132,7 @@ def _run_experiment(args: argparse.Namespace, run: Any) -> Any:
 def _check_folders(args: argparse.Namespace) -> None:
     """Refuse --out and --save-runs paths that exist and are not folders,
     naming the option, before any run."""
-    from ..fileio import check_output_dir
+    from ..records.safe_files import check_output_dir
 
     check_output_dir(args.out, "--out")
     if args.save_runs is not None:

@@ -13,7 +13,7 @@ from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-from ..fileio import Staged, atomic_write, check_output_dir, commit, discard, stage
+from ..records.safe_files import Staged, atomic_write, check_output_dir, commit, discard, stage
 
 __all__ = ["output_set", "atomic_write_bytes", "atomic_write_text", "write_csv", "markdown_table",
            "fmt", "fmt_ci", "ensure_dir", "save_figure"]
@@ -72,7 +72,7 @@ def output_set() -> Iterator[list[Path]]:
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file and a rename, so a
     crash mid-write leaves the old file or the new one, never half of one
-    (:func:`t2biped.fileio.atomic_write`: refuses a directory or a
+    (:func:`t2biped.records.safe_files.atomic_write`: refuses a directory or a
     non-regular target such as ``/dev/null`` or a FIFO; an error names
     ``path``). Inside :func:`output_set` the file is only staged."""
     pending = _PENDING.get()

@@ -35,8 +35,8 @@ def replay_estimator(record: Any, config: Any,
     records it).
     """
     from .. import sim
-    from ..dynamics import BipedProcess
-    from ..model import stance_model
+    from ..dynamics.process import BipedProcess
+    from ..robot.model import stance_model
 
     target = replace(config, estimator=estimator)
     filter_kwargs = {} if target.filter_substeps is None else {"substeps": target.filter_substeps}
@@ -104,7 +104,7 @@ def run_replay(spec: Any) -> tuple[dict[str, Any], dict[str, float], Any]:
     replaced by the replayed estimator's, so that ``summarize`` on it gives
     the summary back.
     """
-    from ..io import RunRecord
+    from ..records.run_files import RunRecord
     from ..sim import SimConfig, simulate
     from .summary import summary_from_record
 

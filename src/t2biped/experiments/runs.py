@@ -292,7 +292,7 @@ def run_spec(spec: RunSpec, index: int = 0) -> RunResult:
 def _save(result: RunResult, record: Any) -> None:
     save_dir = result.spec.options.get("save_dir")
     if save_dir:
-        from ..io import save_run
+        from ..records.run_files import save_run
 
         # A failed save must not lose the run's summary (or the grid's).
         try:

@@ -135,7 +135,7 @@ def count_batch(config: Any, seeds: Sequence[int]) -> dict[str, Any]:
     evaluations), ``sizes`` (batch size -> calls), ``run_samples`` (samples
     summed over the runs), and the independent counts of the objects
     themselves: ``process_n_aba`` (the filter's and look-ahead's
-    :class:`~t2biped.dynamics.BipedProcess`), ``plant_n_aba`` (the plant's).
+    :class:`~t2biped.dynamics.process.BipedProcess`), ``plant_n_aba`` (the plant's).
     """
     from .lockstep import build_parts, build_stages, initial_state, run_stages
 
@@ -254,7 +254,7 @@ def price_aba(sizes: Sequence[int], rounds: int = 3) -> dict[str, Any]:
 
 def _pricer() -> _Pricer:
     from ..config import SimConfig
-    from ..control import feedforward_torques
+    from ..control.joint import feedforward_torques
     from .lockstep import _setup
 
     config = SimConfig()

@@ -23,15 +23,15 @@ import numpy as np
 
 from ..build import _noise_covariances, make_batch_estimator, make_estimator, make_flc, make_plant, torque_noise
 from ..config import SimConfig
-from ..control import PID, ComputedTorqueGains, feedforward_torques
-from ..dynamics import BipedProcess
+from ..control.joint import PID, ComputedTorqueGains, feedforward_torques
+from ..dynamics.process import BipedProcess
 from ..errors import ParameterError
-from ..exchange import exchange_jacobian
-from ..touchdown import touchdown_map
+from ..dynamics.exchange import exchange_jacobian
+from ..dynamics.touchdown import touchdown_map
 from ..gait import GaitParams, set_trunk_pitch, trunk_reference
-from ..io import RunRecord
-from ..model import landmarks, stance_model
-from ..params import BipedParams
+from ..records.run_files import RunRecord
+from ..robot.model import landmarks, stance_model
+from ..robot.params import BipedParams
 from ..walk_plan import plan_walk
 from . import stages as st
 from .estimators import BatchedBank, EstimatorBank, PerRunBank

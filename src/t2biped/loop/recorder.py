@@ -6,9 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from ..io import RunRecord
-from ..metrics import run_metrics
-from ..zmp import margin
+from ..records.run_files import RunRecord
+from ..records.metrics import run_metrics
+from ..robot.zmp import margin
 from .state import BatchState
 
 __all__ = ["RECORD_ROWS", "allocate_rows", "finish_records"]

@@ -37,10 +37,10 @@ from typing import Any, Callable
 import numpy as np
 import pinocchio as pin
 
-from ..control import _computed_torque_unchecked, _triangles
+from ..control.joint import _computed_torque_unchecked, _triangles
 from ..gait import set_trunk_pitch, trunk_reference
-from ..model import _total_com_unchecked, check_data, total_com
-from ..zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
+from ..robot.model import _total_com_unchecked, check_data, total_com
+from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
 from .estimators import EstimatorBank
 from .state import BatchState
 
@@ -83,7 +83,7 @@ def _flat_foot_zmp_unchecked(model: pin.Model, data: pin.Data, state: np.ndarray
 
 def _checked_once(model: pin.Model, data: pin.Data) -> tuple[float, ...]:
     """Check ``data`` against ``model`` where a stage is built (its hot path does not); returns
-    the model's gravity and static-body wrench (:func:`~t2biped.zmp._wrench_constants`)."""
+    the model's gravity and static-body wrench (:func:`~t2biped.robot.zmp._wrench_constants`)."""
     check_data(model, data)
     return _wrench_constants(model)
 
@@ -181,7 +181,7 @@ class TrunkTarget:
         model, data = self.model, self.data
         hip, ankle = self._ids
         for b in idx:
-            # the two landmarks the FLC reads (t2biped.model.landmarks "hip" and "swing_ankle"):
+            # the two landmarks the FLC reads (t2biped.robot.model.landmarks "hip" and "swing_ankle"):
             # the joint placements and the one frame, the same numbers as all frames' FK
             pin.forwardKinematics(model, data, state.source[b, :6])
             pin.updateFramePlacement(model, data, ankle)
@@ -312,7 +312,7 @@ class PlantStep:
         rec, run = state.rec, state.runs[b]
         model, data = self.model, self.data
         constants, swing_heel, swing_toe = self._consts
-        # the swing sole's two landmarks (t2biped.model.landmarks): the same numbers as all frames' FK
+        # the swing sole's two landmarks (t2biped.robot.model.landmarks): the same numbers as all frames' FK
         pin.forwardKinematics(model, data, x[:6])
         pin.updateFramePlacement(model, data, swing_heel)
         pin.updateFramePlacement(model, data, swing_toe)
@@ -338,7 +338,7 @@ class PlantStep:
             state.active[b] = False
 
     def _tipped(self, x_zmp: float) -> bool:
-        """margin(x_zmp) < 0 (eq. 3), without :func:`~t2biped.zmp.margin`'s checks for a finite ZMP;
+        """margin(x_zmp) < 0 (eq. 3), without :func:`~t2biped.robot.zmp.margin`'s checks for a finite ZMP;
         a NaN or inf goes through it and raises as before."""
         if not math.isfinite(x_zmp):
             return bool(margin(x_zmp, self.heel, self.toe) < 0)

@@ -1,7 +1,7 @@
 """Wall time of one 41-sample step on the MuJoCo plant against the rigid plant.
 
 Both plants start from the plan's first state and get the plan's inverse
-dynamics torques :func:`t2biped.control.feedforward_torques` at the sample
+dynamics torques :func:`t2biped.control.joint.feedforward_torques` at the sample
 times of :func:`t2biped.gait.plan_step` (T = 0.025 s):
 
 * ``mode="open_loop"``: those torques alone. The MuJoCo robot then
@@ -27,12 +27,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..control import computed_torque, feedforward_torques
+from ..control.joint import computed_torque, feedforward_torques
 from ..errors import ParameterError
 from ..loop.registry import PLANT_KINDS
 from ..gait import GaitParams, GaitPlan, plan_step
-from ..mjcf import ContactParams
-from ..model import stance_model
+from ..robot.mjcf import ContactParams
+from ..robot.model import stance_model
 from .mujoco import MujocoPlant
 from .plant import Plant
 from .rigid import RigidPlant

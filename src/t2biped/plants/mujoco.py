@@ -1,9 +1,9 @@
 r"""A contact plant: the biped in MuJoCo, the stance foot free on a ground plane.
 
-The robot is :func:`t2biped.mjcf.generate_mjcf`: the stance foot on a
+The robot is :func:`t2biped.robot.mjcf.generate_mjcf`: the stance foot on a
 planar base (x, z, pitch), then the stance model's six joints, so
 ``qpos[3:9], qvel[3:9]`` are the joint state x of
-:func:`t2biped.model.stance_model`. One ``MjData`` per run; a sample holds
+:func:`t2biped.robot.model.stance_model`. One ``MjData`` per run; a sample holds
 the torque over T with ``mj_step(model, data, T / timestep)`` (MuJoCo's
 own loop over substeps).
 
@@ -19,7 +19,7 @@ What :meth:`MujocoPlant.step` reports, at the start of the hold (after
   points only: the planar base, not the ground, carries the roll moment.
   The contact is soft: when the torque switches, the foot briefly takes up
   about 1 - solimp[0] of its unconstrained acceleration, so at that
-  instant the CoP differs from the welded-foot ZMP (:func:`t2biped.zmp.zmp`
+  instant the CoP differs from the welded-foot ZMP (:func:`t2biped.robot.zmp.zmp`
   of x and ``acceleration``) by up to a few mm; the difference decays with
   the contact time constant (2 substeps) and is below 0.1 mm 5 ms into a
   hold (``tests/test_plant_mujoco.py``);
@@ -52,8 +52,8 @@ import mujoco
 import numpy as np
 
 from ..errors import ParameterError, ShapeError
-from ..mjcf import DEFAULT_CONTACT, ContactParams, generate_mjcf
-from ..params import BipedParams, DEFAULT_PARAMS
+from ..robot.mjcf import DEFAULT_CONTACT, ContactParams, generate_mjcf
+from ..robot.params import BipedParams, DEFAULT_PARAMS
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["MujocoPlant", "FallCriterion", "FootContact", "ContactParams"]
@@ -218,7 +218,7 @@ class MujocoPlant(Plant):
         Both feet are the same box, so the old stance foot simply becomes the
         body called ``swing_foot``.
         """
-        from ..exchange import mirror_q
+        from ..dynamics.exchange import mirror_q
 
         B = self.n_runs
         out = Exchange(stance_x=np.full(B, np.nan), energy_lost=np.full(B, np.nan),

@@ -11,7 +11,7 @@ contact) and whether the robot fell during the hold.
 
 Every array has the batch of runs in its first axis (``B``). The joint
 state is always :math:`x = [q, \dot q] \in \mathbb{R}^{12}` of the
-stance-rooted model (:func:`t2biped.model.stance_model`, joints in the
+stance-rooted model (:func:`t2biped.robot.model.stance_model`, joints in the
 paper's Figure 3 order), whatever the plant's own coordinates are; a
 contact plant adds the stance foot's pose in the world on top of it.
 
@@ -145,4 +145,4 @@ class Plant(abc.ABC):
     def exchange(self, mask: np.ndarray) -> Exchange:
         """Support exchange at touch-down for the runs where ``mask`` (B,) is True:
         the swing foot becomes the stance foot, and :attr:`x` is from then on in
-        the new stance model's coordinates (the mirror map of :mod:`t2biped.exchange`)."""
+        the new stance model's coordinates (the mirror map of :mod:`t2biped.dynamics.exchange`)."""

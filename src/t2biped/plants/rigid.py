@@ -2,7 +2,7 @@ r"""The paper's plant: single support with the stance foot welded to the ground.
 
 .. math:: \dot x = [\dot q,\; \mathrm{ABA}(q, \dot q, \tau)]
 
-integrated over T by :class:`t2biped.dynamics.BipedProcess` (one batched
+integrated over T by :class:`t2biped.dynamics.process.BipedProcess` (one batched
 call for the whole batch of runs). The ground supplies whatever wrench the
 motion needs, so nothing here can tip: the flat-foot assumption is checked
 by the loop from the ZMP (a ZMP off the sole is a tipping foot). The one
@@ -15,12 +15,12 @@ instantaneous. The tracked landing foot is first put flat on the floor (a
 mass-weighted projection of the joint angles: the welded model lets it
 end up to about 1 mm through the floor, pitched about 1 deg, at the paper
 gait's touch-down), then it hits the ground inelastically
-(:func:`t2biped.touchdown.touchdown_map`: Pinocchio's impulse dynamics with a
+(:func:`t2biped.dynamics.touchdown.touchdown_map`: Pinocchio's impulse dynamics with a
 contact on the landing foot; ``support`` says which points of the old
 stance foot may stay on the ground, default "auto": the first consistent of
 released, toe, heel, flat; an impact that would pull is kept as a recorded
 velocity correction), then the legs are relabelled by the mirror map.
-``touchdowns`` holds the last exchange's :class:`~t2biped.exchange.Touchdown`
+``touchdowns`` holds the last exchange's :class:`~t2biped.dynamics.exchange.Touchdown`
 per run; the record's ``touchdown_landing`` keeps the foot's height and
 pitch before it was put flat.
 
@@ -34,10 +34,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import BipedProcess
+from ..dynamics.process import BipedProcess
 from ..errors import ParameterError, ShapeError
-from ..params import BipedParams
-from ..zmp import _ground_wrench_unchecked, _wrench_constants, ground_point
+from ..robot.params import BipedParams
+from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["RigidPlant"]
@@ -56,7 +56,7 @@ class RigidPlant(Plant):
         draw each run's robot under model error (``config.model_error``, ``payload``)."""
         run_params = None
         if config.model_error or config.payload:
-            from ..uncertainty import plant_params_for_seed
+            from ..robot.uncertainty import plant_params_for_seed
 
             seeds = range(n_runs) if seeds is None else seeds
             run_params = [plant_params_for_seed(config.biped, config.model_error, config.payload, int(s))
@@ -67,7 +67,7 @@ class RigidPlant(Plant):
     def __init__(self, model: pin.Model, dt: float, n_runs: int = 1, substeps: int = 10,
                  params: BipedParams | None = None, support: str = "auto",
                  run_params: "list[BipedParams] | None" = None) -> None:
-        from ..exchange import SUPPORTS
+        from ..dynamics.exchange import SUPPORTS
 
         if support not in SUPPORTS:
             raise ParameterError(f"support must be one of {SUPPORTS}, got {support!r}")
@@ -84,7 +84,7 @@ class RigidPlant(Plant):
         # nominal geometry, which model error does not change.
         self._groups: list[tuple[np.ndarray, BipedProcess, pin.Model, pin.Data]] = []
         if run_params is not None:
-            from ..model import stance_model
+            from ..robot.model import stance_model
 
             if len(run_params) != self.n_runs:
                 raise ParameterError(f"run_params needs {self.n_runs} entries, got {len(run_params)}")
@@ -106,7 +106,7 @@ class RigidPlant(Plant):
         self.stance_x = np.zeros(self.n_runs)
 
     def exchange(self, mask: np.ndarray) -> Exchange:
-        from ..touchdown import touchdown_map
+        from ..dynamics.touchdown import touchdown_map
 
         B = self.n_runs
         out = Exchange(stance_x=self.stance_x.copy(), energy_lost=np.full(B, np.nan),

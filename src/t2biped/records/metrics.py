@@ -8,7 +8,7 @@ import numpy as np
 
 from .run_files import RunRecord
 from ..loop.registry import plant_kind
-from ..zmp import margin
+from ..robot.zmp import margin
 
 __all__ = ["CONTACT_EDGE_TOLERANCE", "run_metrics", "summarize"]
 

@@ -26,7 +26,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     the path is unusable, ParameterError naming the file and the field if
     it is not a checkpoint or a field has the wrong type or value. Checks
     against a particular run (shapes, settings, problem) are :func:`~t2biped.tuning.optimizer.optimize`'s."""
-    from t2biped.fileio import check_input_file
+    from t2biped.records.safe_files import check_input_file
 
     p = check_input_file(path, "checkpoint file")
     if p.stat().st_size > MAX_CHECKPOINT_BYTES:
@@ -130,7 +130,7 @@ def _diff_keys(a: Any, b: Any) -> list[str]:
 
 def _write_checkpoint(path: Path, solver: Any, settings: dict, problem: dict, generation: int,
                       history: list[float]) -> None:
-    from t2biped.fileio import atomic_write
+    from t2biped.records.safe_files import atomic_write
 
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "settings": settings,
             "problem": problem, "problem_hash": problem_hash(problem),

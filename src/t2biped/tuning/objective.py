@@ -35,7 +35,7 @@ is at distance h from both edges), and a mean MZSM below -h means runs far
 off the sole, all failed; those tie.
 
 Model uncertainty: ``model_error`` / ``payload`` (see
-:mod:`t2biped.uncertainty`) are passed to ``SimConfig`` fields of those
+:mod:`t2biped.robot.uncertainty`) are passed to ``SimConfig`` fields of those
 names when :class:`~t2biped.sim.SimConfig` has them; until the loop
 supports them a non-zero value raises NotImplementedError (zero is the
 nominal plant and needs nothing).
@@ -99,7 +99,7 @@ def _config_for(sim_config: Any, kind: str, model_error: float | None, payload: 
         elif value != 0:
             raise NotImplementedError(
                 f"{name}={value!r} needs SimConfig.{name}, which this version of t2biped.sim does not have "
-                f"(the loop must draw the plant with t2biped.uncertainty.plant_params_for_seed)")
+                f"(the loop must draw the plant with t2biped.robot.uncertainty.plant_params_for_seed)")
     return dataclasses.replace(sim_config, **changes)
 
 

@@ -82,7 +82,7 @@ def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_see
     import numpy as np
 
     from ..errors import ParameterError
-    from ..fileio import check_output_path
+    from ..records.safe_files import check_output_path
     from ..sim import SimConfig
     from .objective import Objective
     from .optimizer import optimize

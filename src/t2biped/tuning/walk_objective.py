@@ -158,7 +158,7 @@ def tune_walk(out: str | Path, *, kind: str, sim_config: Any, train_seeds: Seque
     resumes) and provenance as :func:`t2biped.tuning.run.tune`, with
     :class:`WalkObjective`. Returns the preset's path and the training
     statistics (:func:`walk_stats`) of the tuned preset."""
-    from t2biped.fileio import check_output_path
+    from t2biped.records.safe_files import check_output_path
 
     from .optimizer import optimize
     from .parallel import population_map

@@ -4,7 +4,7 @@ The motion is a smooth sway of a single-support pose (the one ``t2biped
 info`` uses); the "estimate" is the truth plus a constant error and a
 seeded random walk, so that the two robots visibly part. Every array is
 consistent with the stance-rooted model: torques by inverse dynamics,
-ZMPs from :func:`t2biped.zmp.zmp` on the true and on the estimated state.
+ZMPs from :func:`t2biped.robot.zmp.zmp` on the true and on the estimated state.
 Not a walking step: for the real thing, replay a file from ``t2biped run``.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from ..robot.model import inverse_dynamics, landmarks, stance_model
 from ..robot.params import BipedParams, DEFAULT_PARAMS
-from ..zmp import margin, zmp
+from ..robot.zmp import margin, zmp
 
 #: Pose and sway amplitude (rad) of the stance-rooted joints.
 POSE = np.array([0.05, -0.3, 0.25, -0.3, 0.6, -0.3])

@@ -1,7 +1,7 @@
 r"""Discrete process and measurement models of the biped (paper eq. 12-16).
 
 Process model. The state is :math:`x = [q, \dot q]` (2 nv; 12 for the
-stance-rooted biped of :func:`t2biped.model.stance_model`), the input the
+stance-rooted biped of :func:`t2biped.robot.model.stance_model`), the input the
 joint torque :math:`\tau` (nv), held constant over the sample time
 :math:`T` (zero-order hold). The continuous dynamics
 
@@ -55,7 +55,7 @@ from typing import Any, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .errors import ParameterError, ShapeError
+from ..errors import ParameterError, ShapeError
 
 __all__ = ["BipedProcess", "MeasurementModel", "TABLEAUS", "DEFAULT_DT", "DEFAULT_SUBSTEPS",
            "DEFAULT_INTEGRATOR", "RungeKuttaTableau", "ABA_BACKENDS"]
@@ -129,7 +129,7 @@ TABLEAUS: dict[str, RungeKuttaTableau] = {
         [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
     ], [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84], 5),
     # Butcher (1964): 7 stages, order 6; one ABA evaluation more than DP5 per step, one order
-    # more. A candidate for the filters' bar (t2biped.integration), measured not to pass it at x 1.
+    # more. A candidate for the filters' bar (t2biped.dynamics.integration), measured not to pass it at x 1.
     "rk6": _tableau("rk6", [
         [],
         [1 / 3],
@@ -166,7 +166,7 @@ def _combine(weights: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def _default_model() -> pin.Model:
-    from .model import stance_model
+    from ..robot.model import stance_model
 
     return stance_model()
 
@@ -179,7 +179,7 @@ class BipedProcess:
     model : pinocchio.Model, optional
         Any Pinocchio model whose configuration space is Euclidean
         (``nq == nv``: revolute/prismatic joints, fixed base). Default:
-        :func:`t2biped.model.stance_model` (6 DoF, stance foot welded).
+        :func:`t2biped.robot.model.stance_model` (6 DoF, stance foot welded).
     dt : float
         Sample time T (s) over which the torque is held (default 0.025 s).
     substeps : int

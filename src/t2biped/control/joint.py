@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .errors import ParameterError
-from .model import as_vector, mass_matrix
+from ..errors import ParameterError
+from ..robot.model import as_vector, mass_matrix
 
 
 def _gain(value: float | np.ndarray, n: int, name: str) -> np.ndarray:
@@ -31,7 +31,7 @@ class ComputedTorqueGains:
     e'' + Kv e' + Kp e = 0, critically damped at 10 rad/s, about a twelfth
     of the 40 Hz sample rate's Nyquist frequency (2 pi / (2 T) = 126 rad/s);
     the linearized sampled loop has spectral radius 0.86 along the gait
-    (:mod:`t2biped.stability`).
+    (:mod:`t2biped.control.stability`).
     """
 
     kp: float = 100.0
@@ -69,7 +69,7 @@ def _computed_torque_unchecked(model: pin.Model, data: pin.Data, q: np.ndarray, 
                                triangles: tuple[np.ndarray, np.ndarray], zeros: np.ndarray) -> np.ndarray:
     """:func:`computed_torque` without the input checks, for the loop's hot path: the same
     operations on finite float (nv,) arrays; ``triangles`` = :func:`_triangles` (nv) and ``zeros``
-    (nv,) made once by the caller. M is symmetrized as :func:`~t2biped.model.mass_matrix` does
+    (nv,) made once by the caller. M is symmetrized as :func:`~t2biped.robot.model.mass_matrix` does
     (``np.triu`` is ``np.where`` on these masks)."""
     a_cmd = a_d + kv * (v_d - v) + kp * (q_d - q)
     M = pin.crba(model, data, q)
