@@ -31,7 +31,7 @@ same population, generation by generation, bit for bit (tested).
 Checkpoint (stop and resume)
 ----------------------------
 After every generation a JSON file is written atomically (temporary file,
-then rename; :func:`t2biped.fileio.atomic_write`)::
+then rename; :func:`t2biped.records.safe_files.atomic_write`)::
 
     {"format": "t2biped-de-checkpoint", "version": 2,
      "settings": {...},              # bounds, budget, popsize, seed, strategy,
@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -260,6 +261,45 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
     """
     from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
+    b, budget, seed, popsize, mutation, recombination, x0_arr, stop_after = _check_arguments(
+        func, bounds, budget, seed, popsize, strategy, mutation, recombination, init, x0, workers, stop_after)
+    n_pop, generations, nfev_total = plan_budget(budget, b.shape[0], popsize)
+    settings = _settings(b, budget, popsize, seed, strategy, mutation, recombination, init, x0_arr,
+                         n_pop, generations)
+    problem = _check_problem(problem)
+    ckpt = None
+    if checkpoint is not None:
+        from t2biped.records.safe_files import check_output_path
+
+        ckpt = check_output_path(checkpoint, "checkpoint file")
+
+    solver = DifferentialEvolutionSolver(
+        func, b, maxiter=generations, popsize=popsize, tol=0.0, atol=0.0, mutation=mutation,
+        recombination=recombination, rng=np.random.default_rng(seed), polish=False, init=init,
+        updating="deferred", workers=workers, x0=x0_arr, strategy=strategy)
+    if solver.num_population_members != n_pop:  # pragma: no cover - scipy changed its rule
+        raise RuntimeError(f"scipy's population has {solver.num_population_members} members, expected {n_pop}")
+    generation, history = 0, []
+    if ckpt is not None and resume and ckpt.exists():
+        generation, history = _resume(solver, ckpt, settings, problem, n_pop, generations)
+    callback, bar = _progress_callback(progress, nfev_total, int(solver._nfev))
+    try:
+        save = None if ckpt is None else partial(_write_checkpoint, ckpt, solver, settings, problem)
+        generation = _run_generations(solver, generation, generations, stop_after, history, callback,
+                                      nfev_total, save)
+    finally:
+        if bar is not None:
+            bar.close()
+    return OptimizeResult(x=np.asarray(solver.x).copy(), fun=float(solver.population_energies[0]),
+                          nfev=int(solver._nfev), generation=generation, generations=generations,
+                          population=solver._scale_parameters(solver.population).copy(),
+                          energies=solver.population_energies.copy(), history=history, settings=settings)
+
+
+def _check_arguments(func, bounds, budget, seed, popsize, strategy, mutation, recombination, init, x0, workers,
+                     stop_after) -> tuple:
+    """:func:`optimize`'s arguments checked, in the order it documents:
+    ``(bounds (D, 2), budget, seed, popsize, mutation, recombination, x0 or None, stop_after)``."""
     if not callable(func):
         raise ParameterError(f"func must be callable, got {type(func).__name__}")
     b = _check_bounds(bounds)
@@ -291,78 +331,72 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
         raise ParameterError(f"workers must be 1 or a map callable map(func, iterable), got {workers!r}")
     if stop_after is not None:
         stop_after = _check_int(stop_after, "stop_after", 1)
-    n_pop, generations, nfev_total = plan_budget(budget, dim, popsize)
-    settings = _settings(b, budget, popsize, seed, strategy, mutation, recombination, init, x0_arr,
-                         n_pop, generations)
+    return b, budget, seed, popsize, mutation, recombination, x0_arr, stop_after
+
+
+def _check_problem(problem: dict[str, Any] | None) -> dict[str, Any]:
+    """The objective's description as it reads back from the checkpoint's JSON (None: ``{}``)."""
     if problem is None:
         problem = {}
     if not isinstance(problem, dict):
         raise ParameterError(f"problem must be a dict of the objective's settings, got {type(problem).__name__}")
-    problem = json.loads(json.dumps(problem, sort_keys=True, default=repr))  # as it reads back
-    ckpt = None
-    if checkpoint is not None:
-        from t2biped.fileio import check_output_path
+    return json.loads(json.dumps(problem, sort_keys=True, default=repr))
 
-        ckpt = check_output_path(checkpoint, "checkpoint file")
 
-    solver = DifferentialEvolutionSolver(
-        func, b, maxiter=generations, popsize=popsize, tol=0.0, atol=0.0, mutation=mutation,
-        recombination=recombination, rng=np.random.default_rng(seed), polish=False, init=init,
-        updating="deferred", workers=workers, x0=x0_arr, strategy=strategy)
-    if solver.num_population_members != n_pop:  # pragma: no cover - scipy changed its rule
-        raise RuntimeError(f"scipy's population has {solver.num_population_members} members, expected {n_pop}")
-    generation = 0
-    history: list[float] = []
-    if ckpt is not None and resume and ckpt.exists():
-        data = load_checkpoint(ckpt)
-        diff = _diff_keys(settings, data["settings"])
-        if diff:
-            raise ParameterError(f"{ckpt}: checkpoint was made with other settings ({', '.join(diff)}); "
-                                 f"use the same ones, or start afresh (--fresh, resume=False)")
-        if data["problem_hash"] != problem_hash(problem):
-            diff = _diff_keys(problem, data["problem"])
-            raise ParameterError(f"{ckpt}: checkpoint belongs to another tuning problem (differs in "
-                                 f"{', '.join(diff)}); use the same settings, another --out, or start "
-                                 "afresh (--fresh, resume=False)")
-        if data["generation"] > generations:
-            raise ParameterError(f"{ckpt}: checkpoint field 'generation' is {data['generation']}, past the "
-                                 f"budget's {generations} generations")
-        expected = n_pop * (data["generation"] + 1) if data["generation"] else 0
-        if data["nfev"] != expected:
-            raise ParameterError(f"{ckpt}: checkpoint field 'nfev' is {data['nfev']}, but generation "
-                                 f"{data['generation']} of {n_pop} members has spent {expected}")
-        _restore(solver, data, ckpt)
-        generation = int(data["generation"])
-        history = [float(v) for v in data["history"]]
+def _resume(solver: Any, ckpt: Path, settings: dict, problem: dict, n_pop: int,
+            generations: int) -> tuple[int, list[float]]:
+    """Restore ``solver`` from the checkpoint ``ckpt`` after checking it belongs to this run:
+    ``(generation, history)`` to continue from."""
+    data = load_checkpoint(ckpt)
+    diff = _diff_keys(settings, data["settings"])
+    if diff:
+        raise ParameterError(f"{ckpt}: checkpoint was made with other settings ({', '.join(diff)}); "
+                             f"use the same ones, or start afresh (--fresh, resume=False)")
+    if data["problem_hash"] != problem_hash(problem):
+        diff = _diff_keys(problem, data["problem"])
+        raise ParameterError(f"{ckpt}: checkpoint belongs to another tuning problem (differs in "
+                             f"{', '.join(diff)}); use the same settings, another --out, or start "
+                             "afresh (--fresh, resume=False)")
+    if data["generation"] > generations:
+        raise ParameterError(f"{ckpt}: checkpoint field 'generation' is {data['generation']}, past the "
+                             f"budget's {generations} generations")
+    expected = n_pop * (data["generation"] + 1) if data["generation"] else 0
+    if data["nfev"] != expected:
+        raise ParameterError(f"{ckpt}: checkpoint field 'nfev' is {data['nfev']}, but generation "
+                             f"{data['generation']} of {n_pop} members has spent {expected}")
+    _restore(solver, data, ckpt)
+    return int(data["generation"]), [float(v) for v in data["history"]]
 
-    callback: Callable[[Progress], None] | None
-    bar = None
+
+def _progress_callback(progress: Any, nfev_total: int,
+                       initial: int) -> tuple[Callable[[Progress], None] | None, TqdmProgress | None]:
+    """``(callback, bar)`` for :func:`optimize`'s ``progress``; ``bar`` (to close) when it is True."""
     if progress is True:
-        bar = TqdmProgress(nfev_total, initial=int(solver._nfev), disable=False)
-        callback = bar
-    elif progress in (None, False):
-        callback = None
-    elif callable(progress):
-        callback = progress
-    else:
-        raise ParameterError(f"progress must be True, False, None or a callable, got {progress!r}")
+        bar = TqdmProgress(nfev_total, initial=initial, disable=False)
+        return bar, bar
+    if progress in (None, False):
+        return None, None
+    if callable(progress):
+        return progress, None
+    raise ParameterError(f"progress must be True, False, None or a callable, got {progress!r}")
+
+
+def _run_generations(solver: Any, generation: int, generations: int, stop_after: int | None,
+                     history: list[float], callback: Callable[[Progress], None] | None, nfev_total: int,
+                     save: Callable[[int, list[float]], None] | None) -> int:
+    """Step ``solver`` one generation at a time up to ``generations`` (or ``stop_after`` of them), appending
+    the best value to ``history`` and calling ``save(generation, history)`` (the checkpoint) then
+    ``callback`` after each; the generation reached."""
     done_here = 0
-    try:
-        with solver:
-            while generation < generations and (stop_after is None or done_here < stop_after):
-                next(solver)
-                generation += 1
-                done_here += 1
-                history.append(float(solver.population_energies[0]))
-                if ckpt is not None:
-                    _write_checkpoint(ckpt, solver, settings, problem, generation, history)
-                if callback is not None:
-                    callback(Progress(generation, generations, int(solver._nfev), nfev_total,
-                                      float(solver.population_energies[0]), np.asarray(solver.x).copy()))
-    finally:
-        if bar is not None:
-            bar.close()
-    return OptimizeResult(x=np.asarray(solver.x).copy(), fun=float(solver.population_energies[0]),
-                          nfev=int(solver._nfev), generation=generation, generations=generations,
-                          population=solver._scale_parameters(solver.population).copy(),
-                          energies=solver.population_energies.copy(), history=history, settings=settings)
+    with solver:
+        while generation < generations and (stop_after is None or done_here < stop_after):
+            next(solver)
+            generation += 1
+            done_here += 1
+            history.append(float(solver.population_energies[0]))
+            if save is not None:
+                save(generation, history)
+            if callback is not None:
+                callback(Progress(generation, generations, int(solver._nfev), nfev_total,
+                                  float(solver.population_energies[0]), np.asarray(solver.x).copy()))
+    return generation
