@@ -126,19 +126,14 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
     """
     from .store import StoreUnavailable, open_store
 
-    all_specs = list(specs)
-    for s in all_specs:
-        if not isinstance(s, RunSpec):
-            raise TypeError(f"run_grid expects RunSpec items, got {type(s).__name__}")
-    if resume and store is None:
-        raise ValueError("resume needs a results store (store=PATH)")
+    all_specs = _check_specs(specs, resume, store)
     to_run, copies = _deduplicate(all_specs) if deduplicate else (list(range(len(all_specs))), {})
     backend = Backend() if backend is None else backend
     t0 = time.perf_counter()
     db, owned = open_store(store)
     results: dict[int, RunResult] = {}
     notes: list[str] = []
-    n_workers = backend.n_jobs if backend.kind != "dask" else 1
+    workers = [backend.n_jobs if backend.kind != "dask" else 1]  # Dask: the cluster's, once it is up
     guard = _SignalGuard()
     fault: StoreUnavailable | None = None
     try:
@@ -146,47 +141,11 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
             results.update(db.get({i: all_specs[i] for i in to_run}))
         n_from_store = len(results)
         pending = [(i, all_specs[i]) for i in to_run if i not in results]
-
-        def collect(stream, bar) -> None:
-            n_failed = n_fell = 0
-            bar.set_postfix(failed=0, fell=0, refresh=False)  # visible from the start
-            for chunk_results in stream:
-                with guard.critical():  # a signal waits for this commit
-                    if db is not None:
-                        _commit(db, chunk_results)
-                    for r in chunk_results:
-                        results[r.index] = r
-                        n_failed += 0 if r.ok else 1
-                        n_fell += 1 if (r.ok and r.summary and r.summary.get("fell")) else 0
-                bar.set_postfix(failed=n_failed, fell=n_fell, refresh=False)
-                bar.update(len(chunk_results))
-
         with guard:
             try:
-                if not pending:  # everything came from the store: no workers to start
-                    pass
-                elif backend.kind == "dask":
-                    with _DaskSession(backend) as session:
-                        n_workers = session.n_workers()
-                        chunks = _chunks(pending, n_workers, backend.chunk_size)
-                        stream = _iter_dask(session, chunks)
-                        try:
-                            with _progress(len(pending), desc, progress) as bar:
-                                collect(stream, bar)
-                        except (KeyboardInterrupt, StoreUnavailable):
-                            _quiet_dask_shutdown(session)
-                            raise
-                        finally:
-                            stream.close()  # cancels the futures not done
-                else:
-                    chunks = _chunks(pending, n_workers, backend.chunk_size)
-                    stream = (_iter_serial(chunks) if n_workers == 1
-                              else _iter_joblib(chunks, n_workers, backend.retries, notes))
-                    try:
-                        with _progress(len(pending), desc, progress) as bar:
-                            collect(stream, bar)
-                    finally:
-                        stream.close()
+                if pending:  # else everything came from the store: no workers to start
+                    _run_pending(pending, backend, workers, desc, progress, notes,
+                                 lambda stream, bar: _collect(stream, bar, db, guard, results))
             except KeyboardInterrupt:
                 guard.signame = guard.signame or "SIGINT"
             except StoreUnavailable as exc:  # the workers are stopped (stream.close)
@@ -194,20 +153,14 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
     finally:
         if owned:
             db.close()
-    for i, source in copies.items():
-        r = results.get(source)
-        if r is not None:
-            results[i] = RunResult(index=i, spec=all_specs[i],
-                                   summary=None if r.summary is None else dict(r.summary), timing={},
-                                   error_type=r.error_type, error=r.error, fell=r.fell,
-                                   deduplicated=True, transient=r.transient)
+    _copy_deduplicated(results, copies, all_specs)
     interrupted = guard.signame
     if interrupted is None and fault is None and len(results) != len(all_specs):  # pragma: no cover
         missing = next(i for i in range(len(all_specs)) if i not in results)
         raise RuntimeError(f"{len(all_specs) - len(results)} runs returned no result "
                            f"(first: {all_specs[missing].describe()})")
     grid = GridResult(results=[results[i] for i in sorted(results)], wall_s=time.perf_counter() - t0,
-                      backend=backend.describe(), n_workers=n_workers, n_specs=len(all_specs),
+                      backend=backend.describe(), n_workers=workers[0], n_specs=len(all_specs),
                       interrupted=interrupted, n_from_store=n_from_store, retries=len(notes),
                       retry_notes=notes, store=None if db is None else str(db.path),
                       store_fault=None if fault is None else fault.cause,
@@ -219,6 +172,76 @@ def run_grid(specs: Iterable[RunSpec], backend: Backend | None = None, *,
         fault.grid = grid
         raise fault
     return grid
+
+
+def _check_specs(specs: Iterable[RunSpec], resume: bool, store) -> list[RunSpec]:
+    """``specs`` as a list, every item a RunSpec; ``resume`` only with a store."""
+    all_specs = list(specs)
+    for s in all_specs:
+        if not isinstance(s, RunSpec):
+            raise TypeError(f"run_grid expects RunSpec items, got {type(s).__name__}")
+    if resume and store is None:
+        raise ValueError("resume needs a results store (store=PATH)")
+    return all_specs
+
+
+def _run_pending(pending: list, backend: Backend, workers: list[int], desc: str, progress: bool | None,
+                 notes: list[str], collect) -> None:
+    """Run the ``pending`` ``(index, spec)`` pairs on ``backend`` in chunks, handing the stream of chunk
+    results and the progress bar to ``collect``. ``workers``: one item, the number of workers; with
+    Dask set to the cluster's as soon as it is up, so that an interrupted grid reports it too. The
+    stream is closed on the way out (the workers stop; Dask cancels the futures not done)."""
+    from .store import StoreUnavailable
+
+    if backend.kind == "dask":
+        with _DaskSession(backend) as session:
+            workers[0] = session.n_workers()
+            stream = _iter_dask(session, _chunks(pending, workers[0], backend.chunk_size))
+            try:
+                with _progress(len(pending), desc, progress) as bar:
+                    collect(stream, bar)
+            except (KeyboardInterrupt, StoreUnavailable):
+                _quiet_dask_shutdown(session)
+                raise
+            finally:
+                stream.close()  # cancels the futures not done
+        return
+    chunks = _chunks(pending, workers[0], backend.chunk_size)
+    stream = (_iter_serial(chunks) if workers[0] == 1
+              else _iter_joblib(chunks, workers[0], backend.retries, notes))
+    try:
+        with _progress(len(pending), desc, progress) as bar:
+            collect(stream, bar)
+    finally:
+        stream.close()
+
+
+def _collect(stream, bar, db: "ResultStore | None", guard: _SignalGuard, results: dict[int, RunResult]) -> None:
+    """Commit each chunk of ``stream`` to ``db`` and into ``results`` (a signal waits for both), counting
+    the failed and fallen runs on ``bar``."""
+    n_failed = n_fell = 0
+    bar.set_postfix(failed=0, fell=0, refresh=False)  # visible from the start
+    for chunk_results in stream:
+        with guard.critical():  # a signal waits for this commit
+            if db is not None:
+                _commit(db, chunk_results)
+            for r in chunk_results:
+                results[r.index] = r
+                n_failed += 0 if r.ok else 1
+                n_fell += 1 if (r.ok and r.summary and r.summary.get("fell")) else 0
+        bar.set_postfix(failed=n_failed, fell=n_fell, refresh=False)
+        bar.update(len(chunk_results))
+
+
+def _copy_deduplicated(results: dict[int, RunResult], copies: dict[int, int], all_specs: list[RunSpec]) -> None:
+    """Give each deduplicated spec (``copies``: index -> the index that ran) a copy of its source's result."""
+    for i, source in copies.items():
+        r = results.get(source)
+        if r is not None:
+            results[i] = RunResult(index=i, spec=all_specs[i],
+                                   summary=None if r.summary is None else dict(r.summary), timing={},
+                                   error_type=r.error_type, error=r.error, fell=r.fell,
+                                   deduplicated=True, transient=r.transient)
 
 
 def _commit(db: "ResultStore", chunk_results) -> None:
