@@ -10,9 +10,9 @@ from t2biped.errors import ParameterError
 from t2biped.gait import planar_fk
 from t2biped.gaits.preview import (PreviewGaitParams, cart_table_zmp, plan_preview_walk, preview_gains,
                                    preview_track)
-from t2biped.model import stance_model, total_com
-from t2biped.params import DEFAULT_PARAMS
-from t2biped.zmp import zmp
+from t2biped.robot.model import stance_model, total_com
+from t2biped.robot.params import DEFAULT_PARAMS
+from t2biped.robot.zmp import zmp
 
 G = 9.81
 
@@ -94,7 +94,7 @@ def test_feet_flat_on_the_floor_when_planned_in_contact(plan):
 
 
 def test_plan_is_continuous_and_exchanges_are_mirror_images(plan):
-    from t2biped.exchange import mirror_q
+    from t2biped.dynamics.exchange import mirror_q
 
     # At the exchange the new labels are the mirror image of the old ones
     # (both feet flat), one sample later.

@@ -148,7 +148,7 @@ def test_auto_choice_is_deterministic_and_recorded(monkeypatch):
 def test_cli_filter_q_auto_for_the_walk_and_a_variance_as_before(monkeypatch, tmp_path, capsys):
     import t2biped.walk_consistency as wc
     from t2biped.cli import build_parser, main
-    from t2biped.io import load_run
+    from t2biped.records.run_files import load_run
 
     args = build_parser().parse_args(["run", "--filter-q", "1e-9"])
     assert args.filter_q == pytest.approx(1e-9)

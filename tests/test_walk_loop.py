@@ -1,7 +1,7 @@
 """Many steps through the loop: support exchange on both plants, estimators carried across.
 
 Checks against independent truth: the exchange applied to the saved record
-(Pinocchio impulse dynamics via t2biped.exchange), a filter carried across an
+(Pinocchio impulse dynamics via t2biped.dynamics.exchange), a filter carried across an
 exchange against one started fresh on the relabelled estimate, Pinocchio FK
 for the re-rooted MuJoCo state.
 """
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from t2biped import estimation
-from t2biped.dynamics import BipedProcess
-from t2biped.exchange import exchange_jacobian, impact_map, mirror_state
-from t2biped.touchdown import touchdown_map
+from t2biped.dynamics.process import BipedProcess
+from t2biped.dynamics.exchange import exchange_jacobian, impact_map, mirror_state
+from t2biped.dynamics.touchdown import touchdown_map
 from t2biped.gait import GaitParams, plan_step
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
 
@@ -41,7 +41,7 @@ def test_walk_record_marks_steps_and_touchdowns(walk):
 
 def test_exchange_in_the_record_is_the_touchdown_map_of_the_pre_impact_state(walk):
     # the state before touch-down is the plant flow of sample 39's hold; re-run that hold
-    # (the foot put flat on the floor, then the impact: t2biped.touchdown.touchdown_map)
+    # (the foot put flat on the floor, then the impact: t2biped.dynamics.touchdown.touchdown_map)
     config = SimConfig(preset="calibrated", process_noise=0, measurement_noise=0, gait=STEPS)
     f = BipedProcess(dt=config.gait.dt, substeps=config.plant_substeps)
     x_pre = f(walk["x_true"][39], walk["tau"][39])
@@ -171,7 +171,7 @@ def test_a_walk_on_mujoco_records_the_exchange():
 
 
 def test_replay_of_a_walk_moves_forward_with_the_stance_foot(walk, tmp_path):
-    from t2biped.model import landmarks, stance_model
+    from t2biped.robot.model import landmarks, stance_model
     from t2biped.viz import export_html
     from t2biped.viz.record import prepare_run
     from t2biped.viz.scene import _Geometry

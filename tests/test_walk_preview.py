@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.preview_walk import walk_preview
 from t2biped.whole_body import WholeBodyController, walker_model
 
@@ -29,7 +29,7 @@ def _walker_state(plan, k):
 
 def test_walker_model_is_the_mujoco_model():
     mujoco = pytest.importorskip("mujoco")
-    from t2biped.mjcf import generate_mjcf
+    from t2biped.robot.mjcf import generate_mjcf
 
     m = mujoco.MjModel.from_xml_string(generate_mjcf())
     d = mujoco.MjData(m)
@@ -99,7 +99,7 @@ def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
     from t2biped.config import SimConfig
     from t2biped.errors import ParameterError
     from t2biped.gait import GaitParams
-    from t2biped.metrics import summarize
+    from t2biped.records.metrics import summarize
     from t2biped.sim import simulate
 
     assert "gait_name" not in SimConfig().to_dict() and "preview" not in SimConfig().to_dict()

@@ -9,7 +9,7 @@ import pytest
 
 from t2biped.errors import ParameterError
 from t2biped.gaits.preview import PreviewGaitParams
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.preview_walk import walk_preview
 from t2biped.walk_readings import plant_robot, walk_run_options, walk_torque_variance
 from t2biped.walk_sensing import WalkSensing
@@ -41,7 +41,7 @@ def test_torque_noise_is_drawn_after_the_measurement_from_the_run_generator():
 
 def test_model_error_builds_the_plant_from_the_perturbed_robot():
     from t2biped.plants.mujoco_walk import MujocoWalkDriver
-    from t2biped.uncertainty import plant_params_for_seed
+    from t2biped.robot.uncertainty import plant_params_for_seed
 
     assert plant_robot(DEFAULT_PARAMS, 0.0, 0.0, 3) is DEFAULT_PARAMS
     pp = plant_robot(DEFAULT_PARAMS, 0.2, 0.0, 3)

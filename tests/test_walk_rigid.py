@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.preview_walk import walk_preview
 from t2biped.whole_body import WholeBodyController
 

@@ -7,7 +7,7 @@ import pytest
 
 from t2biped.errors import ParameterError
 from t2biped.gaits.preview import PreviewGaitParams, hip_for_com, plan_preview_walk, smoothstep
-from t2biped.params import DEFAULT_PARAMS
+from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.preview_walk import walk_preview
 from t2biped.walk_trunk import MAX_TRUNK_RATE, WalkTrunk, walk_trunk
 
@@ -30,7 +30,7 @@ def test_a_constant_lean_profile_is_the_scalar_trunk_pitch():
 
 
 def test_the_leaning_plan_keeps_the_multibody_com_on_the_cart(paper_walk):
-    from t2biped.model import stance_model, total_com
+    from t2biped.robot.model import stance_model, total_com
 
     plan = paper_walk.plan
     assert np.ptp(plan.trunk[:, 2]) > 0.2  # the paper preset leans the trunk by +-0.2 rad

@@ -30,7 +30,7 @@ def test_the_walk_fit_recovers_known_centres():
     from t2biped.calibrate_walk import _fit, walk_trunk_targets
     from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
     from t2biped.calibrate import rule_basis
-    from t2biped.params import DEFAULT_PARAMS
+    from t2biped.robot.params import DEFAULT_PARAMS
     from t2biped.trunk import paper_frame_map, set_centres
     from t2biped.walk_trunk import walk_paths
 

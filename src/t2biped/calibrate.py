@@ -37,14 +37,14 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq, lsq_linear
 
-from .fileio import atomic_write, check_output_path
+from .records.safe_files import atomic_write, check_output_path
 from .fuzzy import load_preset
 from .fuzzy.preset import PRESET_DIR
 from .gait import GaitParams, plan_step, set_trunk_pitch
-from .model import landmarks, stance_model
-from .params import BipedParams
+from .robot.model import landmarks, stance_model
+from .robot.params import BipedParams
 from .trunk import FrameMap, paper_frame_map, set_centres
-from .zmp import zmp
+from .robot.zmp import zmp
 
 #: Ridge weight of the prior c0 in the consequent fit (m^2 per m^2).
 RIDGE = 1e-2

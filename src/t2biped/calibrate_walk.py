@@ -7,7 +7,7 @@ procedure gives. The steps of :mod:`t2biped.calibrate`, on the walk
 the default preview gait):
 
 1. Nominal gait: the upright, noise-free plan. At every sample k the ZMP of
-   the planned multibody motion (:func:`t2biped.zmp.zmp` on the stance model,
+   the planned multibody motion (:func:`t2biped.robot.zmp.zmp` on the stance model,
    planned q, qd, qdd) is clipped into the support polygon shrunk by
    d = ``TARGET_MARGIN`` (the stance sole, or the hull of both soles in
    double support); the lean theta*(k) that moves that ZMP there (legs as
@@ -45,15 +45,15 @@ from scipy.optimize import brentq
 
 from .calibrate import REFINEMENT_GAIN, RIDGE, TARGET_MARGIN, _preset, _shifted, fit_centres, rule_basis, to_toml
 from .errors import ParameterError
-from .fileio import atomic_write, check_output_path
+from .records.safe_files import atomic_write, check_output_path
 from .fuzzy import load_preset, preset_from_dict
 from .fuzzy.preset import PRESET_DIR
-from .ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch
-from .model import stance_model
-from .params import BipedParams
+from .control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch
+from .robot.model import stance_model
+from .robot.params import BipedParams
 from .trunk import paper_frame_map, set_centres
 from .walk_trunk import walk_paths
-from .zmp import zmp
+from .robot.zmp import zmp
 
 __all__ = ["WALK_STEPS", "WALK_REFINEMENTS", "WALK_PLANT", "walk_trunk_targets", "walk_preset_dict",
            "write_walk_preset"]

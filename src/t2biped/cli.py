@@ -56,7 +56,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .robot.model import landmarks, stance_model, summary
-    from .zmp import margin, zmp
+    from .robot.zmp import margin, zmp
 
     # argparse bounds both (MAX_SAMPLES, PERIOD_RANGE); checked again for
     # callers that build the Namespace themselves.
@@ -173,7 +173,7 @@ BENCHMARKS = {
     "estimators": "t2biped.estimation.bench",       # SRUKF against filterpy
     "runner": "t2biped.experiments.bench",          # the lockstep grid against one simulate per run
     "plants": "t2biped.plants.bench",               # MuJoCo against the rigid plant
-    "integrators": "t2biped.integration",           # accuracy bars of the integrators
+    "integrators": "t2biped.dynamics.integration",           # accuracy bars of the integrators
     "floor": "t2biped.loop.floor",                  # the loop against its ABA floor
     "release": "t2biped.benchmarks.release",        # today's Table 3 grid against the previous release
 }

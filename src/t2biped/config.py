@@ -12,12 +12,12 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
-from .control import ComputedTorqueGains, PIDGains
+from .control.joint import ComputedTorqueGains, PIDGains
 from .errors import ParameterError
 from .gait import GaitParams
 from .loop.registry import controller_kind, estimator_kind, plant_kind
 from .gaits.preview import PreviewGaitParams
-from .params import BipedParams, reject_unknown_fields
+from .robot.params import BipedParams, reject_unknown_fields
 from .walk_readings import WALK_READINGS
 from .walk_sensing import WALK_ESTIMATORS, WalkSensing
 
@@ -94,7 +94,7 @@ class SimConfig:
     """Relative half-width e of the plant's model error (0 <= e < 1): every
     link's mass, inertia and CoM position of the *plant* scaled by a factor
     uniform in [1 - e, 1 + e], drawn from the run's seed
-    (:func:`t2biped.uncertainty.plant_params_for_seed`); the controllers and
+    (:func:`t2biped.robot.uncertainty.plant_params_for_seed`); the controllers and
     estimators keep the nominal model (eq. 33's M^, C^, G^). 0: the nominal
     plant, bit for bit."""
     payload: float = 0.0
@@ -104,7 +104,7 @@ class SimConfig:
     """Multi-step walks on the rigid plant: which points of the old stance
     foot may stay on the ground through the touch-down impact ('single':
     none, released; 'toe', 'heel', 'flat'; 'auto': the first of those that
-    is consistent, :func:`t2biped.exchange.impact_map`)."""
+    is consistent, :func:`t2biped.dynamics.exchange.impact_map`)."""
     stop_at_tip: bool = False
     """End a run at its first tip (true ZMP off the sole) as at a physical
     fall, instead of simulating on with the welded foot. Off for Table 3
@@ -116,7 +116,7 @@ class SimConfig:
     plant_substeps: int = 4
     """Integrator substeps per sample of the rigid plant (Dormand-Prince 5).
     Measured on states of closed-loop runs against DOP853
-    (:mod:`t2biped.integration`, ``t2biped bench integrators``): DP5 x 3 is
+    (:mod:`t2biped.dynamics.integration`, ``t2biped bench integrators``): DP5 x 3 is
     9.4e-9 rad per sample, x 4 2.6e-9, x 10 3.4e-11; the bar is 1e-8, and x 4
     keeps a 4x margin on it at 24 ABA calls per sample (x 10: 60). Table 3
     moves by < 1e-6 m between x 4 and x 10 (README)."""
@@ -151,7 +151,7 @@ class SimConfig:
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
-        from .exchange import SUPPORTS
+        from .dynamics.exchange import SUPPORTS
 
         if isinstance(self.preset, str) and self.preset.endswith(".toml") and not is_preset_file(self.preset):
             raise ParameterError(f"SimConfig.preset: no preset file {self.preset!r}")

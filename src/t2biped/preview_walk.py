@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 
 from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
-from .params import BipedParams, DEFAULT_PARAMS
+from .robot.params import BipedParams, DEFAULT_PARAMS
 from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
                            make_walk_estimator, nees, nees_band, nis, walker_of_channels)
-from .ik_box import set_trunk_pitch
+from .control.ik_box import set_trunk_pitch
 from .walk_trunk import MAX_TRUNK_RATE, WalkTrunkControl, walk_trunk
 from .whole_body import WholeBodyController, WholeBodyGains
 
@@ -112,7 +112,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     ``torque_noise`` (helper B, the ``torque`` reading): a variance ((N m)^2, a number or one per joint): w added
     to the applied joint torque over every hold, drawn from the run's generator after the
     measurement. ``model_error``, ``payload``: the plant built from the perturbed robot of
-    :func:`t2biped.uncertainty.plant_params_for_seed` for ``seed``; the plan, the controller and the
+    :func:`t2biped.robot.uncertainty.plant_params_for_seed` for ``seed``; the plan, the controller and the
     filters keep ``params``.
     """
     p = DEFAULT_PARAMS if params is None else params
@@ -346,7 +346,7 @@ def _json_safe(obj: Any) -> Any:
 
 
 def preview_record(config, seed: int = 0, preset: Any = None):
-    """Run ``config`` (``gait_name='preview'``) and return a :class:`~t2biped.io.RunRecord`.
+    """Run ``config`` (``gait_name='preview'``) and return a :class:`~t2biped.records.run_files.RunRecord`.
 
     The record keeps the run records' names: ``x_true`` (stance-model state,
     the labels of each sample), ``zmp_true`` and ``margin`` (the total CoP of
@@ -373,8 +373,8 @@ def preview_record(config, seed: int = 0, preset: Any = None):
     when given; the record then gains ``trunk_target``, ``lean_ref`` and
     ``flc_inputs``.
     """
-    from .io import RunRecord
-    from .metrics import run_metrics
+    from .records.run_files import RunRecord
+    from .records.metrics import run_metrics
 
     g = config.preview.replace(steps=int(config.gait.steps))
     sensed = config.preview_sensed

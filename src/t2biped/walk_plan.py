@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .gait import DEFAULT_GAIT, GaitParams, GaitPlan, plan_step
-from .params import BipedParams
+from .robot.params import BipedParams
 
 __all__ = ["WalkPlan", "plan_walk", "LEGS"]
 

@@ -29,11 +29,11 @@ WALK_READINGS = ("model", "torque")
 def plant_robot(params, model_error: float = 0.0, payload: float = 0.0, seed: int = 0):
     """The robot the walk's plant is built from: ``params`` itself (nominal, bit for bit) when
     ``model_error`` = ``payload`` = 0, else the perturbed robot of
-    :func:`t2biped.uncertainty.plant_params_for_seed` for ``seed`` (masses, inertias, CoMs scaled by
+    :func:`t2biped.robot.uncertainty.plant_params_for_seed` for ``seed`` (masses, inertias, CoMs scaled by
     factors in [1 - E, 1 + E]); the plan, controller and filters keep ``params``."""
     if not model_error and not payload:
         return params
-    from .uncertainty import plant_params_for_seed
+    from .robot.uncertainty import plant_params_for_seed
     return plant_params_for_seed(params, float(model_error), float(payload), int(seed))
 
 

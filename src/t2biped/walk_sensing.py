@@ -63,7 +63,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .loop.registry import ESTIMATOR_KINDS
-from .params import reject_unknown_fields
+from .robot.params import reject_unknown_fields
 
 __all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WalkFilter", "PF_PARTICLES", "WALK_ESTIMATORS",
            "channels_of_walker", "walker_of_channels", "mirror_channels", "channel_accel", "make_walk_estimator",

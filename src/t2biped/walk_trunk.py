@@ -48,7 +48,7 @@ CoM correction is a feed-forward of the whole body, not part of the FLC's
 frame. The target leans the trunk about the *planned* hip of
 sample k + 1 (as :class:`t2biped.loop.stages.TrunkTarget` does on the
 paper's step); the lean sets the stance and swing hip joints of the joint
-reference (:func:`t2biped.ik_box.set_trunk_pitch`).
+reference (:func:`t2biped.control.ik_box.set_trunk_pitch`).
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ParameterError
-from .ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch, trunk_reference
-from .params import BipedParams, DEFAULT_PARAMS
+from .control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch, trunk_reference
+from .robot.params import BipedParams, DEFAULT_PARAMS
 from .trunk import FrameMap, TrunkCompensator, paper_frame_map
 
 __all__ = ["MAX_TRUNK_RATE", "WALK_CONTROLLERS", "WalkTrunk", "WalkTrunkControl", "walk_trunk",
@@ -96,7 +96,7 @@ class WalkTrunk:
 
     ``compensator``: x_trunk = compensator(x_hip, x_ankle), all from the
     stance ankle (m); ``max_lean`` (rad) saturates the lean
-    (:func:`t2biped.ik_box.trunk_reference`).
+    (:func:`t2biped.control.ik_box.trunk_reference`).
     """
 
     compensator: Any

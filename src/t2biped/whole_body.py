@@ -3,8 +3,8 @@ r"""Whole-body computed torque for a walk: eq. (33) generalized to the planned c
 Coordinates: the *walker* model (:func:`walker_model`), the stance-rooted
 robot on the sagittal floating base of its stance sole: q = [x, z, pitch of
 the stance sole point under the ankle, then the six joints of
-:func:`t2biped.model.stance_model`] (9), the same coordinates as the MuJoCo
-plant's ``qpos`` (:mod:`t2biped.mjcf`). On the welded plant the base is
+:func:`t2biped.robot.model.stance_model`] (9), the same coordinates as the MuJoCo
+plant's ``qpos`` (:mod:`t2biped.robot.mjcf`). On the welded plant the base is
 simply held at the plan.
 
 At every sample, with the plan's (q_r, v_r, a_r) (base and joints) and the
@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ParameterError
-from .params import BipedParams, DEFAULT_PARAMS
+from .robot.params import BipedParams, DEFAULT_PARAMS
 
 __all__ = ["WholeBodyGains", "WholeBodyController", "walker_model", "SOLES"]
 
@@ -92,8 +92,8 @@ class WholeBodyGains:
 def walker_model(params: BipedParams = DEFAULT_PARAMS) -> pin.Model:
     """Stance-rooted biped on the sagittal base (PX, PZ, RY) of its stance sole point (nq = nv = 9),
     with frames ``stance_sole`` and ``swing_sole`` at the sole points under the ankles."""
-    from .model import load_urdf, sagittal_base
-    from .urdf import generate
+    from .robot.model import load_urdf, sagittal_base
+    from .robot.urdf import generate
 
     model = load_urdf(generate(params, root="stance"), sagittal_base(), "base")
     model.gravity = pin.Motion(np.array([0.0, 0.0, -params.gravity]), np.zeros(3))

@@ -59,7 +59,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..gait import timing_profile
-from ..params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
+from ..robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 from .preview_body import _hip_and_lean, _joints, _segment_derivatives, hip_for_com  # noqa: F401
 from .zmp_preview import cart_table_zmp, preview_gains, preview_track  # noqa: F401
 

@@ -11,14 +11,14 @@ import pinocchio as pin
 
 from ..errors import ParameterError
 from ..gait import joints_from_links, leg_ik, leg_ik_derivatives
-from ..params import BipedParams
+from ..robot.params import BipedParams
 
 __all__ = ["hip_for_com"]
 
 
 @lru_cache(maxsize=4)
 def _stance(params: BipedParams) -> tuple[pin.Model, pin.Data]:
-    from ..model import stance_model
+    from ..robot.model import stance_model
 
     model = stance_model(params)
     return model, model.createData()
@@ -43,7 +43,7 @@ def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarr
 
 
 def _multibody_com(params: BipedParams, q: np.ndarray, st_x: np.ndarray) -> np.ndarray:
-    from ..model import total_com
+    from ..robot.model import total_com
 
     model, data = _stance(params)
     out = np.empty((q.shape[0], 2))

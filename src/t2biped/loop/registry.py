@@ -43,7 +43,7 @@ class PlantKind:
     """How the reports name it."""
     walk_model_error: bool = True
     """The preview walk's plant of this kind is built from the run's perturbed robot
-    (:func:`t2biped.walk_readings.plant_robot`; MuJoCo's MJCF from it, :mod:`t2biped.mjcf`)."""
+    (:func:`t2biped.walk_readings.plant_robot`; MuJoCo's MJCF from it, :mod:`t2biped.robot.mjcf`)."""
 
 
 @dataclass(frozen=True)

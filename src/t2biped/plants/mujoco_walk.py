@@ -19,7 +19,7 @@ import math
 import mujoco
 import numpy as np
 
-from ..params import BipedParams
+from ..robot.params import BipedParams
 from .mujoco import MujocoPlant, _pitch
 
 __all__ = ["MujocoWalkDriver"]

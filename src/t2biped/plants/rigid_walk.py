@@ -1,7 +1,7 @@
 r"""The welded (Pinocchio) plant with double support: a walk driver.
 
 Single support is the paper's plant: the stance foot welded flat to the
-floor, :func:`pinocchio.aba` on :func:`t2biped.model.stance_model`. While
+floor, :func:`pinocchio.aba` on :func:`t2biped.robot.model.stance_model`. While
 the plan has both feet on the floor the swing sole is closed onto the floor
 as one 6D contact at its sole point (under the ankle) by
 ``pin.constraintDynamics`` (Pinocchio 4.1: ``StdVec_RigidConstraintModel``,
@@ -27,7 +27,7 @@ Events:
 * **exchange** (end of double support): the configuration is projected
   onto the closure (the Baumgarte drift, recorded as ``closure_fix``), the
   rates onto its tangent space, then the legs swap labels by the mirror map
-  of :mod:`t2biped.exchange`; the world CoM is compared before and after.
+  of :mod:`t2biped.dynamics.exchange`; the world CoM is compared before and after.
 
 Every sample checks both feet: normal force >= -``force_tolerance``, each
 foot's CoP inside its own sole, the tangential force at most ``friction``
@@ -45,11 +45,11 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ..exchange import mirror_q
-from ..model import stance_model
-from ..params import BipedParams
+from ..dynamics.exchange import mirror_q
+from ..robot.model import stance_model
+from ..robot.params import BipedParams
 from ..whole_body import walker_model
-from ..zmp import ground_wrench
+from ..robot.zmp import ground_wrench
 
 __all__ = ["RigidWalkPlant"]
 
@@ -103,7 +103,7 @@ class RigidWalkPlant:
         return (np.concatenate([[self.x_st, 0.0, 0.0], self.q]), np.concatenate([np.zeros(3), self.v]))
 
     def world_com(self, q: np.ndarray | None = None) -> np.ndarray:
-        from ..model import total_com
+        from ..robot.model import total_com
 
         _, c = total_com(self.model, self.data, self.q if q is None else q)
         return c + np.array([self.x_st, 0.0, 0.0])
