@@ -130,3 +130,26 @@ def test_a_built_wheel_carries_the_packages_and_the_presets(tmp_path):
     want |= {f"t2biped/{p.name}" for p in SRC.glob("*.py")}  # the aliases among them
     assert len(want) > 20
     assert not want - names, sorted(want - names)
+
+
+def test_the_rewrite_tool_moves_old_imports_and_is_idempotent(tmp_path):
+    """tools/rewrite_imports.py on a user's script written against the old paths: the result imports, and a
+    second run changes nothing."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parents[1] / "tools" / "rewrite_imports.py"
+    script = tmp_path / "user.py"
+    script.write_text("from t2biped.params import BipedParams\nimport t2biped.io as tio\n"
+                      "from t2biped.dynamics import BipedProcess\n"
+                      "print(BipedParams.__module__, tio.__name__, BipedProcess.__module__)\n")
+    first = subprocess.run([sys.executable, str(tool), str(tmp_path)], capture_output=True, text=True, check=True)
+    assert "changed 1 places in 1 files" in first.stderr, first.stderr  # one change a file, printed per line
+    text = script.read_text()
+    assert "from t2biped.robot.params import BipedParams" in text and "import t2biped.records.run_files as tio" in text
+    assert "from t2biped.dynamics.process import BipedProcess" in text
+    ran = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=True)
+    assert ran.stdout.split() == ["t2biped.robot.params", "t2biped.records.run_files", "t2biped.dynamics.process"]
+    second = subprocess.run([sys.executable, str(tool), str(tmp_path)], capture_output=True, text=True, check=True)
+    assert script.read_text() == text and second.stdout == "", second.stdout

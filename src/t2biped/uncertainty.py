@@ -1,6 +1,0 @@
-"""moved to t2biped.robot.uncertainty"""
-import sys
-
-from .robot import uncertainty as _mod
-
-sys.modules[__name__] = _mod
