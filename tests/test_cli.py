@@ -52,7 +52,7 @@ def test_unwritable_paths_and_duplicates_exit_2(args, message):
 
 
 def test_diverged_estimator_is_a_failed_simulation_not_a_usage_error(tmp_path):
-    result = run_cli("run", "--noise", "0.1", "--estimator", "ekf", "--process-noise-on", "state",
+    result = run_cli("run", "--gait", "paper", "--noise", "0.1", "--estimator", "ekf", "--process-noise-on", "state",
                      "--out", str(tmp_path / "x.npz"))
     assert result.returncode == 1
     assert "simulation failed" in result.stderr and "Traceback" not in result.stderr

@@ -19,8 +19,10 @@ from t2biped.records.run_files import load_run
 ROOT = Path(__file__).resolve().parents[1]
 GETTING_STARTED = ROOT / "docs" / "getting-started.md"
 BLOCK = re.compile(r"(<!-- main-job-output:begin -->\n```text\n)(.*?)(\n```\n<!-- main-job-output:end -->)", re.S)
-#: The README's first command, after the install.
-MAIN_JOB = ["run", "--controller", "t2flc", "--estimator", "srukf", "--noise", "paper", "--out", "run.npz"]
+#: The README's first command, after the install: the main job, a walk.
+MAIN_JOB = (ROOT / "README.md").read_text().split("```bash\n", 1)[1].splitlines()[0].split("t2biped ", 1)[1].split()
+#: The paper's one-step reproduction, one flag away.
+PAPER_JOB = [*MAIN_JOB[:-2], "--gait", "paper", "--out", "run.npz"]
 
 
 def _run(args, tmp_path, capsys, monkeypatch) -> tuple[int, str]:
@@ -29,17 +31,20 @@ def _run(args, tmp_path, capsys, monkeypatch) -> tuple[int, str]:
     return status, capsys.readouterr().out
 
 
-def test_docs_sample_is_the_main_jobs_real_output(tmp_path, capsys, monkeypatch):
-    """Regenerate with T2BIPED_WRITE_DOCS=1 (then review the diff)."""
-    status, out = _run(MAIN_JOB, tmp_path, capsys, monkeypatch)
-    assert status == 0
+@pytest.mark.parametrize("name, args, status", [("main-job-output", MAIN_JOB, 0), ("paper-step-output", PAPER_JOB, 0)])
+def test_docs_samples_are_the_real_output(name, args, status, tmp_path, capsys, monkeypatch):
+    """The main job's (the walk's) and the paper step's samples in docs/getting-started.md.
+    Regenerate with T2BIPED_WRITE_DOCS=1 (then review the diff)."""
+    got, out = _run(args, tmp_path, capsys, monkeypatch)
+    assert got == status
     # The replay hint depends on whether the viz extra is installed, not on the run.
     out = out.replace(" (after pip install -e '.[viz]')", "").rstrip("\n")
+    block = re.compile(BLOCK.pattern.replace("main-job-output", name), re.S)
     text = GETTING_STARTED.read_text()
-    match = BLOCK.search(text)
-    assert match, "docs/getting-started.md has no main-job-output block"
+    match = block.search(text)
+    assert match, f"docs/getting-started.md has no {name} block"
     if os.environ.get("T2BIPED_WRITE_DOCS") == "1":
-        GETTING_STARTED.write_text(BLOCK.sub(lambda m: m.group(1) + out + m.group(3), text))
+        GETTING_STARTED.write_text(block.sub(lambda m: m.group(1) + out + m.group(3), text))
         return
     assert match.group(2) == out, "stale sample: rerun with T2BIPED_WRITE_DOCS=1"
 
@@ -49,7 +54,7 @@ def _numbers(out: str, label: str) -> float:
 
 
 def test_main_job_explains_a_tip_beside_a_positive_mzsm(tmp_path, capsys, monkeypatch):
-    status, out = _run(MAIN_JOB, tmp_path, capsys, monkeypatch)
+    status, out = _run(PAPER_JOB, tmp_path, capsys, monkeypatch)
     record = load_run(tmp_path / "run.npz")
     margin = record["margin"]
     first = int(np.flatnonzero(margin < 0)[0])
@@ -63,7 +68,7 @@ def test_main_job_explains_a_tip_beside_a_positive_mzsm(tmp_path, capsys, monkey
 
 
 def test_matched_filter_walks_the_step_and_says_so(tmp_path, capsys, monkeypatch):
-    status, out = _run(MAIN_JOB + ["--filter-q", "1e-9"], tmp_path, capsys, monkeypatch)
+    status, out = _run(PAPER_JOB + ["--filter-q", "1e-9"], tmp_path, capsys, monkeypatch)
     record = load_run(tmp_path / "run.npz")
     assert status == 0 and record["margin"].min() > 0
     assert "verdict: WALKED THE STEP" in out and "FELL" not in out
@@ -71,7 +76,7 @@ def test_matched_filter_walks_the_step_and_says_so(tmp_path, capsys, monkeypatch
 
 def test_mujoco_noise_free_step_reports_no_tip_and_a_zmp_on_the_measured_cop(tmp_path, capsys, monkeypatch):
     """The MuJoCo ZMP is the measured CoP: the foot stays flat, so no tip and no margin below zero."""
-    args = ["run", "--plant", "mujoco", "--noise", "none", "--out", "m.npz"]
+    args = ["run", "--gait", "paper", "--plant", "mujoco", "--noise", "none", "--out", "m.npz"]
     status, out = _run(args, tmp_path, capsys, monkeypatch)
     record = load_run(tmp_path / "m.npz")
     assert status == 0
@@ -88,7 +93,7 @@ def test_mujoco_zmp_stays_in_the_loaded_soles_even_in_a_fall(tmp_path, capsys, m
     no huge ZMP from an unloading foot, and the words say FELL where the plant says so."""
     from t2biped.records.metrics import CONTACT_EDGE_TOLERANCE
 
-    status, out = _run(["run", "--plant", "mujoco", "--out", "m.npz"], tmp_path, capsys, monkeypatch)
+    status, out = _run(["run", "--gait", "paper", "--plant", "mujoco", "--out", "m.npz"], tmp_path, capsys, monkeypatch)
     record = load_run(tmp_path / "m.npz")
     loaded = record["ground_force"][:, 2] > 0
     assert record.meta["physical_fall"] and status == 1 and "verdict: FELL at t =" in out

@@ -153,7 +153,7 @@ def test_cli_filter_q_auto_for_the_walk_and_a_variance_as_before(monkeypatch, tm
     args = build_parser().parse_args(["run", "--filter-q", "1e-9"])
     assert args.filter_q == pytest.approx(1e-9)
     assert build_parser().parse_args(["run", "--filter-q", "auto"]).filter_q == "auto"
-    assert main(["run", "--filter-q", "auto", "--out", str(tmp_path / "a.npz")]) != 0  # the paper gait: refused
+    assert main(["run", "--gait", "paper", "--filter-q", "auto", "--out", str(tmp_path / "a.npz")]) != 0  # the paper gait: refused
     monkeypatch.setattr(wc, "AUTO_TRAIN_SEEDS", (1000,))
     monkeypatch.setattr(wc, "DEFAULT_GRID", (4.0, 16.0))
     out = tmp_path / "w.npz"

@@ -95,6 +95,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     check_run_path(args.out)  # before the simulation, not after
     variance = parse_noise(args.noise)
     preset = args.preset if args.preset is not None else ("walk" if args.gait == "preview" else "calibrated")
+    plant, steps = GAIT_DEFAULTS[args.gait]
+    args.plant = plant if args.plant is None else args.plant
+    args.steps = steps if args.steps is None else args.steps
     config = SimConfig(controller=args.controller, estimator=args.estimator, preset=preset,
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
@@ -117,6 +120,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if s["physical_fall"] else 0
 
 
+#: ``t2biped run``'s defaults that follow ``--gait``: (plant, steps) of the main job (the walk) and of the
+#: paper's one-step reproduction, so that ``--gait paper`` alone gives the paper's Table 3 run.
+GAIT_DEFAULTS = {"preview": ("mujoco", 10), "paper": ("rigid", 1)}
+
+
+def _gait_dependent_defaults(p: argparse.ArgumentParser) -> None:
+    """``run --plant`` and ``--steps`` default to the gait's (:data:`GAIT_DEFAULTS`), resolved in :func:`_cmd_run`."""
+    for action in p._actions:
+        if action.dest in ("plant", "steps"):
+            action.default = None
+            i = 0 if action.dest == "plant" else 1
+            action.help = (action.help.split(" (default")[0].replace(" the paper's; default)", " the paper's)")
+                           + " (default: " + ", ".join(f"{v[i]} with --gait {g}" for g, v in GAIT_DEFAULTS.items())
+                           + ")")
+
+
 def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
     """``t2biped run --filter-q``: a variance as before (on the preview walk Q = VAR I_14), or ``auto``
     (the preview walk: sigma_a per channel chosen by the NEES on training seeds, :mod:`t2biped.walk_consistency`)."""
@@ -127,8 +146,11 @@ def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
         return "auto" if text == "auto" else variance(text)
 
     action.type = variance_or_auto
-    action.help += ("; 'auto' with --gait preview: the walk filter's sigma_a per channel whose NEES is consistent "
-                    "on training seeds")
+    action.help = ("variance the estimators assume for w (their Q). --gait paper: default the paper's, Q = the w "
+                   "of --noise (under --process-noise-on torque, the induced covariance). --gait preview: default "
+                   "the walk filter's unmodelled acceleration (WalkSensing, sigma_a = 8 rad/s^2); a VAR gives Q = "
+                   "VAR I on the 14 channels; 'auto' picks sigma_a per channel whose NEES is consistent on training "
+                   "seeds (about 3 minutes)")
 
 
 def _auto_filter_q(args: argparse.Namespace, config):
@@ -205,7 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"sway period in s, {PERIOD_RANGE[0]:g} to {PERIOD_RANGE[1]:g} (default 1)")
     p.set_defaults(func=_cmd_info)
 
-    p = sub.add_parser("run", help="simulate one step of the Figure 2 loop and save the record")
+    p = sub.add_parser("run", help="the main job: a walk of the Figure 2 loop (T2FLC on SRUKF predictions, MuJoCo, "
+                                   "the preview gait, 10 steps), or with --gait paper the paper's one step; "
+                                   "saves the record")
     p.add_argument("--controller", choices=CONTROLLERS, default="t2flc",
                    help="trunk controller: t2flc (the paper's type-2 fuzzy), t1flc (its type-1 counterpart), "
                         "pid (the baseline) or ctc (computed torque, no trunk control)")
@@ -220,9 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="'none', 'paper' (w, v ~ N(0, 1e-3 I)) or a variance (default: paper)")
     add_physics_arguments(p)
     _allow_auto_filter_q(p)
-    p.add_argument("--gait", choices=GAITS, default="paper",
-                   help="paper (the paper's step, repeated with --steps) or preview (ZMP preview control with "
-                        "double support; controller ctc, t1flc or t2flc)")
+    p.add_argument("--gait", choices=GAITS, default="preview",
+                   help="preview (the main job: ZMP preview control with double support, controller ctc, t1flc "
+                        "or t2flc; default) or paper (the paper's one-step reproduction, repeated with --steps)")
+    _gait_dependent_defaults(p)
     p.add_argument("--seed", type=int_at_least(0), default=0,
                    help="seed of the run's noise draws; one run per call (table3 runs many seeds)")
     p.add_argument("--out", type=path_arg, default=Path("run.npz"), help="record file (default run.npz)")
