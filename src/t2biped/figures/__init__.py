@@ -20,7 +20,7 @@ canvas and Pillow are; the headless browser's WebGL is close to it):
 ``figure3.png``            Figures 3 and 4 of :mod:`t2biped.experiments.plots`, from
 ``figure4.png``            a small ``filters`` run (``--seeds``, default 10) under the
                            ``model`` reading, loop driven by SRUKF + T2FLC
-``walk.gif``               a 20-step preview walk on MuJoCo: both legs and feet,
+``walk.gif``               the main job's 10-step walk on MuJoCo: both legs and feet,
                            the support polygon, the CoP (:func:`walk_gif`)
 ``gait_sweep.png``         the preview walk's gait sweep (redrawn from
                            :data:`GAIT_SWEEP_CSV`, else a reduced sweep)
@@ -67,7 +67,8 @@ IMAGES: dict[str, str] = {
     "survival.png": "walking: fraction of runs still walking at each step, noise-free, both plants",
     "typecompare.png": "T1FLC against T2FLC tuned at equal cost: held-out margin and tip rate "
                        "against plant model error, per noise reading",
-    "walk.gif": "a 20-step preview walk on MuJoCo: both legs and feet, the support polygon, the CoP",
+    "walk.gif": "the main job's walk (T2FLC on SRUKF predictions, the paper's joint noise, MuJoCo, 10 steps): "
+                "both legs and feet, the support polygon, the CoP",
     "walk_consistency.png": "the walk under the paper's joint noise: NEES and NIS of the per-joint "
                             "filter against their chi-square bands (MuJoCo, sigma_a = 2.8)",
     "gait_sweep.png": "the preview walk's gait sweep: steps walked and min single-support margin per "
@@ -81,7 +82,7 @@ GAIT_SWEEP_CSV = Path("out/walk_sweep/gait_sweep.csv")
 #: Steps a walk of the reduced sweep (the full sweep walks 10).
 REDUCED_SWEEP_STEPS = 4
 #: Steps of the walk in walk.gif.
-WALK_GIF_STEPS = 20
+WALK_GIF_STEPS = 10
 #: The consistency figure's walk: steps, and the filter's sigma_a (rad/s^2, the one --filter-q auto
 #: picks on MuJoCo; docs/walking.md); its seeds are twice --seeds (20 by default).
 CONSISTENCY_STEPS = 10
@@ -138,12 +139,14 @@ def strip_config(reading: str | None):
 # ---------------------------------------------------------------------------
 
 def walk_record(steps: int = WALK_GIF_STEPS, plant: str = "mujoco"):
-    """The noise-free preview walk of ``steps`` steps on ``plant`` (its run record)."""
+    """The main job's walk (``t2biped run``'s defaults): T2FLC (walk preset) on SRUKF predictions, the paper's
+    joint noise with the trunk IMU, ``model`` reading, ``steps`` steps on ``plant``; its run record."""
     from ..gait import GaitParams
     from ..sim import SimConfig, simulate
 
-    return simulate(SimConfig(controller="ctc", estimator="none", process_noise=0.0, measurement_noise=0.0,
-                              plant=plant, gait_name="preview", gait=GaitParams(steps=int(steps))), SEED)
+    return simulate(SimConfig(controller="t2flc", estimator="srukf", preset="walk", process_noise=1e-3,
+                              measurement_noise=1e-3, process_noise_on="model", plant=plant, gait_name="preview",
+                              gait=GaitParams(steps=int(steps))), SEED)
 
 
 def gait_sweep_rows(progress: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], str]:
@@ -369,9 +372,8 @@ def _walk_gif(job: _Job) -> None:
     job.ran()
     s = rec.meta["walk"]
     job.wrote(walk_gif(rec, job.out_dir / "walk.gif", frame_step=max(4, job.frame_step),
-                       title=f"preview gait, computed torque, MuJoCo: {s['steps_walked']} of "
-                             f"{s['steps_planned']} steps, min single-support CoP margin "
-                             f"{1000 * s['min_margin_single']:.0f} mm"))
+                       title=f"T2FLC on SRUKF, paper noise, MuJoCo: {s['steps_walked']}/{s['steps_planned']} steps, "
+                             f"min margin {1000 * s['min_margin_single']:.0f} mm"))
 
 
 def _consistency_image(job: _Job) -> None:
