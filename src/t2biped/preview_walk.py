@@ -34,19 +34,17 @@ from typing import Any
 
 import numpy as np
 
-from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
+# FEEDFORWARDS stays importable from here, where walk_preview's docstring names the choices
+from ._walk_steps import FEEDFORWARDS, WalkRun, check_walk_options, walk_summary  # noqa: F401
+from .gaits.preview import PreviewGaitParams, PreviewPlan
 from .robot.params import BipedParams, DEFAULT_PARAMS
-from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
-                           make_walk_estimator, nees, nees_band, nis, walker_of_channels)
-from .control.ik_box import set_trunk_pitch
-from .walk_trunk import MAX_TRUNK_RATE, WalkTrunkControl, walk_trunk
-from .whole_body import WholeBodyController, WholeBodyGains
+from .walk_sensing import WalkSensing
+from .walk_trunk import MAX_TRUNK_RATE
+from .whole_body import WholeBodyGains
 
 __all__ = ["WalkResult", "walk_preview", "format_walk", "preview_record",
            "PHASES", "format_choice"]
 
-#: Feed-forward choices of :func:`walk_preview`.
-FEEDFORWARDS = ("midpoint", "sample")
 #: Codes of the ``phase`` array of a preview-walk record.
 PHASES = ("stand", "single", "double")
 
@@ -59,10 +57,6 @@ class WalkResult:
     plan: PreviewPlan
     arrays: dict[str, np.ndarray]
     summary: dict[str, Any] = field(default_factory=dict)
-
-
-def _sole_margin(x: float, heel: float, toe: float) -> float:
-    return float(min(x - heel, toe - x))
 
 
 def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", params: BipedParams | None = None,
@@ -117,220 +111,23 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     """
     p = DEFAULT_PARAMS if params is None else params
     g = PreviewGaitParams() if gait is None else gait
-    if plant not in ("mujoco", "rigid"):
-        raise ValueError(f"plant must be 'mujoco' or 'rigid', got {plant!r}")
-    if feedforward not in FEEDFORWARDS:
-        raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
-    if not (isinstance(scuff_height, (int, float)) and math.isfinite(scuff_height) and scuff_height >= 0):
-        raise ValueError(f"scuff_height must be a finite number >= 0 (m), got {scuff_height!r}")
-    trunk = walk_trunk(controller, preset, g, p, frame_map, max_rate=max_trunk_rate)
-    plan = plan_preview_walk(g, p) if trunk is None else plan_preview_walk(g, p, lean=trunk.plan_lean)
-    ctrl = WholeBodyController(p, gains)
-    if plant == "mujoco":
-        from .plants.mujoco_walk import MujocoWalkDriver as Driver
-    else:
-        from .plants.rigid_walk import RigidWalkPlant as Driver
-    from .walk_readings import plant_robot  # (helper B: the model error's plant)
-    pp = plant_robot(p, model_error, payload, seed)
-    sim = Driver(pp, dt=g.sample_time, contact=contact) if plant == "mujoco" else Driver(pp, dt=g.sample_time)
-    rng = np.random.default_rng(seed)  # the run's generator: measurement, then torque noise
-    N = len(plan)
-    out = {name: np.full(N, np.nan) for name in (
-        "margin", "foot_pitch", "swing_clearance", "hull_margin", "trunk_pitch", "ground_fz")}
-    out["zmp_true"] = np.full((N, 2), np.nan)
-    out["cop"] = np.full((N, 2), np.nan)
-    out["foot_cop"] = np.full((N, 2), np.nan)
-    out["foot_margin"] = np.full((N, 2), np.nan)
-    out["foot_fz"] = np.full((N, 2), np.nan)
-    out["foot_pitches"] = np.full((N, 2), np.nan)
-    out["tau"] = np.full((N, 6), np.nan)
-    out["q"] = np.full((N, 9), np.nan)
-    out["v"] = np.full((N, 9), np.nan)
-    out["scuff"] = np.zeros(N, bool)
-    out["early_contact"] = np.zeros(N, bool)
-    out["swing_depth"] = np.zeros(N)
-    out["step_index"] = plan.step_index.copy()
-    out["t"] = plan.t.copy()
-    out["closure"] = np.full(N, np.nan)
-    if trunk is not None:
-        control = WalkTrunkControl(trunk, plan, ctrl.model)
-        for name in ("trunk_target", "trunk_target_raw", "lean_ref"):
-            out[name] = np.full(N, np.nan)
-        out["flc_inputs"] = np.full((N, 2), np.nan)
-    exchanges: list[dict[str, float]] = []
-    touchdowns: list[dict[str, Any]] = []
-    touchdown_samples = set(int(i) for i in plan.touchdowns)
-    sensed = measurement_noise is not None
-    if sensed:
-        sensors = WalkSensors(float(measurement_noise), WalkSensing() if sensing is None else sensing, rng)
-        est = None
-        h_ankle = p.ankle_height
-        for name in ("chan_true", "chan_meas", "chan_est", "chan_prior"):
-            out[name] = np.full((N, 2 * N_CHANNELS), np.nan)
-        out["nees"] = np.full(N, np.nan)
-        out["nees_prior"] = np.full(N, np.nan)
-        out["nis"] = np.full(N, np.nan)
-        a_cmd = np.zeros(N_CHANNELS)
-    sim.reset(plan)
-    fell, tipped, fall_time, cause = False, False, math.nan, ""
-    k_done = 0
+    check_walk_options(plant, feedforward, scuff_height)
+    run = WalkRun.build(g, p, plant, gains, contact, feedforward, scuff_height, measurement_noise, sensing,
+                        estimator, seed, controller, preset, frame_map, max_trunk_rate, torque_noise,
+                        model_error, payload)
     started = time.process_time()
-    for k in range(N):
-        if sensed and k > 0:  # in the labels of sample k - 1, with the acceleration held over the hold
-            est.predict(a_cmd, sensors.sensing.accel_std(bool(plan.phase[k - 1] == "double" or plan.exchange[k])))
-        if plan.exchange[k] and k in touchdown_samples and hasattr(sim, "touchdown"):
-            touchdowns.append(sim.touchdown())  # no double support: land, then pass the support at once
-        if plan.exchange[k]:
-            exchanges.append(sim.exchange())
-            if sensed:
-                est.relabel()
-        if k > 0 and plan.contacts[k - 1, 1] and not plan.contacts[k, 1] and not plan.exchange[k] \
-                and hasattr(sim, "lift_off"):
-            sim.lift_off()
-        if k in touchdown_samples and not plan.exchange[k] and hasattr(sim, "touchdown"):
-            touchdowns.append(sim.touchdown())
-        q_true, v_true = sim.state()
-        if sensed:
-            xc = channels_of_walker(q_true, v_true)
-            y = sensors.measure(xc)
-            if est is None:  # the planned initial state, where the plant starts
-                sn = sensors.sensing
-                q0 = np.concatenate([plan.base[0], plan.q[0]])
-                v0 = np.concatenate([plan.base_d[0], plan.qd[0]])
-                est = make_walk_estimator(estimator, sensors.R, channels_of_walker(q0, v0),  # (helper B)
-                                          sn.initial_std ** 2 * np.eye(2 * N_CHANNELS), g.sample_time,
-                                          sn.accel_std(False), q_variance=sn.filter_q, seed=seed)
-            est.update(y)
-            b = plan.base[k]
-            ankle = (b[0] + h_ankle * math.sin(b[2]), b[1] + h_ankle * math.cos(b[2]))  # planned stance ankle
-            q, v = walker_of_channels(est.x, ankle, h_ankle)
-            out["chan_true"][k], out["chan_meas"][k], out["chan_est"][k] = xc, y, est.x
-            out["chan_prior"][k] = est.x_prior
-            out["nees"][k] = nees(xc, est.x, est.P)
-            out["nees_prior"][k] = nees(xc, est.x_prior, est.P_prior)
-            out["nis"][k] = nis(est.innovation, est.innovation_cov)
-        else:
-            q, v = q_true, v_true
-        q_ref = np.concatenate([plan.base[k], plan.q[k]])
-        if trunk is not None:  # the FLC's lean from the look-ahead (the plan's acceleration after an exchange)
-            tc = control(k, q, v, None if (k == 0 or plan.exchange[k]) else ctrl.last_acceleration)
-            q_ref[3:] = tc["q_ref"]
-            out["trunk_target"][k], out["trunk_target_raw"][k] = tc["target"], tc["raw_target"]
-            out["lean_ref"][k], out["flc_inputs"][k] = tc["lean"], tc["inputs"]
-        v_ref = np.concatenate([plan.base_d[k], plan.qd[k]])
-        a_ref = np.concatenate([plan.base_dd[k], plan.qdd[k]])
-        contacts = plan.contacts[k]
-        tau = ctrl(q, v, q_ref, v_ref, a_ref, contacts, float(plan.load_share[k]))
-        if feedforward == "midpoint" and k + 1 < N and not plan.exchange[k + 1]:
-            # sampled-data correction: the torque held over [k, k+1) is the
-            # computed torque at the predicted middle of the hold, for the
-            # plan's middle (mean of samples k and k+1): M(q), h(q, v) and the
-            # plan change along the hold, which otherwise costs an O(T) error.
-            T = g.sample_time
-            a0 = ctrl.last_acceleration
-            qm, vm = q + v * T / 2 + a0 * T * T / 8, v + a0 * T / 2
-            q_next = plan.q[k + 1] if trunk is None else set_trunk_pitch(plan.q[k + 1],
-                                                                         plan.trunk[k + 1, 2] + tc["dlean"])
-            nxt = [np.concatenate([plan.base[k + 1], q_next]),
-                   np.concatenate([plan.base_d[k + 1], plan.qd[k + 1]]),
-                   np.concatenate([plan.base_dd[k + 1], plan.qdd[k + 1]])]
-            mid = [(a + b) / 2 for a, b in zip((q_ref, v_ref, a_ref), nxt)]
-            share = 0.5 * float(plan.load_share[k] + plan.load_share[k + 1]) if plan.contacts[k + 1, 1] \
-                else float(plan.load_share[k])
-            tau = ctrl(qm, vm, *mid, contacts, share)
-        if sensed:
-            a_cmd = channel_accel(ctrl.last_acceleration)
-        tau_plant = tau if torque_noise is None else tau + np.sqrt(torque_noise) * rng.standard_normal(6)  # (helper B)
-        rep = sim.step(tau_plant, contacts, float(plan.load_share[k]))
-        k_done = k + 1
-        out["tau"][k], out["q"][k], out["v"][k] = tau, q_true, v_true
-        heel_toe = rep["soles"]  # (2, 2) [heel x, toe x] of [stance, swing]
-        for i in (0, 1):
-            out["foot_fz"][k, i] = rep["fz"][i]
-            out["foot_cop"][k, i] = rep["cop"][i]
-            out["foot_pitches"][k, i] = rep["pitch"][i]
-            if rep["fz"][i] > 1e-6:
-                out["foot_margin"][k, i] = _sole_margin(rep["cop"][i], *heel_toe[i])
-        total = rep["total_cop"]
-        out["zmp_true"][k] = (total, 0.0)
-        out["cop"][k] = (total, 0.0)
-        out["ground_fz"][k] = rep["fz"].sum()
-        lo, hi = float(np.min(heel_toe[contacts, 0])), float(np.max(heel_toe[contacts, 1]))
-        out["hull_margin"][k] = _sole_margin(total, lo, hi)
-        out["margin"][k] = out["foot_margin"][k, 0] if not contacts[1] else out["hull_margin"][k]
-        flat = [i for i in (0, 1) if contacts[i]]
-        out["foot_pitch"][k] = max(abs(rep["pitch"][i]) for i in flat)
-        out["trunk_pitch"][k] = rep["trunk_pitch"]
-        out["closure"][k] = rep.get("closure", math.nan)
-        out["swing_clearance"][k] = rep["swing_clearance"]
-        if not contacts[1]:
-            planned = plan.ankles[k, 1, 1] - p.ankle_height
-            out["scuff"][k] = planned >= scuff_height and rep["swing_touch"]
-            out["early_contact"][k] = planned < scuff_height and rep["swing_touch"]
-            out["swing_depth"][k] = rep.get("swing_depth", 0.0)
-        bad_foot = [i for i in flat if (rep["fz"][i] < -1e-9) or (out["foot_margin"][k, i] < 0)]
-        if rep["fallen"] or (plant == "rigid" and bad_foot):
-            fell = True
-            tipped = bool(rep.get("tipped", True))
-            fall_time = float(plan.t[k] + rep.get("fall_offset", 0.0))
-            cause = rep.get("cause", "") or (f"foot {bad_foot} force < 0 or CoP outside its sole"
-                                             if bad_foot else "fall")
+    for k in range(run.n):
+        run.advance_to(k)
+        q_true, v_true, q, v = run.estimate(k)
+        tau = run.torque(k, q, v)
+        rep = run.step(k, tau)
+        run.record(k, rep, tau, q_true, v_true)
+        if run.check_fall(k, rep):
             break
     cpu = time.process_time() - started
-    for key, a in out.items():
-        out[key] = a[:k_done]
-    # A step counts once its swing foot has landed and the robot is still up
-    # at the end of that double support (the next exchange, or the plan's end).
-    survived = k_done - 1 if fell else N
-    ends = [int(e) for e in np.flatnonzero(plan.exchange)] + [N]
-    steps_walked = sum(1 for td in plan.touchdowns
-                       if survived >= min(e for e in ends if e >= td + (0 if plan.exchange[td] else 1)))
-    ss = plan.phase[:k_done] == "single"
-    m = out["margin"]
-    summary = {
-        "plant": plant, "steps_planned": g.steps, "steps_walked": steps_walked,
-        "fell": fell, "tipped": tipped, "fall_time": fall_time, "fall_cause": cause,
-        "min_margin_single": float(np.nanmin(m[ss])) if ss.any() else math.nan,
-        "min_margin": float(np.nanmin(m)) if m.size else math.nan,
-        "mzsm": float(np.nanmean(m)) if m.size else math.nan,
-        "min_foot_margin_double": float(np.nanmin(out["foot_margin"][~ss])) if (~ss).any() else math.nan,
-        "max_flat_foot_pitch_deg": float(np.degrees(np.nanmax(out["foot_pitch"]))),
-        "min_swing_clearance": float(np.nanmin(out["swing_clearance"][ss])) if ss.any() else math.nan,
-        "scuffs": int(out["scuff"].sum()),
-        "early_contacts": int(out["early_contact"].sum()),
-        "max_swing_depth": float(out["swing_depth"].max()) if k_done else 0.0,
-        "distance": float(plan.ankles[k_done - 1, :, 0].max()) if k_done else 0.0,
-        "max_closure": float(np.nanmax(out["closure"])) if np.isfinite(out["closure"]).any() else math.nan,
-        "cpu_seconds": cpu,
-        "exchanges": exchanges,
-        "touchdowns": touchdowns,
-    }
-    summary["controller"] = controller
-    if trunk is not None:
-        tt = out["trunk_target"]
-        summary.update({"preset": getattr(preset, "name", preset), "max_trunk_rate": float(max_trunk_rate),
-                        "max_trunk_step": float(np.max(np.abs(np.diff(tt)))) if tt.size > 1 else 0.0,
-                        "max_abs_lean": float(np.max(np.abs(out["lean_ref"]))) if tt.size else math.nan})
-    summary["speed"] = summary["distance"] / (g.steps * g.step_time) if not fell else math.nan
-    if sensed:
-        lo, hi = nees_band(2 * N_CHANNELS)
-        e = out["nees"]
-        summary.update({
-            "estimator": estimator, "measurement_noise": float(measurement_noise), "seed": int(seed),
-            "sensing": sensors.sensing.to_dict(), "nees_dim": 2 * N_CHANNELS, "nees_band": [lo, hi],
-            "nees_mean": float(np.mean(e)) if e.size else math.nan,
-            "nees_in_band": float(np.mean((e >= lo) & (e <= hi))) if e.size else math.nan,
-            "nees_prior_mean": float(np.mean(out["nees_prior"][1:])) if e.size > 1 else math.nan,
-            # the measurement is the 14 channels, so the NIS has dimension 14 and the same band
-            "nis_dim": 2 * N_CHANNELS, "nis_band": [lo, hi],
-            "nis_mean": float(np.mean(out["nis"])) if e.size else math.nan,
-            "nis_in_band": float(np.mean((out["nis"] >= lo) & (out["nis"] <= hi))) if e.size else math.nan,
-            "rms_error_angles": float(np.sqrt(np.mean((out["chan_est"][:, :N_CHANNELS]
-                                                       - out["chan_true"][:, :N_CHANNELS]) ** 2))),
-            "rms_error_rates": float(np.sqrt(np.mean((out["chan_est"][:, N_CHANNELS:]
-                                                      - out["chan_true"][:, N_CHANNELS:]) ** 2))),
-        })
-    return WalkResult(plant, plan, out, summary)
+    run.trim()
+    summary = walk_summary(run, cpu, controller, preset, max_trunk_rate, estimator, measurement_noise, seed)
+    return WalkResult(plant, run.plan, run.out, summary)
 
 
 def _json_safe(obj: Any) -> Any:
