@@ -3,6 +3,7 @@ walks against a direct loop, and tiny end-to-end runs (real: cells SimConfig ref
 reason; with the fuzzy walk stood in for: every cell that runs reports T1 vs T2 with 95 % intervals)."""
 
 import copy
+import dataclasses
 import csv
 import itertools
 import math
@@ -194,3 +195,24 @@ def test_compare_types_on_the_walk_end_to_end(tmp_path, fuzzy_walk_stand_in):
         assert prov["walk_steps"] == 2 and prov["train_mean_steps_walked"] >= 1.0
     text = (tmp_path / "typecompare_walk.md").read_text()
     assert f"Answer over the {1 if why else 2} cell(s) that ran" in text and f"{1 if why else 0} cell(s) skipped" in text
+
+
+def test_a_candidate_lean_out_of_reach_scores_as_a_fall_not_a_crash(monkeypatch):
+    """A lean that needs the hip out of the legs' reach raises ReachError from the plan (a user's preset is
+    refused with it); a tuner's candidate that does is an infeasible point: 0 steps, a fall, MZSM -half sole."""
+    import t2biped.sim as sim
+    from t2biped.errors import ReachError
+    from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
+    from t2biped.tuning.walk_objective import walk_outcomes
+
+    with pytest.raises(ReachError, match="out of the legs' reach"):
+        plan_preview_walk(PreviewGaitParams(steps=1), lean=lambda frames: np.full(len(frames["hip"]), 0.6))
+
+    def unplannable(config, seed):
+        plan_preview_walk(PreviewGaitParams(steps=1), lean=lambda frames: np.full(len(frames["hip"]), 0.6))
+
+    monkeypatch.setattr(sim, "simulate", unplannable)
+    config = SimConfig.from_dict(_ctc("srukf") | {"controller": "t2flc", "preset": "walk"})
+    steps, fell, mzsm = walk_outcomes(config, [0, 1])
+    assert steps.tolist() == [0, 0] and fell.tolist() == [True, True]
+    assert mzsm.tolist() == [-0.5 * config.biped.sole_length] * 2

@@ -31,3 +31,8 @@ class PathError(T2BipedError, ValueError):
 
 class SimulationError(T2BipedError, RuntimeError):
     """A simulated run left the model's validity (fall, lift-off, divergence)."""
+
+
+class ReachError(ParameterError):
+    """A plan needs a pose out of the legs' reach (a trunk lean whose CoM correction moves the hip too far).
+    For a user's preset it is a bad parameter; for a tuner's candidate, an infeasible point (scored as a fall)."""

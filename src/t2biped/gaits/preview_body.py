@@ -9,7 +9,7 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ParameterError
+from ..errors import ParameterError, ReachError
 from ..gait import joints_from_links, leg_ik, leg_ik_derivatives
 from ..robot.params import BipedParams
 
@@ -110,6 +110,6 @@ def _hip_and_lean(g, p: BipedParams, tl: dict, com: np.ndarray, lean):
     try:
         hip = hip_for_com(p, com, tl["stance_x"], tl["swing"], theta, g.com_tolerance, g.com_iterations)
     except ValueError as exc:  # leg_ik: the lean's CoM correction moved the hip out of a leg's reach
-        raise ParameterError(f"the trunk lean ({np.degrees(theta.min()):+.1f} .. {np.degrees(theta.max()):+.1f} "
+        raise ReachError(f"the trunk lean ({np.degrees(theta.min()):+.1f} .. {np.degrees(theta.max()):+.1f} "
                              f"deg) needs a hip out of the legs' reach: {exc}") from None
     return hip, theta, upright

@@ -39,7 +39,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from t2biped.errors import ParameterError, SimulationError
+from t2biped.errors import ParameterError, ReachError, SimulationError
 from t2biped.tuning.objective import Objective
 
 __all__ = ["WalkObjective", "walk_score", "walk_outcomes", "walk_stats"]
@@ -72,8 +72,9 @@ def walk_outcomes(config: Any, seeds: Sequence[int], preset: Any = None) -> tupl
 
     ``preset``: an in-memory :class:`~t2biped.fuzzy.FuzzyPreset` (written to
     a temporary .toml for the walk), or None for ``config.preset`` as it is.
-    A run that raises :class:`~t2biped.errors.SimulationError` walked 0
-    steps, fell, and has MZSM -sole_length/2."""
+    A run that raises :class:`~t2biped.errors.SimulationError`, or a candidate whose trunk lean cannot
+    be planned (:class:`~t2biped.errors.ReachError`: the hip out of the legs' reach), walked 0 steps,
+    fell, and has MZSM -sole_length/2: an infeasible point of the search, not an error of the user's."""
     from t2biped.fuzzy.preset import write_preset
     from t2biped.sim import simulate
 
@@ -86,7 +87,7 @@ def walk_outcomes(config: Any, seeds: Sequence[int], preset: Any = None) -> tupl
         for i, seed in enumerate(seeds):
             try:
                 walk = simulate(config, int(seed)).meta["walk"]
-            except SimulationError:
+            except (SimulationError, ReachError):
                 steps[i], fell[i], mzsm[i] = 0, True, -half
                 continue
             m = walk.get("mzsm")
