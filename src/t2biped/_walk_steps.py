@@ -360,6 +360,13 @@ def steps_walked(plan: PreviewPlan, k_done: int, fell: bool) -> int:
                if survived >= min(e for e in ends if e >= td + (0 if plan.exchange[td] else 1)))
 
 
+def _nan_reduce(reduce, values: np.ndarray) -> float:
+    """``reduce`` (np.nanmin, np.nanmax, np.nanmean) over the finite entries, NaN when there are none
+    (a walk that fell before any such sample), without numpy's all-NaN warning."""
+    values = np.asarray(values, float)
+    return float(reduce(values)) if np.isfinite(values).any() else math.nan
+
+
 def walk_summary(run: WalkRun, cpu: float, controller: str, preset: Any, max_trunk_rate: float,
                  estimator: str, measurement_noise: float | None, seed: int) -> dict[str, Any]:
     """The walk's summary: steps, fall, margins (m), pitch (deg), swing, distance (m), speed (m/s),
@@ -370,17 +377,17 @@ def walk_summary(run: WalkRun, cpu: float, controller: str, preset: Any, max_tru
     summary = {
         "plant": run.plant, "steps_planned": g.steps, "steps_walked": steps_walked(plan, k_done, run.fell),
         "fell": run.fell, "tipped": run.tipped, "fall_time": run.fall_time, "fall_cause": run.cause,
-        "min_margin_single": float(np.nanmin(m[ss])) if ss.any() else math.nan,
-        "min_margin": float(np.nanmin(m)) if m.size else math.nan,
-        "mzsm": float(np.nanmean(m)) if m.size else math.nan,
-        "min_foot_margin_double": float(np.nanmin(out["foot_margin"][~ss])) if (~ss).any() else math.nan,
-        "max_flat_foot_pitch_deg": float(np.degrees(np.nanmax(out["foot_pitch"]))),
-        "min_swing_clearance": float(np.nanmin(out["swing_clearance"][ss])) if ss.any() else math.nan,
+        "min_margin_single": _nan_reduce(np.nanmin, m[ss]),
+        "min_margin": _nan_reduce(np.nanmin, m),
+        "mzsm": _nan_reduce(np.nanmean, m),
+        "min_foot_margin_double": _nan_reduce(np.nanmin, out["foot_margin"][~ss]),
+        "max_flat_foot_pitch_deg": float(np.degrees(_nan_reduce(np.nanmax, out["foot_pitch"]))),
+        "min_swing_clearance": _nan_reduce(np.nanmin, out["swing_clearance"][ss]),
         "scuffs": int(out["scuff"].sum()),
         "early_contacts": int(out["early_contact"].sum()),
         "max_swing_depth": float(out["swing_depth"].max()) if k_done else 0.0,
         "distance": float(plan.ankles[k_done - 1, :, 0].max()) if k_done else 0.0,
-        "max_closure": float(np.nanmax(out["closure"])) if np.isfinite(out["closure"]).any() else math.nan,
+        "max_closure": _nan_reduce(np.nanmax, out["closure"]),
         "cpu_seconds": cpu,
         "exchanges": run.exchanges,
         "touchdowns": run.touchdowns,
