@@ -67,6 +67,8 @@ IMAGES: dict[str, str] = {
     "survival.png": "walking: fraction of runs still walking at each step, noise-free, both plants",
     "typecompare.png": "T1FLC against T2FLC tuned at equal cost: held-out margin and tip rate "
                        "against plant model error, per noise reading",
+    "walk_survival.png": "the walk grid: survival over 10 steps on MuJoCo, every configuration, both readings, "
+                         "100 seeds, Wilson 95 % bands (redrawn from docs/data/walk_grid_mujoco.csv)",
     "walk.gif": "the main job's walk (T2FLC on SRUKF predictions, the paper's joint noise, MuJoCo, 10 steps): "
                 "both legs and feet, the support polygon, the CoP",
     "walk_consistency.png": "the walk under the paper's joint noise: NEES and NIS of the per-joint "
@@ -81,6 +83,9 @@ IMAGES: dict[str, str] = {
 GAIT_SWEEP_CSV = Path("out/walk_sweep/gait_sweep.csv")
 #: Steps a walk of the reduced sweep (the full sweep walks 10).
 REDUCED_SWEEP_STEPS = 4
+#: The walk grid walk_survival.png is redrawn from (``t2biped walk --gait preview --steps 10 --seeds 100
+#: --plants mujoco``'s walk.csv, shipped with the docs).
+WALK_GRID_CSV = Path("docs/data/walk_grid_mujoco.csv")
 #: Steps of the walk in walk.gif.
 WALK_GIF_STEPS = 10
 #: The consistency figure's walk: steps, and the filter's sigma_a (rad/s^2, the one --filter-q auto
@@ -366,6 +371,31 @@ def _typecompare_image(job: _Job) -> None:
                                        "figures --only typecompare.png`")
 
 
+def _walk_survival_image(job: _Job) -> None:
+    """Redrawn from the 100-seed MuJoCo walk grid's table shipped with the docs; never from a reduced grid."""
+    job.drawing("walk_survival.png")
+    from ..experiments.plots import survival_figure
+
+    if WALK_GRID_CSV.is_file():
+        import csv
+        import json
+
+        def parse(key: str, value: str) -> Any:
+            if key.startswith("survival"):
+                return json.loads(value.replace("nan", "NaN")) if value else []  # Python json reads NaN
+            if key in ("n_ok", "steps"):
+                return int(value or 0)
+            return float(value) if key == "noise" else value
+
+        rows = [{k: parse(k, v) for k, v in row.items()} for row in csv.DictReader(WALK_GRID_CSV.open())]
+        job.say(f"walk_survival.png: redrawn from {WALK_GRID_CSV}")
+        job.wrote(survival_figure([r for r in rows if not r["skipped"]], job.out_dir / "walk_survival.png"))
+    else:
+        job.skipped("walk_survival.png", f"no walk grid at {WALK_GRID_CSV}; run `t2biped walk --gait preview "
+                                         "--steps 10 --seeds 100 --plants mujoco` (about 30 min on 2 cores) and "
+                                         "copy its walk.csv there")
+
+
 def _walk_gif(job: _Job) -> None:
     job.drawing("walk.gif")
     rec = walk_record(WALK_GIF_STEPS, "mujoco")
@@ -404,6 +434,7 @@ _LATER_IMAGES: dict[str, Callable[[_Job], None]] = {
     "survival.png": _survival_image,
     "typecompare.png": _typecompare_image,
     "walk.gif": _walk_gif,
+    "walk_survival.png": _walk_survival_image,
     "walk_consistency.png": _consistency_image,
     "gait_sweep.png": _gait_sweep_image,
 }
