@@ -118,7 +118,6 @@ def test_joint_kf_nees_on_a_linear_truth_matches_its_closed_form():
     for k in (0, 5, 30, steps - 1):
         assert lo < e[:, k].mean() < hi, (k, e[:, k].mean(), lo, hi)
     # an overconfident filter (Q 100 times too small) is caught by the same test
-    kf = JointKF(R, np.zeros(14), R, T, accel / 10)
     bad = []
     for r in range(40):
         kf = JointKF(R, np.zeros(14), R, T, accel / 10)

@@ -85,8 +85,17 @@ def _next(config: Any, s: dict[str, Any], out: str, rigid: bool) -> list[str]:
         tips.append("--noise none for the noise-free run on this plant, or --plant rigid for the paper's welded foot")
     elif not s["fell"]:
         tips.append("t2biped table3 repeats this over 100 seeds and every configuration (about 30 s)")
+    tips.append(_replay_tip(out, "run"))
+    return _tip_lines(tips)
+
+
+def _replay_tip(out: str, what: str) -> str:
     viz = "" if importlib.util.find_spec("meshcat") else " (after pip install -e '.[viz]')"
-    tips.append(f"t2biped replay {out} shows the run in the browser{viz}")
+    return f"t2biped replay {out} shows the {what} in the browser{viz}"
+
+
+def _tip_lines(tips: list[str]) -> list[str]:
+    """The "next:" block: the first tip after the label, the others aligned under it."""
     lines = _wrap("next: " + tips[0], "      ")
     for tip in tips[1:]:
         lines += _wrap("      " + tip, "      ")
@@ -210,11 +219,6 @@ def walk_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: i
         lines += _wrap("  " + format_choice(w["filter_q_auto"]).splitlines()[0], "    ")
     lines.append("")
     lines += _walk_verdict(w)
-    viz = "" if importlib.util.find_spec("meshcat") else " (after pip install -e '.[viz]')"
-    tips = [f"t2biped walk --gait preview --steps {w['steps_planned']} repeats this over 100 seeds for every "
-            "configuration", f"t2biped replay {out} shows the walk in the browser{viz}",
-            "t2biped run --gait paper: the paper's one-step reproduction (welded foot, Table 3)"]
-    lines += _wrap("next: " + tips[0], "      ")
-    for tip in tips[1:]:
-        lines += _wrap("      " + tip, "      ")
-    return lines
+    return lines + _tip_lines([f"t2biped walk --gait preview --steps {w['steps_planned']} repeats this over 100 "
+                               "seeds for every configuration", _replay_tip(out, "walk"),
+                               "t2biped run --gait paper: the paper's one-step reproduction (welded foot, Table 3)"])
