@@ -441,5 +441,5 @@ def test_cli_calibrate_default_writes_the_current_folder_not_the_shipped_preset(
     monkeypatch.chdir(tmp_path)
     assert main(["calibrate"]) == 0
     assert (tmp_path / "calibrated.toml").is_file() and shipped.read_bytes() == before
-    assert "t2biped run --preset calibrated.toml" in capsys.readouterr().out
+    assert "t2biped run --gait paper --preset calibrated.toml" in capsys.readouterr().out  # run defaults to the walk
     assert main(["calibrate", "--shipped", "--out", "x.toml"]) == 2

@@ -25,6 +25,7 @@ import numpy as np
 
 from .control.ik_box import set_trunk_pitch
 from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
+from .loop.registry import PLANT_KINDS, plant_kind, resolve
 from .robot.params import BipedParams
 from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
                            make_walk_estimator, nees, nees_band, nis, walker_of_channels)
@@ -47,8 +48,8 @@ def sole_margin(x: float, heel: float, toe: float) -> float:
 
 def check_walk_options(plant: str, feedforward: str, scuff_height: float) -> None:
     """Raise ValueError for a plant, feed-forward or scuff height (m) the walk does not take."""
-    if plant not in ("mujoco", "rigid"):
-        raise ValueError(f"plant must be 'mujoco' or 'rigid', got {plant!r}")
+    if plant not in PLANT_KINDS:
+        raise ValueError(f"plant must be one of {', '.join(PLANT_KINDS)}, got {plant!r}")
     if feedforward not in FEEDFORWARDS:
         raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
     if not (isinstance(scuff_height, (int, float)) and math.isfinite(scuff_height) and scuff_height >= 0):
@@ -58,14 +59,11 @@ def check_walk_options(plant: str, feedforward: str, scuff_height: float) -> Non
 def make_plant(plant: str, params: BipedParams, sample_time: float, contact, model_error: float,
                payload: float, seed: int):
     """The plant's driver at the hold ``sample_time`` (s), built from the robot under model error."""
-    # imported here: MuJoCo and the welded plant are heavy, and a walk needs only one of them
-    if plant == "mujoco":
-        from .plants.mujoco_walk import MujocoWalkDriver as Driver
-    else:
-        from .plants.rigid_walk import RigidWalkPlant as Driver
-    from .walk_readings import plant_robot  # (helper B: the model error's plant)
-    pp = plant_robot(params, model_error, payload, seed)
-    return Driver(pp, dt=sample_time, contact=contact) if plant == "mujoco" else Driver(pp, dt=sample_time)
+    from .walk_readings import plant_robot
+
+    # resolved on use: MuJoCo and the welded plant are heavy, and a walk needs only one of them
+    driver = resolve(plant_kind(plant).walk_factory)
+    return driver.for_walk(plant_robot(params, model_error, payload, seed), sample_time, contact)
 
 
 def new_record(n: int) -> dict[str, np.ndarray]:
@@ -335,7 +333,7 @@ class WalkRun:
         flat = [i for i in (0, 1) if contacts[i]]
         bad_foot = [i for i in flat if (rep["fz"][i] < PULLING_FZ) or (self.out["foot_margin"][k, i] < 0)]
         # the welded plant cannot tip by itself: a pulling foot or a CoP off its sole is its tip
-        if not (rep["fallen"] or (self.plant == "rigid" and bad_foot)):
+        if not (rep["fallen"] or (plant_kind(self.plant).tip_is_fall and bad_foot)):
             return False
         self.fell = True
         self.tipped = bool(rep.get("tipped", True))

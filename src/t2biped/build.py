@@ -18,11 +18,12 @@ import pinocchio as pin
 from .choices import is_preset_file
 from .config import SimConfig
 from .gait import GaitParams
-from .loop.registry import ESTIMATOR_KINDS, plant_kind, resolve
+from .loop.registry import ESTIMATOR_KINDS, controller_kind, estimator_kind, plant_kind, resolve
 from .robot.model import mass_matrix
 
 __all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "make_plant",
-           "BATCHED_ESTIMATORS"]
+           "BATCHED_ESTIMATORS", "srukf", "ukf", "ekf", "particle_filter", "optimal_particle_filter",
+           "batch_srukf", "batch_ukf", "batch_ekf"]
 
 
 def _noise_covariances(config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -96,25 +97,50 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
 
     ``Q_process``: the process-noise covariance the filter assumes (default
     diag of the configuration's w); the noise floor is added where needed.
-    (:func:`simulate_many` builds the SRUKF, UKF and EKF with
+    (:func:`simulate_many` builds the batched filters with
     :func:`make_batch_estimator` instead; this one serves the particle
-    filters and other single-run users.)
+    filters and other single-run users.) The filter is the registry's
+    (``EstimatorKind.factory``).
     """
-    from . import estimation
-
-    if config.estimator == "none":
+    kind = estimator_kind(config.estimator)
+    if kind.factory is None:
         return None
     Q, R, P0 = _filter_covariances(config, Q_process)
-    h = _identity
-    if config.estimator == "srukf":
-        return estimation.SRUKF(process, h, Q, R, x0, P0)
-    if config.estimator == "ukf":
-        return estimation.UKF(process, h, Q, R, x0, P0)
-    if config.estimator == "ekf":
-        return estimation.EKF(process, h, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
-    proposal = {"proposal": "optimal", "H": np.eye(12)} if config.estimator == "pf-optimal" else {}
-    return estimation.ParticleFilter(process, h, Q, R, x0, P0, n_particles=config.n_particles,
-                                     seed=int(rng_seed.generate_state(1)[0]), **proposal)
+    return resolve(kind.factory)(config, process, Q, R, x0, P0, int(rng_seed.generate_state(1)[0]))
+
+
+def srukf(config: SimConfig, process, Q, R, x0, P0, seed: int):
+    """The SRUKF (:class:`t2biped.estimation.SRUKF`) on the full-state measurement."""
+    from .estimation import SRUKF
+
+    return SRUKF(process, _identity, Q, R, x0, P0)
+
+
+def ukf(config: SimConfig, process, Q, R, x0, P0, seed: int):
+    """The UKF (:class:`t2biped.estimation.UKF`)."""
+    from .estimation import UKF
+
+    return UKF(process, _identity, Q, R, x0, P0)
+
+
+def ekf(config: SimConfig, process, Q, R, x0, P0, seed: int):
+    """The EKF (:class:`t2biped.estimation.EKF`) with the process model's exact state Jacobian."""
+    from .estimation import EKF
+
+    return EKF(process, _identity, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
+
+
+def particle_filter(config: SimConfig, process, Q, R, x0, P0, seed: int, **proposal):
+    """The bootstrap particle filter (``config.n_particles``), drawing from ``seed``."""
+    from .estimation import ParticleFilter
+
+    return ParticleFilter(process, _identity, Q, R, x0, P0, n_particles=config.n_particles, seed=seed,
+                          **proposal)
+
+
+def optimal_particle_filter(config: SimConfig, process, Q, R, x0, P0, seed: int):
+    """The particle filter with the optimal proposal of the linear measurement y = x + v."""
+    return particle_filter(config, process, Q, R, x0, P0, seed, proposal="optimal", H=np.eye(12))
 
 
 def _eye_jacobians(X: np.ndarray) -> np.ndarray:
@@ -125,18 +151,30 @@ def make_batch_estimator(config: SimConfig, process, x0: np.ndarray, n_runs: int
                          Q_process: np.ndarray | None = None):
     """One batched estimator (:mod:`t2biped.estimation.batch`) for ``n_runs`` runs
     from the same ``x0``, or None if the configured estimator is not batched
-    (``BATCHED_ESTIMATORS``). Same Q, R, P0 as :func:`make_estimator`; run b's
+    (``EstimatorKind.batch_factory``). Same Q, R, P0 as :func:`make_estimator`; run b's
     numbers are bit for bit those of the same filter at ``n_runs = 1``."""
-    from .estimation.batch import BatchEKF, BatchSRUKF, BatchUKF, jacobian_per_run
-
-    if config.estimator not in BATCHED_ESTIMATORS:
+    kind = estimator_kind(config.estimator)
+    if kind.batch_factory is None:
         return None
     Q, R, P0 = _filter_covariances(config, Q_process)
-    x0 = np.asarray(x0, dtype=float)
-    if config.estimator == "srukf":
-        return BatchSRUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
-    if config.estimator == "ukf":
-        return BatchUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+    return resolve(kind.batch_factory)(process, Q, R, np.asarray(x0, dtype=float), P0, n_runs)
+
+
+def batch_srukf(process, Q, R, x0, P0, n_runs: int):
+    from .estimation.batch import BatchSRUKF
+
+    return BatchSRUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+
+
+def batch_ukf(process, Q, R, x0, P0, n_runs: int):
+    from .estimation.batch import BatchUKF
+
+    return BatchUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
+
+
+def batch_ekf(process, Q, R, x0, P0, n_runs: int):
+    from .estimation.batch import BatchEKF, jacobian_per_run
+
     return BatchEKF(process, _identity, Q, R, x0, P0, F_jac=jacobian_per_run(process.state_jacobian),
                     H_jac=_eye_jacobians, n_runs=n_runs)
 
@@ -161,11 +199,10 @@ def _cached_flc(controller: str, preset: str, gait: GaitParams, stamp: int | Non
 
 
 def _build_flc(config: SimConfig):
-    from .fuzzy import T1FLC, T2FLC, load_preset
+    from .fuzzy import load_preset
     from .trunk import FrameMap, TrunkCompensator, paper_frame_map
 
-    cls = T2FLC if config.controller == "t2flc" else T1FLC
-    flc = cls.from_preset(config.preset)
+    flc = resolve(controller_kind(config.controller).flc).from_preset(config.preset)
     if config.preset == "paper":
         g = config.gait
         frame_map = paper_frame_map((g.hip_start, g.hip_end), (g.swing_start, g.swing_end), load_preset("paper"))

@@ -87,17 +87,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
     from .records.run_files import check_run_path, save_run
     from .gait import GaitParams
-    from .report import run_report, walk_report
+    from .loop.registry import gait_kind, resolve
     from .sim import SimConfig, parse_noise, simulate, summarize
 
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     check_run_path(args.out)  # before the simulation, not after
     variance = parse_noise(args.noise)
-    preset = args.preset if args.preset is not None else ("walk" if args.gait == "preview" else "calibrated")
-    plant, steps = GAIT_DEFAULTS[args.gait]
-    args.plant = plant if args.plant is None else args.plant
-    args.steps = steps if args.steps is None else args.steps
+    gait = gait_kind(args.gait)
+    preset = args.preset if args.preset is not None else gait.preset
+    args.plant = gait.plant if args.plant is None else args.plant
+    args.steps = gait.steps if args.steps is None else args.steps
     config = SimConfig(controller=args.controller, estimator=args.estimator, preset=preset,
                        process_noise=variance, measurement_noise=variance,
                        process_noise_on=args.process_noise_on, plant=args.plant,
@@ -111,8 +111,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         record.meta["walk"]["filter_q_auto"] = _json_safe(choice)
     path = save_run(record, args.out)
     s = summarize(record)
-    report = walk_report if config.gait_name == "preview" else run_report
-    for line in report(record, config, s, args.seed, str(args.out)):
+    for line in resolve(gait.report)(record, config, s, args.seed, str(args.out)):
         print(line)
     print(f"saved {path}")
     # A tip is reported (and counted as a fall by the experiments); the exit
@@ -120,20 +119,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if s["physical_fall"] else 0
 
 
-#: ``t2biped run``'s defaults that follow ``--gait``: (plant, steps) of the main job (the walk) and of the
-#: paper's one-step reproduction, so that ``--gait paper`` alone gives the paper's Table 3 run.
-GAIT_DEFAULTS = {"preview": ("mujoco", 10), "paper": ("rigid", 1)}
-
-
 def _gait_dependent_defaults(p: argparse.ArgumentParser) -> None:
-    """``run --plant`` and ``--steps`` default to the gait's (:data:`GAIT_DEFAULTS`), resolved in :func:`_cmd_run`."""
+    """``run --plant`` and ``--steps`` default to the gait's (``GaitKind.plant``, ``steps``: the main job's
+    walk, and the paper's one-step reproduction with ``--gait paper``), resolved in :func:`_cmd_run`."""
+    from .loop.registry import GAIT_KINDS
+
     for action in p._actions:
         if action.dest in ("plant", "steps"):
             action.default = None
-            i = 0 if action.dest == "plant" else 1
             action.help = (action.help.split(" (default")[0].replace(" the paper's; default)", " the paper's)")
-                           + " (default: " + ", ".join(f"{v[i]} with --gait {g}" for g, v in GAIT_DEFAULTS.items())
-                           + ")")
+                           + " (default: " + ", ".join(f"{getattr(kind, action.dest)} with --gait {name}"
+                                                        for name, kind in GAIT_KINDS.items()) + ")")
 
 
 def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
@@ -161,7 +157,9 @@ def _auto_filter_q(args: argparse.Namespace, config):
 
     from .walk_consistency import auto_walk_sensing, format_choice
 
-    if config.gait_name != "preview" or config.estimator == "none":
+    from .loop.registry import estimator_kind, gait_kind
+
+    if not (gait_kind(config.gait_name).walk_loop and estimator_kind(config.estimator).filters):
         raise UsageError("--filter-q auto chooses the preview walk's filter noise: give --gait preview and "
                          "an --estimator other than none")
     sensing, choice = auto_walk_sensing(config.preview.replace(steps=int(config.gait.steps)), config.plant,
@@ -172,20 +170,20 @@ def _auto_filter_q(args: argparse.Namespace, config):
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from .calibrate import write_calibrated
-    from .calibrate_walk import write_walk_preset
+    from .loop.registry import gait_kind, resolve
     from .records.safe_files import check_output_path
 
-    name = "walk" if args.gait == "preview" else "calibrated"
+    gait = gait_kind(args.gait)
+    name = gait.preset
     if args.shipped and args.out is not None:
         raise UsageError("--shipped rewrites the package's own preset: give --shipped or --out, not both")
     out = None if args.shipped else (args.out if args.out is not None else Path(f"{name}.toml"))
     if out is not None:
         check_output_path(out, "--out")  # before the calibration, not after
-    path = (write_walk_preset if name == "walk" else write_calibrated)(out)
+    path = resolve(gait.calibrate)(out)
     print(f"wrote {path}")
     if out is not None:
-        print(f"use it with: t2biped run --preset {out}" + (" --gait preview" if name == "walk" else ""))
+        print(f"use it with: t2biped run --gait {gait.name} --preset {out}")
     return 0
 
 

@@ -15,10 +15,9 @@ from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READ
 from .control.joint import ComputedTorqueGains, PIDGains
 from .errors import ParameterError
 from .gait import GaitParams
-from .loop.registry import controller_kind, estimator_kind, plant_kind
+from .loop.registry import controller_kind, estimator_kind, gait_kind, plant_kind
 from .gaits.preview import PreviewGaitParams
 from .robot.params import BipedParams, reject_unknown_fields
-from .walk_readings import WALK_READINGS
 from .walk_sensing import WALK_ESTIMATORS, WalkSensing
 
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
@@ -26,7 +25,7 @@ __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
 #: Estimators of the preview walk (:mod:`t2biped.walk_sensing`) and of the paper's step (the stage loop).
 PREVIEW_ESTIMATORS = WALK_ESTIMATORS
 #: Controllers of the preview walk (t2biped.walk_trunk.WALK_CONTROLLERS).
-PREVIEW_CONTROLLERS = ("ctc", "t1flc", "t2flc")
+PREVIEW_CONTROLLERS = tuple(name for name in CONTROLLERS if controller_kind(name).walk)
 PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if estimator_kind(e).paper_step)
 
 #: Named noise levels (variance of every component of w and v).
@@ -169,8 +168,8 @@ class SimConfig:
                 raise ParameterError(f"SimConfig.{name} must be a finite number >= 0, got {value!r}")
         if not self.model_error < 1:
             raise ParameterError(f"SimConfig.model_error must lie in [0, 1), got {self.model_error!r}")
-        kind = plant_kind(self.plant)
-        if not (kind.walk_model_error if self.gait_name == "preview" else kind.model_error) \
+        kind, gait = plant_kind(self.plant), gait_kind(self.gait_name)
+        if not (kind.walk_model_error if gait.walk_loop else kind.model_error) \
                 and (self.model_error or self.payload):
             raise ParameterError("SimConfig.model_error and payload need plant='rigid' on the paper's step "
                                  "(the MuJoCo plant builds one model for its batch; the preview walk takes "
@@ -197,17 +196,17 @@ class SimConfig:
         if self.n_particles < 2:
             raise ParameterError(f"SimConfig.n_particles must be >= 2 (a particle filter needs at least "
                                  f"two particles to resample), got {self.n_particles}")
-        if self.gait_name == "preview":
+        if gait.walk_loop:
             if self.controller not in PREVIEW_CONTROLLERS or self.estimator not in PREVIEW_ESTIMATORS:
-                raise ParameterError("SimConfig.gait_name='preview' runs with a controller of "
+                raise ParameterError(f"SimConfig.gait_name={self.gait_name!r} runs with a controller of "
                                      f"{PREVIEW_CONTROLLERS} (the whole-body computed torque, alone or with the "
                                      f"fuzzy trunk control; no PID on the walk) and an estimator of "
                                      f"{PREVIEW_ESTIMATORS}, got controller {self.controller!r}, estimator "
                                      f"{self.estimator!r}")
             if (self.process_noise or self.rate_noise or self.process_noise_torque) \
-                    and self.process_noise_on not in WALK_READINGS:  # (helper B: t2biped.walk_readings)
-                raise ParameterError(f"SimConfig.gait_name='preview' takes the process noise under the "
-                                     f"readings {WALK_READINGS}, got process_noise_on {self.process_noise_on!r}")
+                    and self.process_noise_on not in gait.readings:
+                raise ParameterError(f"SimConfig.gait_name={self.gait_name!r} takes the process noise under the "
+                                     f"readings {gait.readings}, got process_noise_on {self.process_noise_on!r}")
         elif self.estimator not in PAPER_ESTIMATORS:
             raise ParameterError(f"SimConfig.estimator {self.estimator!r} runs on the preview walk only "
                                  f"(gait_name='preview'); the paper's step takes one of {PAPER_ESTIMATORS}")
@@ -225,7 +224,7 @@ class SimConfig:
     def preview_sensed(self) -> bool:
         """A preview walk whose controller sees the measurement (``measurement_noise`` > 0 or an
         estimator), not the true state."""
-        return self.measurement_noise > 0 or self.estimator != "none"
+        return self.measurement_noise > 0 or estimator_kind(self.estimator).filters
 
     @property
     def rate_noise(self) -> float:
@@ -238,7 +237,7 @@ class SimConfig:
         plant_noise = self.process_noise_on != "model" and (self.process_noise > 0 or self.rate_noise > 0
                                                              or bool(self.process_noise_torque))
         random_filter = estimator_kind(self.estimator).random
-        if self.gait_name == "preview" and self.preview_sensed:
+        if gait_kind(self.gait_name).walk_loop and self.preview_sensed:
             return False  # the trunk IMU's noise is drawn even with measurement_noise = 0
         return not plant_noise and self.measurement_noise == 0 and not random_filter and self.model_error == 0
 
@@ -246,8 +245,8 @@ class SimConfig:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["pid"] = asdict(self.pid)
         out["gait"] = asdict(self.gait)
-        if self.gait_name == "paper":
-            # the paper's runs keep the records (and cache keys) they had before the preview gait
+        if not gait_kind(self.gait_name).walk_loop:
+            # the stage loop's runs keep the records (and cache keys) they had before the preview gait
             del out["gait_name"], out["preview"], out["walk_sensing"]
         else:
             out["preview"] = self.preview.to_dict()

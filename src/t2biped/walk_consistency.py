@@ -30,6 +30,7 @@ import numpy as np
 
 from .preview_walk import format_choice  # noqa: F401  (printed with the walk)
 from .errors import ParameterError
+from .loop.registry import estimator_kind
 from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
 
 __all__ = ["DEFAULT_GRID", "AUTO_TRAIN_SEEDS", "choose_accel_std", "auto_walk_sensing", "format_choice", "plot_consistency", "walk_runs", "format_runs", "consistency_series"]
@@ -116,7 +117,7 @@ def auto_walk_sensing(gait=None, plant: str = "mujoco", estimator: str = "joint-
     criterion = DEFAULT_CRITERION if criterion is None else criterion
     if criterion not in CRITERIA:
         raise ParameterError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
-    if estimator == "none":
+    if not estimator_kind(estimator).filters:
         raise ParameterError("--filter-q auto needs a filter (an estimator other than 'none')")
     g = PreviewGaitParams() if gait is None else gait
     base = replace(WalkSensing() if sensing is None else sensing, filter_q=None)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .gaits.preview import PreviewGaitParams
+from .loop.registry import estimator_kind
 from .preview_walk import PHASES, format_walk, walk_preview
 from .walk_consistency import CRITERIA, auto_walk_sensing, format_choice
 from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
@@ -75,7 +76,7 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
     if filter_q is not None:
         if filter_q != "auto" and not (filter_q.startswith("auto-") and filter_q[5:] in CRITERIA):
             raise ValueError(f"filter_q must be 'auto' or 'auto-' and one of {CRITERIA}, got {filter_q!r}")
-        trained = next((e for e in estimators if e != "none"), "joint-kf")
+        trained = next((e for e in estimators if estimator_kind(e).filters), "joint-kf")
         sn, choice = auto_walk_sensing(g, plant, trained, measurement_noise, sn,
                                        criterion=filter_q[5:] or None)
         head = [format_choice(choice)]

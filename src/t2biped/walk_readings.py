@@ -20,10 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from .loop.registry import gait_kind
+
 __all__ = ["WALK_READINGS", "plant_robot", "walk_torque_variance", "walk_run_options"]
 
 #: Readings of w the preview walk takes (``SimConfig.process_noise_on``).
-WALK_READINGS = ("model", "torque")
+WALK_READINGS = gait_kind("preview").readings
 
 
 def plant_robot(params, model_error: float = 0.0, payload: float = 0.0, seed: int = 0):

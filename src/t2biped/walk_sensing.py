@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ParameterError
-from .loop.registry import ESTIMATOR_KINDS
+from .loop.registry import ESTIMATOR_KINDS, estimator_kind, resolve
 from .robot.params import reject_unknown_fields
 
 __all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WalkFilter", "PF_PARTICLES", "WALK_ESTIMATORS",
@@ -444,10 +444,18 @@ def make_walk_estimator(name: str, R: np.ndarray, x0: np.ndarray, P0: np.ndarray
     Q = q_variance I instead, ``seed`` the run's (the particle filters draw from it)."""
     if name not in WALK_ESTIMATORS:
         raise ParameterError(f"the preview walk's estimator must be one of {WALK_ESTIMATORS}, got {name!r}")
-    if name == "none":
-        return RawFeedback(R, x0, P0, T, accel_std)
-    if name == "joint-kf":
-        return JointKF(R, x0, P0, T, accel_std, q_variance)
+    return resolve(estimator_kind(name).walk_factory)(name, R, x0, P0, T, accel_std, q_variance, seed)
+
+
+def raw_feedback(name, R, x0, P0, T, accel_std, q_variance=None, seed=0) -> "RawFeedback":
+    return RawFeedback(R, x0, P0, T, accel_std)
+
+
+def joint_kf(name, R, x0, P0, T, accel_std, q_variance=None, seed=0) -> "JointKF":
+    return JointKF(R, x0, P0, T, accel_std, q_variance)
+
+
+def walk_filter(name, R, x0, P0, T, accel_std, q_variance=None, seed=0) -> "WalkFilter":
     return WalkFilter(name, R, x0, P0, T, accel_std, q_variance, seed)
 
 

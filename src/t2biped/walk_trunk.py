@@ -63,6 +63,7 @@ import pinocchio as pin
 
 from .errors import ParameterError
 from .control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch, trunk_reference
+from .loop.registry import CONTROLLER_KINDS, controller_kind, resolve
 from .robot.params import BipedParams, DEFAULT_PARAMS
 from .trunk import FrameMap, TrunkCompensator, paper_frame_map
 
@@ -78,7 +79,7 @@ __all__ = ["MAX_TRUNK_RATE", "WALK_CONTROLLERS", "WalkTrunk", "WalkTrunkControl"
 #: support (tests/test_walk_trunk.py). A choice, not the paper's.
 MAX_TRUNK_RATE = 0.3
 #: Controllers of the walk: computed torque alone, or with the fuzzy trunk control.
-WALK_CONTROLLERS = ("ctc", "t1flc", "t2flc")
+WALK_CONTROLLERS = tuple(name for name, kind in CONTROLLER_KINDS.items() if kind.walk)
 
 
 def walk_paths(plan) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -190,7 +191,7 @@ def _upright_paths(gait, params: BipedParams):
 
 
 def _compensator(controller: str, preset, frame_map: FrameMap | None, gait, params: BipedParams):
-    from .fuzzy import T1FLC, T2FLC, load_preset
+    from .fuzzy import load_preset
     from .fuzzy.preset import FuzzyPreset
 
     if not isinstance(preset, FuzzyPreset):
@@ -198,7 +199,7 @@ def _compensator(controller: str, preset, frame_map: FrameMap | None, gait, para
             raise ParameterError(f"preset must be a preset name, a .toml path or a FuzzyPreset, "
                                  f"got {type(preset).__name__}")
         preset = load_preset(preset)
-    flc = (T2FLC if controller == "t2flc" else T1FLC)(preset)
+    flc = resolve(controller_kind(controller).flc)(preset)
     if frame_map is None:
         if preset.name == "paper":
             frame_map = paper_frame_map(*_upright_paths(gait, params), preset)
@@ -213,10 +214,10 @@ def walk_trunk(controller: str, preset, gait, params: BipedParams, frame_map: Fr
     path or a :class:`~t2biped.fuzzy.FuzzyPreset`). The ``paper`` preset (by name) is moved
     into our frames by :func:`~t2biped.trunk.paper_frame_map` of the walk's single-support
     hip and swing paths (the upright plan of ``gait``); every other preset is in our frames."""
-    if controller not in WALK_CONTROLLERS:
+    if not controller_kind(controller).walk:
         raise ParameterError(f"the preview walk runs controller {' / '.join(WALK_CONTROLLERS)} (pid: the walk's "
                              f"joints are driven by the whole-body computed torque, a PID baseline is not "
                              f"offered there), got {controller!r}")
-    if controller == "ctc":
+    if not controller_kind(controller).fuzzy:
         return None
     return WalkTrunk(_compensator(controller, preset, frame_map, gait, params), params, max_lean, max_rate)

@@ -47,6 +47,7 @@ from typing import Any
 from ..argtypes import path_arg
 from ..errors import T2BipedError
 from ..choices import CONTROLLERS, ESTIMATORS, MAX_STEPS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
+from ..loop.registry import estimator_kind, gait_kind
 
 from .output import ensure_dir, output_set
 from .cli_args import (_common, _int_at_least, _list_of, _positive_int, _preset_arg, _sim_extra,  # noqa: F401
@@ -277,29 +278,18 @@ def cmd_walk_sweep(args: argparse.Namespace) -> int:
 
 
 def _walk_presets(args: argparse.Namespace) -> list[str]:
-    """``--presets`` of ``t2biped walk``: paper,calibrated on the paper's step, walk on the preview gait
-    ('walk' passes even before it is a preset: the grid then takes 'calibrated' and says so)."""
-    if args.gait == "paper":
-        return preset_list(args.presets or "paper,calibrated")
-    from .walk_preview_grid import DEFAULT_PRESET
-
-    items = [p.strip() for p in (args.presets or DEFAULT_PRESET).split(",") if p.strip()]
-    others = [p for p in items if p != DEFAULT_PRESET]
-    if others:
-        preset_list(",".join(others))
-    if not items or len(set(items)) != len(items):
-        raise ValueError(f"--presets: give distinct presets, got {args.presets!r}")
-    return items
+    """``--presets`` of ``t2biped walk``: by default the gait's (``GaitKind.grid_presets``)."""
+    return preset_list(args.presets or gait_kind(args.gait).grid_presets)
 
 
 def cmd_walk(args: argparse.Namespace) -> int:
     from .walk import run_walk
-    from .walk_preview_grid import PREVIEW_READINGS
+    from .walk_preview_grid import skipped_by_reason
 
     presets = _walk_presets(args)
     _check_folders(args)
     noise = 1e-3 if args.noise is None else args.noise
-    readings = args.readings or (list(PREVIEW_READINGS) if args.gait == "preview" else ["model", "state"])
+    readings = args.readings or list(gait_kind(args.gait).grid_readings)
     extra = {} if args.filter_q is None else {"filter_process_noise": args.filter_q}
     if args.model_error:
         extra["model_error"] = args.model_error
@@ -312,11 +302,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
         controllers=args.controllers, estimators=args.estimators, **stored))
     if result.note:
         print(result.note)
-    if args.gait == "preview":
-        from .walk_preview_grid import skipped_by_reason
-
-        for why, cells in skipped_by_reason(result.rows).items():
-            print(f"skipped {len(cells)} cell(s), {why} (the list in walk.md)")
+    for why, cells in skipped_by_reason(result.rows).items():
+        print(f"skipped {len(cells)} cell(s), {why} (the list in walk.md)")
     status = _finish(result, "walk", args)
     if result.rows and result.grid.n_ok:
         from .walk import endings_line
@@ -359,7 +346,7 @@ def add_parsers(subparsers: Any) -> None:
                    help="variance of w and v: 'none', 'paper' or a number (default: paper, 1e-3)")
     p.add_argument("--particles", type=_particles, default=200, metavar="N",
                    help="particles of the PF (default 200, the paper's)")
-    p.add_argument("--driver", default=None, choices=[e for e in ESTIMATORS if e != "none"],
+    p.add_argument("--driver", default=None, choices=[e for e in ESTIMATORS if estimator_kind(e).filters],
                    help="replay mode: drive every run with this estimator and replay each "
                         "estimator under test on its measurements and torques (same data for all)")
     add_physics_arguments(p)

@@ -13,9 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Sequence
 
+from ..loop.registry import controller_kind, estimator_kind
+
 __all__ = [
     "ConfigSpec", "parse_config", "parse_config_list", "parse_noise_list", "table3_configs",
-    "PAPER_TABLE3", "PAPER_NOISE", "PAPER_FIG4_MSE", "PAPER_FIG4_TIME", "FIGURE3_JOINTS",
+    "PAPER_TABLE3", "PAPER_NOISE", "PAPER_FIG4_MSE", "PAPER_FIG4_NOTE", "FIGURE3_ESTIMATOR", "figure3_estimator", "PAPER_FIG4_TIME", "FIGURE3_JOINTS",
 ]
 
 #: The paper's noise level (variance of every component of w and v).
@@ -34,6 +36,10 @@ PAPER_TABLE3: dict[tuple[str, str], tuple[float, float]] = {
 #: Figure 4 (closest reading of a scrambled extraction): MSE over 100 runs.
 #: The particle filter's is given only as "about as low as the SRUKF's".
 PAPER_FIG4_MSE: dict[str, float | None] = {"ekf": 5.5e-4, "ukf": 4.0e-4, "srukf": 3.2e-4, "pf": None}
+#: The estimator whose run the paper's Figure 3 shows.
+FIGURE3_ESTIMATOR = "srukf"
+#: What Figure 4 says instead of a number.
+PAPER_FIG4_NOTE: dict[str, str] = {"pf": "about as low as SRUKF"}
 #: Figure 4 execution time per run (s, MATLAB 7.0), as (low, high): the
 #: paper gives 0.05-0.09 s for EKF/UKF/SRUKF together and 0.59 s for the PF.
 PAPER_FIG4_TIME: dict[str, tuple[float, float]] = {
@@ -41,9 +47,6 @@ PAPER_FIG4_TIME: dict[str, tuple[float, float]] = {
 
 #: Joint names in the state order (the paper's Figure 3).
 FIGURE3_JOINTS = ("stance ankle", "stance knee", "stance hip", "swing hip", "swing knee", "swing ankle")
-
-_NAMES = {"pid": "PID", "ctc": "CTC", "t1flc": "T1FLC", "t2flc": "T2FLC"}
-
 
 @dataclass(frozen=True)
 class ConfigSpec:
@@ -69,22 +72,18 @@ class ConfigSpec:
 
     @property
     def uses_flc(self) -> bool:
-        from ..choices import FLC_CONTROLLERS
-
-        return self.controller in FLC_CONTROLLERS
+        return controller_kind(self.controller).fuzzy
 
     @property
     def label(self) -> str:
-        out = self.controller if self.estimator == "none" else f"{self.controller}+{self.estimator}"
+        out = f"{self.controller}+{self.estimator}" if estimator_kind(self.estimator).filters else self.controller
         return f"{out}@{self.preset}" if self.uses_flc else out
 
     @property
     def display(self) -> str:
         """The paper's way of naming it: 'T2FLC (with SRUKF)'."""
-        name = _NAMES[self.controller]
-        if self.controller == "ctc":
-            name = "Computed torque, no trunk compensation"
-        est = "without SRUKF" if self.estimator == "none" else f"with {self.estimator.upper()}"
+        name = controller_kind(self.controller).paper_name
+        est = f"with {self.estimator.upper()}" if estimator_kind(self.estimator).filters else "without SRUKF"
         return f"{name} ({est})"
 
     @property
@@ -151,3 +150,8 @@ def table3_configs(presets: Sequence[str] = ("paper", "calibrated")) -> list[Con
         out += [ConfigSpec("t1flc", "none", preset), ConfigSpec("t2flc", "none", preset),
                 ConfigSpec("t1flc", "srukf", preset), ConfigSpec("t2flc", "srukf", preset)]
     return out
+
+
+def figure3_estimator(estimators: Sequence[str]) -> str:
+    """The estimator of a Figure 3 drawn from a run of ``estimators``: the paper's, if it ran."""
+    return FIGURE3_ESTIMATOR if FIGURE3_ESTIMATOR in estimators else estimators[0]

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .aggregate import STAT_COLUMNS, group_results, group_stats
-from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_TIME, PAPER_NOISE, ConfigSpec
+from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_NOTE, PAPER_FIG4_TIME, PAPER_NOISE, ConfigSpec, figure3_estimator
 from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
 from .runner import _KINDS, Backend, GridResult, RunSpec, run_grid
 from .store import prepare_store
@@ -111,8 +111,7 @@ def filters_markdown(rows: Sequence[dict[str, Any]], grid: GridResult, n_seeds: 
             row["estimator"].upper() + (f" ({row['n_particles']} particles)" if row["n_particles"] else ""),
             f"{row['n_ok']}/{row['n_failed']}",
             fmt_ci(row["mse_mean"], row["mse_ci_low"], row["mse_ci_high"], ".3e"),
-            fmt(paper_mse, ".1e") if paper_mse is not None else ("about as low as SRUKF"
-                                                                   if row["estimator"] == "pf" else "-"),
+            fmt(paper_mse, ".1e") if paper_mse is not None else PAPER_FIG4_NOTE.get(row["estimator"], "-"),
             *[fmt(row[f"mse_joint{j + 1}"], ".2e") for j in range(6)],
             fmt_ci(row["time_estimator_mean_s"], row["time_estimator_ci_low_s"],
                    row["time_estimator_ci_high_s"], ".4f"),
@@ -219,7 +218,7 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
                     partial=partial)
     rows = filters_rows(grid, estimators, controller=controller, preset=preset, noise=noise,
                         n_particles=n_particles, driver=driver)
-    fig_est = "srukf" if "srukf" in estimators else estimators[0]
+    fig_est = figure3_estimator(estimators)
     record = figure3_record(grid, fig_est)
     fig_seed = None if record is None else record.seed
     note = (f"figure3.png: the {fig_est.upper()} run of seed {fig_seed}, the first successful one."

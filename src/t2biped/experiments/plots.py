@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_TIME
+from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_NOTE, PAPER_FIG4_TIME
 from .output import save_figure
 
 __all__ = ["figure3", "figure4", "sweep_figure", "placeholder_figure", "survival_figure", "SURVIVAL_OFFSET"]
@@ -105,7 +105,8 @@ def figure4(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
         ax.bar(x[has] + w / 2, p[has], w, yerr=perr, capsize=3, color=_PAPER, hatch="//",
                edgecolor="0.4", label="paper")
         for i in np.flatnonzero(~has):
-            note = "paper: about\nas low as SRUKF" if names[i] == "pf" and "MSE" in ylabel else "paper:\nno value"
+            said = PAPER_FIG4_NOTE.get(names[i]) if "MSE" in ylabel else None
+            note = "paper: " + said.replace("about ", "about\n") if said else "paper:\nno value"
             ax.text(x[i] + w / 2, 0.03, note.replace("\n", " "), rotation=90, ha="center",
                     va="bottom", fontsize=7, transform=ax.get_xaxis_transform())
         ax.set_xticks(x, [f"{n.upper()}\n{row['n_ok']}/{row['n_runs']} ok" for n, row in zip(names, rows)])
@@ -199,9 +200,8 @@ def survival_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     for ax, (plant, reading) in zip(axes, panels):
         mine = [r for r in rows if (r["plant"], r["reading"]) == (plant, reading)]
         _survival_panel(ax, mine)
-        preview = any(r.get("gait") == "preview" for r in mine)
-        ax.set_title(f"{plant} plant, preview gait, w on {reading}" if preview else f"{plant} plant, w on {reading}",
-                     fontsize=9)
+        gaits = sorted({r["gait"] for r in mine if r.get("gait")})
+        ax.set_title(f"{plant} plant, " + "".join(f"{g} gait, " for g in gaits) + f"w on {reading}", fontsize=9)
         ax.set_xlabel("steps completed (step 0 is the first)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylim(-0.08, 1.08)

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from ..loop.registry import estimator_kind
+
 __all__ = ["replay_estimator", "run_replay"]
 
 
@@ -110,7 +112,7 @@ def run_replay(spec: Any) -> tuple[dict[str, Any], dict[str, float], Any]:
 
     target = spec.options.get("replay_estimator")
     config = SimConfig.from_dict(dict(spec.config))
-    if config.estimator == "none":
+    if not estimator_kind(config.estimator).filters:
         raise ValueError("the driving configuration of a replay needs an estimator")
     t0 = time.perf_counter()
     driven = simulate(config, spec.seed)

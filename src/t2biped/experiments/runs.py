@@ -70,7 +70,7 @@ class RunSpec:
         noise = f"w={c.get('process_noise', 'default')} v={c.get('measurement_noise', 'default')}"
         if "process_noise_on" in c:
             noise += f" on {c['process_noise_on']}"
-        if c.get("plant", "rigid") != "rigid":
+        if "plant" in c:
             noise += f", {c['plant']} plant"
         extra = f", replaying {self.options['replay_estimator']}" if self.kind == "replay" else ""
         return f"{self.group or 'run'} ({noise}{extra}), seed {self.seed}"
@@ -423,9 +423,9 @@ def _reading_free(config: Any) -> bool:
     the ``torque`` reading's disturbance 0 * draws) and the filters assume the same Q (the
     noise floor: the torque reading's G 0 G^T is zero); ``tests/test_experiments_chunks.py``
     compares the records of the three readings."""
-    from ..loop.registry import gait_kind
+    from ..loop.registry import gait_kind, plant_kind
 
-    return (config.plant == "rigid" and gait_kind(config.gait_name).runner is None
+    return (plant_kind(config.plant).exact_zero_noise and not gait_kind(config.gait_name).walk_loop
             and config.process_noise == 0 and config.rate_noise == 0 and not config.process_noise_torque)
 
 

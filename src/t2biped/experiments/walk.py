@@ -30,7 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..choices import NOISE_READINGS, PLANTS
-from ..loop.registry import plant_kind
+from ..loop.registry import GAIT_KINDS, gait_kind, plant_kind, resolve
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
 from .output import ensure_dir, fmt_ci, markdown_table
 from .plots import survival_figure
@@ -38,13 +38,13 @@ from .runner import Backend, GridResult, RunSpec
 from .stats import mean_ci, rate_ci
 from .table3 import partial_header, run_line
 from .walk_output import WalkResult, ended_by, endings_line, noise_line, run_and_write, walk_cells
-from .walk_preview_grid import PREVIEW_CONTROLLERS, PREVIEW_ESTIMATORS, run_preview_walk
+from .walk_preview_grid import PREVIEW_CONTROLLERS, PREVIEW_ESTIMATORS
 
 __all__ = ["walk_specs", "walk_rows", "run_walk", "WalkResult", "WALK_COLUMNS", "survival_figure", "endings_line",
            "noise_line", "GAITS"]
 
 #: The gaits ``t2biped walk`` walks.
-GAITS = ("paper", "preview")
+GAITS = tuple(GAIT_KINDS)
 
 WALK_COLUMNS = ["configuration", "display", "reading", "plant", "noise", "steps", "seeds", "n_runs", "n_ok",
                 "n_failed", "steps_walked_mean", "steps_walked_ci_low", "steps_walked_ci_high",
@@ -158,11 +158,12 @@ def run_walk(n_seeds: int = 100, *, steps: int = 10, first_seed: int = 0, noise:
             raise ValueError(f"{name}: give distinct values of {', '.join(allowed)}, got {', '.join(values)}")
     if gait not in GAITS:
         raise ValueError(f"--gait must be one of {', '.join(GAITS)}, got {gait!r}")
-    if gait == "preview":
-        return run_preview_walk(n_seeds, steps=steps, first_seed=first_seed, noise=noise, controllers=controllers,
-                                estimators=estimators, presets=presets, readings=readings, plants=plants,
-                                sim_extra=sim_extra, backend=backend, out_dir=out_dir, save_runs=save_runs,
-                                progress=progress, store=store, resume=resume, fresh=fresh, partial=partial)
+    own_grid = gait_kind(gait).grid
+    if own_grid is not None:
+        return resolve(own_grid)(n_seeds, steps=steps, first_seed=first_seed, noise=noise, controllers=controllers,
+                                 estimators=estimators, presets=presets, readings=readings, plants=plants,
+                                 sim_extra=sim_extra, backend=backend, out_dir=out_dir, save_runs=save_runs,
+                                 progress=progress, store=store, resume=resume, fresh=fresh, partial=partial)
     configs = list(configs) if configs is not None else table3_configs(presets)
     if out_dir is not None:
         ensure_dir(out_dir)

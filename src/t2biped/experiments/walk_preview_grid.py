@@ -40,6 +40,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..loop.registry import estimator_kind
 from .configs import ConfigSpec
 from .output import ensure_dir, fmt_ci, markdown_table
 from .runner import Backend, GridResult, RunSpec
@@ -161,7 +162,7 @@ def _cell_row(results: Sequence[Any], c: ConfigSpec, *, steps: int) -> dict[str,
     fell = [w for w in walks if w.get("fell")]
     causes = Counter(fall_cause_kind(w.get("fall_cause")) for w in fell)
     short = sum(w < steps for w in walked)
-    estimated = c.estimator != "none"
+    estimated = estimator_kind(c.estimator).filters
     return {
         "n_runs": len(results), "n_ok": len(ok), "n_failed": len(results) - len(ok),
         "seeds": f"{min(r.seed for r in results)}-{max(r.seed for r in results)}" if results else "",
@@ -204,7 +205,7 @@ def skipped_by_reason(rows: Sequence[dict[str, Any]]) -> dict[str, list[str]]:
     """The skipped cells ("label, plant, w on reading") under each distinct reason."""
     out: dict[str, list[str]] = {}
     for r in rows:
-        if r["skipped"]:
+        if r.get("skipped"):
             out.setdefault(r["skipped"], []).append(f"{r['configuration']}, {r['plant']}, w on {r['reading']}")
     return out
 

@@ -318,6 +318,7 @@ def _filters_grid(job: _Job, specs: list) -> Any:
 
 def _filters_images(job: _Job, specs: list) -> None:
     """figure3.png and figure4.png, from one small ``filters`` grid."""
+    from ..experiments.configs import figure3_estimator
     from ..experiments.filters import figure3_record, filters_rows
     from ..experiments.plots import figure3, figure4, placeholder_figure
 
@@ -326,7 +327,7 @@ def _filters_images(job: _Job, specs: list) -> None:
     estimators = job.estimators
     if job.wants("figure3.png"):
         job.drawing("figure3.png")
-        fig_est = "srukf" if "srukf" in estimators else estimators[0]
+        fig_est = figure3_estimator(estimators)
         rec3 = figure3_record(grid, fig_est)
         path3 = job.out_dir / "figure3.png"
         if rec3 is None:

@@ -173,7 +173,7 @@ def initial_state(parts: Parts, seeds: Sequence[int]) -> BatchState:
     config, plan, x0 = parts.config, parts.plan, parts.x0
     B, n_samples = len(seeds), plan.t.shape[0]
     runs = [RunState(s) for s in seeds]
-    if controller_kind(config.controller).joint == "pid":
+    if controller_kind(config.controller).pid:
         for run in runs:
             run.pid = PID.from_model(parts.model, plan.q[0], config.gait.dt, config.pid)
     parts.plant.reset(np.repeat(x0[None], B, axis=0))

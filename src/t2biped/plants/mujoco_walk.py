@@ -36,6 +36,11 @@ class MujocoWalkDriver:
             "stance_heel", "stance_toe", "swing_heel", "swing_toe", "stance_sole_frame", "swing_sole_frame")}
         self._trunk = m.body("trunk").id
 
+    @classmethod
+    def for_walk(cls, params: BipedParams, dt: float, contact=None) -> "MujocoWalkDriver":
+        """The walk loop's plant at the hold ``dt`` (s) with MuJoCo's ``contact`` parameters."""
+        return cls(params, dt=dt, contact=contact)
+
     @property
     def data(self) -> mujoco.MjData:
         return self.plant.datas[0]

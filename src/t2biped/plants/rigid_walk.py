@@ -87,6 +87,12 @@ class RigidWalkPlant:
         self.in_double = False
         self.scuffs = 0
 
+    @classmethod
+    def for_walk(cls, params: BipedParams, dt: float, contact=None) -> "RigidWalkPlant":
+        """The walk loop's plant at the hold ``dt`` (s); ``contact`` (MuJoCo's contact
+        parameters) has no meaning on the welded plant, whose contacts are closures."""
+        return cls(params, dt=dt)
+
     # --- state -----------------------------------------------------------
 
     def reset(self, plan) -> None:

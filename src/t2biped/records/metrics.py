@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from .run_files import RunRecord
-from ..loop.registry import plant_kind
+from ..loop.registry import gait_kind, plant_kind
 from ..robot.zmp import margin
 
 __all__ = ["CONTACT_EDGE_TOLERANCE", "run_metrics", "summarize"]
@@ -44,7 +44,7 @@ def run_metrics(arrays, heel: float, toe: float, meta: dict[str, Any] | None = N
     """
     meta = {} if meta is None else meta
     rigid = plant_kind(meta.get("plant", "rigid")).tip_is_fall
-    if meta.get("gait_name") == "preview":
+    if gait_kind(meta.get("gait_name", "paper")).double_support:
         # a walk with double support: the record's own margin in its support
         # polygon (stance sole, or the hull of both soles), and a foot planned
         # on the floor whose own CoP leaves its sole tips as well

@@ -45,7 +45,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from ..experiments.cli import backend_from_args
 
-    default = "model,torque" if args.gait == "preview" else "model,state,torque"
+    from ..loop.registry import gait_kind
+
+    gait = gait_kind(args.gait)
+    default = ",".join(gait.compare_readings)
     readings = [r.strip() for r in (args.readings or default).split(",") if r.strip()]
     bad = [r for r in readings if r not in NOISE_READINGS]
     if not readings or bad or len(set(readings)) != len(readings):
@@ -57,7 +60,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if not errors or any(not 0 <= e < 1 for e in errors):
         raise ValueError(f"--model-errors: numbers in [0, 1), got {args.model_errors!r}")
     progress = False if args.no_progress else None
-    if args.gait == "preview":
+    if gait.walk_loop:  # the walk's study tunes on walks of --steps steps on --plants
         from ..experiments.typecompare_walk import run_walk_type_comparison
 
         result = run_walk_type_comparison(args.out, plants=args.plants, readings=readings, model_errors=errors,

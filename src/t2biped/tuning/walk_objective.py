@@ -40,6 +40,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from t2biped.errors import ParameterError, ReachError, SimulationError
+from t2biped.loop.registry import GAIT_KINDS, gait_kind
 from t2biped.tuning.objective import Objective
 
 __all__ = ["WalkObjective", "walk_score", "walk_outcomes", "walk_stats"]
@@ -116,8 +117,10 @@ class WalkObjective(Objective):
     ``gait_name="preview"`` (its ``gait.steps`` the walk's length)."""
 
     def __post_init__(self) -> None:
-        if getattr(self.sim_config, "gait_name", None) != "preview":
-            raise ParameterError("WalkObjective needs a SimConfig with gait_name='preview'")
+        gait = getattr(self.sim_config, "gait_name", None)
+        if gait not in GAIT_KINDS or not gait_kind(gait).walk_loop:
+            raise ParameterError(f"WalkObjective needs a SimConfig of a walking gait (gait_name='preview'), "
+                                 f"got gait_name {gait!r}")
         super().__post_init__()
 
     @property
