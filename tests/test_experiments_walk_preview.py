@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from t2biped.cli import main as cli
-from t2biped.config import SimConfig
 from t2biped.errors import ParameterError
 from t2biped.experiments.runner import Backend
 from t2biped.experiments.walk import run_walk
 from t2biped.experiments.walk_preview_grid import SKIP_PREFIX, fall_cause_kind, refusal, resolve_presets
 from t2biped.gait import GaitParams
-from t2biped.preview_walk import preview_record
+from t2biped.loop.config import SimConfig
+from t2biped.walk.loop import preview_record
 
 NOISE, STEPS, SEEDS = 1e-3, 2, (0, 1)
 

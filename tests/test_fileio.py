@@ -25,12 +25,12 @@ from pathlib import Path
 import pytest
 
 import t2biped.records.safe_files as fileio
-from t2biped import calibrate
-from t2biped.robot import urdf
 from t2biped.errors import PathError, URDFError
 from t2biped.experiments import output
-from t2biped.records.safe_files import TEMP_PREFIX, atomic_write, check_input_file, check_output_path
 from t2biped.records.run_files import RunFileError, load_run, read_header, save_run
+from t2biped.records.safe_files import TEMP_PREFIX, atomic_write, check_input_file, check_output_path
+from t2biped.robot import urdf
+from t2biped.tuning import calibrate
 from t2biped.viz.demo import demo_record
 
 DEV_NULL = "/dev/null"

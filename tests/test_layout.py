@@ -25,13 +25,20 @@ REPO = SRC.parent.parent
 #: the modules of the two packages (dotted, without the package itself).
 NEW_PACKAGES = {
     "robot": ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "zmp"),
-    "records": ("run_files", "record", "safe_files", "metrics"),
+    "records": ("run_files", "record", "safe_files", "metrics", "report"),
     "dynamics": ("process", "integration", "exchange", "exchange_maps", "touchdown"),
-    "control": ("joint", "ik_box", "stability"),
+    "control": ("joint", "ik_box", "stability", "whole_body", "trunk"),
+    "walk": ("loop", "_steps", "sensing", "consistency", "measure", "readings", "trunk"),
+    "loop": ("config", "build", "registry"),
+    "tuning": ("calibrate", "calibrate_walk"),
+    "figures": ("drawing",),
 }
 #: the top-level names they had before the move (aliases at the old paths).
 OLD_NAMES = ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "io", "record", "fileio", "metrics",
-             "integration", "exchange", "exchange_maps", "touchdown", "zmp", "ik_box", "stability")
+             "integration", "exchange", "exchange_maps", "touchdown", "zmp", "ik_box", "stability",
+             "preview_walk", "_walk_steps", "walk_sensing", "walk_consistency", "walk_measure", "walk_readings",
+             "walk_trunk", "calibrate", "calibrate_walk", "whole_body", "trunk", "config", "build", "report",
+             "drawing")
 #: old modules whose names are now packages: the package re-exports the old module's names until the
 #: rewrite; a moved module imports them from the new module, never through the package.
 OLD_MODULES_NOW_PACKAGES = ("dynamics", "control")
@@ -143,12 +150,14 @@ def test_the_rewrite_tool_moves_old_imports_and_is_idempotent(tmp_path):
     script = tmp_path / "user.py"
     script.write_text("from t2biped.params import BipedParams\nimport t2biped.io as tio\n"
                       "from t2biped.dynamics import BipedProcess\n"
+                      "# the t2biped.control package, t2biped.control.joint\n"
                       "print(BipedParams.__module__, tio.__name__, BipedProcess.__module__)\n")
     first = subprocess.run([sys.executable, str(tool), str(tmp_path)], capture_output=True, text=True, check=True)
     assert "changed 1 places in 1 files" in first.stderr, first.stderr  # one change a file, printed per line
     text = script.read_text()
     assert "from t2biped.robot.params import BipedParams" in text and "import t2biped.records.run_files as tio" in text
     assert "from t2biped.dynamics.process import BipedProcess" in text
+    assert "the t2biped.control package, t2biped.control.joint" in text  # a package's name stays
     ran = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=True)
     assert ran.stdout.split() == ["t2biped.robot.params", "t2biped.records.run_files", "t2biped.dynamics.process"]
     second = subprocess.run([sys.executable, str(tool), str(tmp_path)], capture_output=True, text=True, check=True)

@@ -15,13 +15,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from t2biped.build import make_plant
-from t2biped.config import SimConfig
 from t2biped.control.joint import feedforward_torques
 from t2biped.gait import plan_step
+from t2biped.loop.build import make_plant
+from t2biped.loop.config import SimConfig
 from t2biped.loop.registry import PLANT_KINDS, plant_kind, resolve
-from t2biped.robot.model import stance_model
 from t2biped.plants.plant import Exchange, Plant, PlantStep
+from t2biped.robot.model import stance_model
 
 B = 3
 K0 = 8  # mid single support

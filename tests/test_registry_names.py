@@ -82,8 +82,8 @@ def test_every_factory_the_registry_names_exists(where, path):
 
 
 def test_estimator_factories_share_one_signature():
-    """The loop calls them alike (``t2biped.build.make_estimator``, ``make_batch_estimator``,
-    ``t2biped.walk_sensing.make_walk_estimator``): the same leading parameters for every kind."""
+    """The loop calls them alike (``t2biped.loop.build.make_estimator``, ``make_batch_estimator``,
+    ``t2biped.walk.sensing.make_walk_estimator``): the same leading parameters for every kind."""
     for field, head in (("factory", ["config", "process", "Q", "R", "x0", "P0", "seed"]),
                         ("batch_factory", ["process", "Q", "R", "x0", "P0", "n_runs"]),
                         ("walk_factory", ["name", "R", "x0", "P0", "T", "accel_std", "q_variance", "seed"])):

@@ -4,14 +4,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.calibrate import calibrated_preset_dict
 from t2biped.errors import ParameterError
 from t2biped.fuzzy import load_preset
 from t2biped.gait import GaitParams
 from t2biped.records.run_files import records_equal
 from t2biped.robot.model import stance_model
-from t2biped.sim import SimConfig, parse_noise, simulate, summarize
 from t2biped.robot.zmp import margin, zmp, zmp_link_sum
+from t2biped.sim import SimConfig, parse_noise, simulate, summarize
+from t2biped.tuning.calibrate import calibrated_preset_dict
 
 NOISE_FREE = dict(process_noise=0.0, measurement_noise=0.0)
 

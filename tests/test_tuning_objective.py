@@ -43,7 +43,7 @@ def test_a_bad_controller_scores_worse():
     tip_g, m_g = evaluate(good, "t2", QUIET, [0], space=space)
     tip_b, m_b = evaluate(bad, "t2", QUIET, [0], space=space)
     # The noise-free calibrated step keeps the margin it was fitted for.
-    from t2biped.calibrate import TARGET_MARGIN
+    from t2biped.tuning.calibrate import TARGET_MARGIN
 
     assert tip_g == 0.0 and m_g > TARGET_MARGIN
     assert (tip_b, -m_b) > (tip_g, -m_g)

@@ -3,8 +3,8 @@ walks against a direct loop, and tiny end-to-end runs (real: cells SimConfig ref
 reason; with the fuzzy walk stood in for: every cell that runs reports T1 vs T2 with 95 % intervals)."""
 
 import copy
-import dataclasses
 import csv
+import dataclasses
 import itertools
 import math
 from types import SimpleNamespace
@@ -12,14 +12,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from t2biped.config import SimConfig
 from t2biped.errors import ParameterError
 from t2biped.experiments.runner import Backend
 from t2biped.experiments.typecompare_walk import DIFFERENCE, _held_out, run_walk_type_comparison, verdict, welch_ci
 from t2biped.experiments.walk_preview_grid import SKIP_PREFIX, refusal
 from t2biped.gait import GaitParams
-from t2biped.preview_walk import preview_record
+from t2biped.loop.config import SimConfig
 from t2biped.tuning.walk_objective import walk_score
+from t2biped.walk.loop import preview_record
 
 H = 0.05
 

@@ -8,7 +8,7 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from t2biped.gaits.preview import PreviewGaitParams
-from t2biped.walk_sensing import JointKF, WalkSensing, WalkSRUKF, _model, nees_band, nis
+from t2biped.walk.sensing import JointKF, WalkSensing, WalkSRUKF, _model, nees_band, nis
 
 T = 0.025
 
@@ -77,8 +77,8 @@ def test_joint_kf_nis_on_a_linear_truth_is_in_its_monte_carlo_band():
 
 def test_a_noisy_walk_records_its_nis_and_a_noise_free_one_does_not():
     from t2biped.gait import GaitParams
-    from t2biped.preview_walk import format_walk, walk_preview
     from t2biped.sim import SimConfig, simulate
+    from t2biped.walk.loop import format_walk, walk_preview
 
     c = SimConfig(gait_name="preview", controller="ctc", estimator="joint-kf", plant="mujoco",
                   gait=GaitParams(steps=1))
@@ -114,7 +114,7 @@ def _synthetic_evaluate(true_accel: float, runs: int = 30, steps: int = 80, seed
 
 @pytest.mark.parametrize("true_accel", [3.0, 12.0])
 def test_auto_lands_on_the_true_sigma_a_within_a_grid_cell(true_accel):
-    from t2biped.walk_consistency import DEFAULT_GRID, choose_accel_std
+    from t2biped.walk.consistency import DEFAULT_GRID, choose_accel_std
 
     choice = choose_accel_std(_synthetic_evaluate(true_accel), DEFAULT_GRID)
     grid = list(DEFAULT_GRID)
@@ -128,8 +128,8 @@ def test_auto_lands_on_the_true_sigma_a_within_a_grid_cell(true_accel):
 
 
 def test_auto_choice_is_deterministic_and_recorded(monkeypatch):
-    import t2biped.walk_consistency as wc
-    from t2biped.preview_walk import format_walk, walk_preview
+    import t2biped.walk.consistency as wc
+    from t2biped.walk.loop import format_walk, walk_preview
 
     monkeypatch.setattr(wc, "AUTO_TRAIN_SEEDS", (1000, 1001))
     g = PreviewGaitParams(steps=1)
@@ -146,7 +146,7 @@ def test_auto_choice_is_deterministic_and_recorded(monkeypatch):
 
 
 def test_cli_filter_q_auto_for_the_walk_and_a_variance_as_before(monkeypatch, tmp_path, capsys):
-    import t2biped.walk_consistency as wc
+    import t2biped.walk.consistency as wc
     from t2biped.cli import build_parser, main
     from t2biped.records.run_files import load_run
 
@@ -177,9 +177,9 @@ def test_channel_consistency_replays_the_filters_covariance():
     """The per-channel NEES and NIS of a walk, with the covariances replayed on the walk's schedule, add
     up to the 14-dimensional ones the walk recorded with the filter's own P (the model is block-diagonal
     over the channels and the mirror map permutes them, so P stays block-diagonal): equal to rounding."""
-    from t2biped.preview_walk import walk_preview
-    from t2biped.walk_consistency import channel_consistency, choose_channel_accel_std
-    from t2biped.walk_sensing import WalkSensors
+    from t2biped.walk.consistency import channel_consistency, choose_channel_accel_std
+    from t2biped.walk.loop import walk_preview
+    from t2biped.walk.sensing import WalkSensors
 
     sn = WalkSensing(channel_accel_std=(8, 4, 2, 4, 4, 11, 1), channel_accel_std_double=(6, 2, 4, 8, 16, 16, 1.4))
     r = walk_preview(PreviewGaitParams(steps=2), "rigid", measurement_noise=1e-3, sensing=sn, estimator="srukf",
@@ -198,7 +198,7 @@ def test_channel_consistency_replays_the_filters_covariance():
 
 
 def test_consistency_figure_draws_nees_and_nis_against_their_bands(tmp_path):
-    from t2biped.walk_consistency import consistency_series, format_runs, plot_consistency, walk_runs
+    from t2biped.walk.consistency import consistency_series, format_runs, plot_consistency, walk_runs
 
     rs = walk_runs(steps=1, seeds=2, plant="mujoco")
     t, m = consistency_series(rs, "nis")
@@ -208,7 +208,7 @@ def test_consistency_figure_draws_nees_and_nis_against_their_bands(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "NIS mean" in format_runs(rs) and "walked 2/2" in format_runs(rs)
     # the paper's Q read per channel replaces the sigma_a model's Q, and only inside walk_runs
-    from t2biped.walk_sensing import _model
+    from t2biped.walk.sensing import _model
     q = walk_runs(steps=1, seeds=1, plant="mujoco", filter_q=1e-3)
     assert not np.array_equal(q[0].arrays["nis"][:5], rs[0].arrays["nis"][:5])
     assert not np.allclose(_model(T, 8.0)[2], 1e-3 * np.eye(14))

@@ -1,4 +1,4 @@
-"""The project's UKF, EKF and particle filter through the preview walk (t2biped.walk_sensing.WalkFilter)."""
+"""The project's UKF, EKF and particle filter through the preview walk (t2biped.walk.sensing.WalkFilter)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,15 @@ import pytest
 from scipy.stats import chi2
 
 from t2biped.errors import ParameterError
-from t2biped.walk_sensing import (PF_PARTICLES, WALK_ESTIMATORS, JointKF, WalkSensing, _model, make_walk_estimator,
-                                  mirror_channels)
+from t2biped.walk.sensing import (
+    PF_PARTICLES,
+    WALK_ESTIMATORS,
+    JointKF,
+    WalkSensing,
+    _model,
+    make_walk_estimator,
+    mirror_channels,
+)
 
 T = 0.025
 

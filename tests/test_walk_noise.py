@@ -8,12 +8,23 @@ import pinocchio as pin
 import pytest
 from scipy.stats import chi2
 
+from t2biped.control.whole_body import walker_model
 from t2biped.errors import ParameterError
 from t2biped.gaits.preview import PreviewGaitParams
-from t2biped.walk_sensing import (N_CHANNELS, JointKF, WalkSensing, WalkSensors, WalkSRUKF, _model,
-                                  channel_accel, channels_of_walker, mirror_channels, nees, nees_band,
-                                  walker_of_channels)
-from t2biped.whole_body import walker_model
+from t2biped.walk.sensing import (
+    N_CHANNELS,
+    JointKF,
+    WalkSensing,
+    WalkSensors,
+    WalkSRUKF,
+    _model,
+    channel_accel,
+    channels_of_walker,
+    mirror_channels,
+    nees,
+    nees_band,
+    walker_of_channels,
+)
 
 T = 0.025
 
@@ -162,7 +173,7 @@ def test_a_noisy_walk_runs_and_is_deterministic(estimator):
     assert not np.array_equal(r1.arrays["y_meas"], r3.arrays["y_meas"])
     w = r1.meta["walk"]
     assert w["estimator"] == estimator and w["nees_dim"] == 14
-    from t2biped.preview_walk import format_walk
+    from t2biped.walk.loop import format_walk
     assert f"estimator {estimator}" in format_walk(w) and "NEES mean" in format_walk(w)
     # the measurement differs from the truth by the paper's noise
     err = r1.arrays["chan_meas"] - r1.arrays["chan_true"]
@@ -177,8 +188,8 @@ def test_noise_free_walk_is_unchanged():
     """The true-state walk (measurement_noise None, or a SimConfig with no noise and 'none') is
     issue 21's, to the last bit: numbers of that code on this walk."""
     from t2biped.gait import GaitParams
-    from t2biped.preview_walk import walk_preview
     from t2biped.sim import SimConfig, simulate
+    from t2biped.walk.loop import walk_preview
 
     r = walk_preview(PreviewGaitParams(steps=2), "mujoco")
     assert "nees" not in r.arrays and "estimator" not in r.summary

@@ -1,5 +1,5 @@
 """Whole-body computed torque and the preview walk on both plants (a few steps; the
-20-step measurement is `python -m t2biped.walk_measure`, see docs/walking.md)."""
+20-step measurement is `python -m t2biped.walk.measure`, see docs/walking.md)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from t2biped.control.whole_body import WholeBodyController, walker_model
 from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
 from t2biped.robot.params import DEFAULT_PARAMS
-from t2biped.preview_walk import walk_preview
-from t2biped.whole_body import WholeBodyController, walker_model
+from t2biped.walk.loop import walk_preview
 
 MG = DEFAULT_PARAMS.total_mass * DEFAULT_PARAMS.gravity
 
@@ -96,9 +96,9 @@ def test_mujoco_walks_three_steps():
 
 
 def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
-    from t2biped.config import SimConfig
     from t2biped.errors import ParameterError
     from t2biped.gait import GaitParams
+    from t2biped.loop.config import SimConfig
     from t2biped.records.metrics import summarize
     from t2biped.sim import simulate
 

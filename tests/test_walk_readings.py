@@ -1,4 +1,4 @@
-"""The preview walk's torque reading and model error (t2biped.walk_readings)."""
+"""The preview walk's torque reading and model error (t2biped.walk.readings)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 from t2biped.errors import ParameterError
 from t2biped.gaits.preview import PreviewGaitParams
 from t2biped.robot.params import DEFAULT_PARAMS
-from t2biped.preview_walk import walk_preview
-from t2biped.walk_readings import plant_robot, walk_run_options, walk_torque_variance
-from t2biped.walk_sensing import WalkSensing
+from t2biped.walk.loop import walk_preview
+from t2biped.walk.readings import plant_robot, walk_run_options, walk_torque_variance
+from t2biped.walk.sensing import WalkSensing
 
 G2 = PreviewGaitParams(steps=1)
 
@@ -72,8 +72,9 @@ def test_config_takes_the_walk_readings_and_model_error_on_both_plants():
         assert o["model_error"] == 0.1
     # the default scale: sigma_j T / M_jj is the paper's rate std, M the walker's inertia at the start
     import pinocchio as pin
+
+    from t2biped.control.whole_body import walker_model
     from t2biped.gaits.preview import plan_preview_walk
-    from t2biped.whole_body import walker_model
     plan = plan_preview_walk(c.preview.replace(steps=1), c.biped)
     m = walker_model(c.biped)
     Mjj = np.diag(pin.crba(m, m.createData(), np.concatenate([plan.base[0], plan.q[0]])))[3:]

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_walk_preview import MG, _check_walk, _walker_state
 
+from t2biped.control.whole_body import WholeBodyController
 from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
 from t2biped.robot.params import DEFAULT_PARAMS
-from t2biped.preview_walk import walk_preview
-from t2biped.whole_body import WholeBodyController
-
-from test_walk_preview import MG, _check_walk, _walker_state
+from t2biped.walk.loop import walk_preview
 
 
 def test_rigid_double_support_static_forces_closed_form():

@@ -1,4 +1,4 @@
-"""The fuzzy trunk control on the preview walk (issue 22, item 4): t2biped.walk_trunk."""
+"""The fuzzy trunk control on the preview walk (issue 22, item 4): t2biped.walk.trunk."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 from t2biped.errors import ParameterError
 from t2biped.gaits.preview import PreviewGaitParams, hip_for_com, plan_preview_walk, smoothstep
 from t2biped.robot.params import DEFAULT_PARAMS
-from t2biped.preview_walk import walk_preview
-from t2biped.walk_trunk import MAX_TRUNK_RATE, WalkTrunk, walk_trunk
+from t2biped.walk.loop import walk_preview
+from t2biped.walk.trunk import MAX_TRUNK_RATE, WalkTrunk, walk_trunk
 
 G2 = PreviewGaitParams(steps=2)
 
@@ -94,8 +94,8 @@ def test_no_trunk_target_step_exceeds_the_rate_limit_under_noise():
 
 def test_the_rate_limiter_ramps_a_step_at_its_rate():
     """A walk whose FLC jumps the target once: the limited target closes the gap at max_rate T per sample."""
-    from t2biped.walk_trunk import WalkTrunkControl
-    from t2biped.whole_body import walker_model
+    from t2biped.control.whole_body import walker_model
+    from t2biped.walk.trunk import WalkTrunkControl
 
     plan = plan_preview_walk(PreviewGaitParams(steps=1))
     jump = {"k": 20}
@@ -141,10 +141,10 @@ def test_a_lean_the_legs_cannot_follow_is_a_named_error():
 
 
 def test_simconfig_runs_the_fuzzy_walk_and_takes_a_preset_object():
-    from t2biped.config import SimConfig
     from t2biped.fuzzy import load_preset
     from t2biped.gait import GaitParams
-    from t2biped.preview_walk import preview_record
+    from t2biped.loop.config import SimConfig
+    from t2biped.walk.loop import preview_record
 
     c = SimConfig(gait_name="preview", controller="t1flc", preset="walk", estimator="none", process_noise=0,
                   measurement_noise=0, gait=GaitParams(steps=1))
@@ -157,7 +157,7 @@ def test_simconfig_runs_the_fuzzy_walk_and_takes_a_preset_object():
 
 
 def test_cli_calibrate_preview_writes_the_walk_preset_and_run_refuses_pid(tmp_path, monkeypatch, capsys):
-    import t2biped.calibrate_walk as cw
+    import t2biped.tuning.calibrate_walk as cw
     from t2biped.cli import main
     from t2biped.fuzzy import load_preset
 

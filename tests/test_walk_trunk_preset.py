@@ -1,4 +1,4 @@
-"""The shipped ``walk`` preset is what t2biped.calibrate_walk gives (issue 22, item 4).
+"""The shipped ``walk`` preset is what t2biped.tuning.calibrate_walk gives (issue 22, item 4).
 
 Slow (about 5-8 s: a plan and three 3-step walks), so marked ``slow``."""
 
@@ -12,7 +12,7 @@ from t2biped.fuzzy import load_preset
 
 @pytest.mark.slow
 def test_walk_preset_file_is_what_the_procedure_gives():
-    from t2biped.calibrate_walk import walk_preset_dict
+    from t2biped.tuning.calibrate_walk import walk_preset_dict
 
     shipped = load_preset("walk").to_dict()
     fresh = load_preset(walk_preset_dict()).to_dict()
@@ -26,13 +26,12 @@ def test_walk_preset_file_is_what_the_procedure_gives():
 
 def test_the_walk_fit_recovers_known_centres():
     """Step 3 on targets made by a known blended type-1 rule base gives back its centres."""
-    from t2biped.calibrate import _shifted
-    from t2biped.calibrate_walk import _fit, walk_trunk_targets
+    from t2biped.control.trunk import paper_frame_map, set_centres
     from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
-    from t2biped.calibrate import rule_basis
     from t2biped.robot.params import DEFAULT_PARAMS
-    from t2biped.trunk import paper_frame_map, set_centres
-    from t2biped.walk_trunk import walk_paths
+    from t2biped.tuning.calibrate import _shifted, rule_basis
+    from t2biped.tuning.calibrate_walk import _fit, walk_trunk_targets
+    from t2biped.walk.trunk import walk_paths
 
     paper = load_preset("paper")
     plan = plan_preview_walk(PreviewGaitParams(steps=2))

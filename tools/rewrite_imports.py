@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Rewrite the old import paths of t2biped's issue-20 move (robot/, records/; dynamics/, control/) in a tree.
+"""Rewrite the old import paths of t2biped's issue-20 moves (robot/, records/; dynamics/, control/; walk/, loop/) in a tree.
 
 usage: python tools/rewrite_imports.py TREE [--dry-run] [--drop-aliases] [--exclude GLOB ...] [--exclude-from FILE] [--print-mapping]
 
@@ -61,6 +61,22 @@ MAPPING = {
     "t2biped.zmp": "t2biped.robot.zmp",
     "t2biped.ik_box": "t2biped.control.ik_box",
     "t2biped.stability": "t2biped.control.stability",
+    # the walk loop into walk/; the loop's configuration and factories into loop/; the rest of the top
+    "t2biped.preview_walk": "t2biped.walk.loop",
+    "t2biped._walk_steps": "t2biped.walk._steps",
+    "t2biped.walk_sensing": "t2biped.walk.sensing",
+    "t2biped.walk_consistency": "t2biped.walk.consistency",
+    "t2biped.walk_measure": "t2biped.walk.measure",
+    "t2biped.walk_readings": "t2biped.walk.readings",
+    "t2biped.walk_trunk": "t2biped.walk.trunk",
+    "t2biped.calibrate": "t2biped.tuning.calibrate",
+    "t2biped.calibrate_walk": "t2biped.tuning.calibrate_walk",
+    "t2biped.whole_body": "t2biped.control.whole_body",
+    "t2biped.trunk": "t2biped.control.trunk",
+    "t2biped.config": "t2biped.loop.config",
+    "t2biped.build": "t2biped.loop.build",
+    "t2biped.report": "t2biped.records.report",
+    "t2biped.drawing": "t2biped.figures.drawing",
 }
 
 #: an old module whose name is now a package (task F): old module -> (its new module, the package's
@@ -72,7 +88,7 @@ MAPPING = {
 PACKAGE_MOVES = {
     "t2biped.dynamics": ("t2biped.dynamics.process",
                          ("process", "integration", "exchange", "exchange_maps", "touchdown")),
-    "t2biped.control": ("t2biped.control.joint", ("joint", "ik_box", "stability")),
+    "t2biped.control": ("t2biped.control.joint", ("joint", "ik_box", "stability", "whole_body", "trunk")),
 }
 REEXPORT_BEGIN = "# E-rewrite: re-exports begin"
 REEXPORT_END = "# E-rewrite: re-exports end"
@@ -88,10 +104,11 @@ ALIAS_TEST_MARKER = "E-rewrite: alias-test"
 _DOTTED = {old: re.compile(r"(?<![\w.])" + re.escape(old) + r"(?!\w)") for old in MAPPING}
 _PATHS = {old.replace(".", "/") + ".py": new.replace(".", "/") + ".py" for old, new in MAPPING.items()}
 _PATH_RE = {old: re.compile(r"(?<![\w.])" + re.escape(old) + r"(?![\w])") for old in _PATHS}
-# t2biped.dynamics, but not t2biped.dynamics.process / .integration (a submodule: the path is valid)
-# nor t2biped.dynamics_x; a name after it (t2biped.dynamics.BipedProcess) moves with the module.
-_PKG_DOTTED = {old: re.compile(r"(?<![\w.])" + re.escape(old) + r"(?!\w)(?!\.(?:" + "|".join(subs) + r")\b)")
-               for old, (_, subs) in PACKAGE_MOVES.items()}
+# t2biped.dynamics followed by a name (t2biped.dynamics.BipedProcess, "t2biped.dynamics:BipedProcess"):
+# the name moves with the module. Not a submodule (t2biped.dynamics.process: the path is valid), not
+# t2biped.dynamics_x, and not the bare package name (t2biped.dynamics is a package now: the docs name it).
+_PKG_DOTTED = {old: re.compile(r"(?<![\w.])" + re.escape(old) + r"(?=[.:][A-Za-z_])(?![.:](?:" + "|".join(subs)
+                               + r")\b)") for old, (_, subs) in PACKAGE_MOVES.items()}
 _PATHS.update({old.replace(".", "/") + ".py": new.replace(".", "/") + ".py"
                for old, (new, _) in PACKAGE_MOVES.items()})
 _PATH_RE.update({old: re.compile(r"(?<![\w.])" + re.escape(old) + r"(?![\w])") for old in _PATHS

@@ -85,9 +85,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
-    from .records.run_files import check_run_path, save_run
     from .gait import GaitParams
     from .loop.registry import gait_kind, resolve
+    from .records.run_files import check_run_path, save_run
     from .sim import SimConfig, parse_noise, simulate, summarize
 
     if args.seed < 0:
@@ -106,7 +106,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     config, choice = _auto_filter_q(args, config)
     record = simulate(config, args.seed)
     if choice is not None:
-        from .preview_walk import _json_safe
+        from .walk.loop import _json_safe
 
         record.meta["walk"]["filter_q_auto"] = _json_safe(choice)
     path = save_run(record, args.out)
@@ -134,7 +134,7 @@ def _gait_dependent_defaults(p: argparse.ArgumentParser) -> None:
 
 def _allow_auto_filter_q(p: argparse.ArgumentParser) -> None:
     """``t2biped run --filter-q``: a variance as before (on the preview walk Q = VAR I_14), or ``auto``
-    (the preview walk: sigma_a per channel chosen by the NEES on training seeds, :mod:`t2biped.walk_consistency`)."""
+    (the preview walk: sigma_a per channel chosen by the NEES on training seeds, :mod:`t2biped.walk.consistency`)."""
     action = next(a for a in p._actions if a.dest == "filter_q")
     variance = action.type
 
@@ -155,9 +155,8 @@ def _auto_filter_q(args: argparse.Namespace, config):
         return config, None
     from dataclasses import replace
 
-    from .walk_consistency import auto_walk_sensing, format_choice
-
     from .loop.registry import estimator_kind, gait_kind
+    from .walk.consistency import auto_walk_sensing, format_choice
 
     if not (gait_kind(config.gait_name).walk_loop and estimator_kind(config.estimator).filters):
         raise UsageError("--filter-q auto chooses the preview walk's filter noise: give --gait preview and "
@@ -255,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
                                          "from our model")
     p.add_argument("--gait", choices=GAITS, default="paper",
                    help="paper: the 'calibrated' preset, on the paper's step; preview: the 'walk' preset, on the "
-                        "preview walk (t2biped.calibrate_walk)")
+                        "preview walk (t2biped.tuning.calibrate_walk)")
     p.add_argument("--out", type=path_arg, default=None,
                    help="output preset file (default: calibrated.toml, or walk.toml with --gait preview, in the "
                         "current folder)")

@@ -55,8 +55,8 @@ ZMP is never computed from anything but the true state.
 
 from __future__ import annotations
 
-from .build import make_batch_estimator, make_estimator, make_flc, torque_noise
-from .config import NOISE_LEVELS, SimConfig, parse_noise
+from .loop.build import make_batch_estimator, make_estimator, make_flc, torque_noise
+from .loop.config import NOISE_LEVELS, SimConfig, parse_noise
 from .loop.estimators import batch_call as _batch_call  # noqa: F401  (the tests' handle on it)
 from .loop.lockstep import simulate, simulate_many
 from .loop.stages import believed_zmp, flat_foot_zmp

@@ -2,7 +2,7 @@
 
 For every step length, double-support fraction, time per step and CoM
 height of the grid and every plant, one noise-free walk of ``steps`` steps
-(:func:`t2biped.preview_walk.walk_preview`, the default whole-body computed
+(:func:`t2biped.walk.loop.walk_preview`, the default whole-body computed
 torque). The double-support time is the fraction of the time per step
 rounded to the 25 ms sample grid (the actual fraction is in the table); a
 setting the legs cannot reach is a cell of its own ("out of reach").
@@ -40,7 +40,7 @@ def gait_sweep(step_lengths: Sequence[float] = (0.04, 0.06, 0.08, 0.10, 0.12, 0.
                plants: Sequence[str] = ("mujoco", "rigid"), steps: int = 10, progress=None) -> list[dict[str, Any]]:
     """One row per (plant, step time, CoM height, step length, double-support fraction)."""
     from ..gaits.preview import PreviewGaitParams
-    from ..preview_walk import walk_preview
+    from ..walk.loop import walk_preview
 
     rows = []
     T = PreviewGaitParams().sample_time

@@ -8,7 +8,7 @@ from typing import Any
 __all__ = ["SUMMARY_KEYS", "WALK_METRIC_KEYS", "summary_from_record"]
 
 #: The walk metrics a preview-gait run adds to its summary, under "walk" (from the record's
-#: ``meta["walk"]``, :func:`t2biped.preview_walk.walk_preview`): SI units, pitch in degrees.
+#: ``meta["walk"]``, :func:`t2biped.walk.loop.walk_preview`): SI units, pitch in degrees.
 WALK_METRIC_KEYS = ("steps_walked", "steps_planned", "fell", "fall_time", "fall_cause", "distance", "speed",
                     "min_margin_single", "min_margin", "mzsm", "min_foot_margin_double",
                     "max_flat_foot_pitch_deg", "min_swing_clearance", "scuffs", "early_contacts",

@@ -17,7 +17,7 @@ each with its Welch 95 % interval (:func:`welch_ci`), and the verdict:
   excludes 0; else the MZSM difference's interval excludes 0 ("(MZSM)");
 * "not resolved": both intervals hold 0.
 
-A cell :class:`~t2biped.config.SimConfig` refuses (a controller or a model
+A cell :class:`~t2biped.loop.config.SimConfig` refuses (a controller or a model
 error the preview gait does not offer yet) is one row with the reason
 ("not offered on the preview gait: ...") and no numbers.
 
@@ -123,7 +123,7 @@ def _cell(out: Path, cell: dict[str, Any], base: dict[str, Any], *, template: st
           train_seeds: int, hold: list[int], seed: int, backend: Any, progress: bool | None,
           log: Any) -> list[dict[str, Any]]:
     """Tune T1 and T2 in one cell, walk the held-out seeds, return its rows."""
-    from ..config import SimConfig
+    from ..loop.config import SimConfig
     from ..tuning.walk_objective import tune_walk, walk_stats
 
     sim_config = SimConfig.from_dict({**base, "model_error": 0.0})

@@ -17,7 +17,7 @@ Outputs: ``walk.csv`` (one row per cell), ``walk.md`` and ``survival.png``
 
 ``gait="preview"`` (``t2biped walk --gait preview``) walks the ZMP
 preview-control gait instead: every controller x estimator x plant x
-reading that :class:`~t2biped.config.SimConfig` offers on it, the others
+reading that :class:`~t2biped.loop.config.SimConfig` offers on it, the others
 listed with the reason (:mod:`.walk_preview_grid`).
 """
 

@@ -2,12 +2,12 @@ r"""The walk grid on the preview gait: every Table 3 configuration that walks, h
 
 ``t2biped walk --gait preview`` runs controller x estimator x plant x
 noise reading (x fuzzy preset for the T1FLC / T2FLC rows), ``n_seeds``
-seeds each, every run one :func:`t2biped.preview_walk.preview_record` of
+seeds each, every run one :func:`t2biped.walk.loop.preview_record` of
 ``SimConfig(gait_name="preview", ...)`` through the grid machinery
 (:func:`.runner.run_grid`: backends, results store, resume; a run is a pure
 function of its spec, so the numbers do not depend on ``--jobs``).
 
-A configuration :class:`~t2biped.config.SimConfig` refuses on the preview
+A configuration :class:`~t2biped.loop.config.SimConfig` refuses on the preview
 gait (a controller, an estimator, a noise reading or a model error it does
 not offer yet) is not run: its row carries ``skipped`` = "not offered on the
 preview gait: <the ParameterError's text>", and ``walk.md`` lists it.
@@ -15,7 +15,7 @@ preview gait: <the ParameterError's text>", and ``walk.md`` lists it.
 Per row (configuration, plant, reading), over the runs that completed
 (``n_ok``; a run that raised is counted in ``n_failed`` and nowhere else):
 
-* steps walked (:func:`~t2biped.preview_walk.walk_preview`'s
+* steps walked (:func:`~t2biped.walk.loop.walk_preview`'s
   ``steps_walked``): mean and 95 % t-interval;
 * survival: S(s) = #{runs with steps walked >= s} / n_ok, s = 0 .. steps,
   each point with its Wilson 95 % interval (``survival_ci_low/high``);
@@ -26,7 +26,7 @@ Per row (configuration, plant, reading), over the runs that completed
   (:func:`fall_cause_kind`: the walk summary's ``fall_cause`` without its
   numbers);
 * NEES (estimator rows only): the mean over runs of each run's mean NEES
-  (dimension 14, :mod:`t2biped.walk_sensing`) and of each run's share of
+  (dimension 14, :mod:`t2biped.walk.sensing`) and of each run's share of
   samples inside the chi-square 95 % band.
 """
 
@@ -100,8 +100,8 @@ def preview_configs(controllers: Sequence[str], estimators: Sequence[str],
 
 def refusal(config: dict[str, Any]) -> str | None:
     """None if ``SimConfig`` takes ``config``; else why not, as a skipped row says it."""
-    from ..config import SimConfig
     from ..errors import ParameterError
+    from ..loop.config import SimConfig
 
     try:
         SimConfig.from_dict(dict(config))
@@ -231,7 +231,7 @@ def preview_walk_markdown(rows: Sequence[dict[str, Any]], grid: GridResult, note
     lines = [*partial_header(grid), f"# Walking the preview gait: {steps} steps planned", "",
              "Gait: ZMP preview control with double support (t2biped.gaits.preview); each configuration's "
              "controller on the joints' measurement, the trunk IMU and its estimator (or the raw "
-             "measurement), t2biped.walk_sensing. " + noise_line(rows), ""]
+             "measurement), t2biped.walk.sensing. " + noise_line(rows), ""]
     if note:
         lines += [note, ""]
     lines += [markdown_table(headers, body, ["l", "l", "l", "r", "r", "r", "r", "l", "r", "r"]), ""]

@@ -45,10 +45,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-
-from ..drawing import (_reading_label, draw_stick, replay_screenshot, step_gif, stick_points,  # noqa: F401
-                      strip_figure, walk_gif)
 from ._progress import _Bar
+from .drawing import _reading_label, draw_stick, replay_screenshot, step_gif, stick_points, strip_figure, walk_gif  # noqa: F401
 
 __all__ = ["IMAGES", "TODO", "STRIP_READINGS", "FiguresReport", "make_figures", "stick_points",
            "draw_stick", "strip_figure", "step_gif", "walk_gif", "walk_record", "replay_screenshot", "main_job_config",
@@ -409,8 +407,8 @@ def _walk_gif(job: _Job) -> None:
 
 def _consistency_image(job: _Job) -> None:
     job.drawing("walk_consistency.png")
-    from ..walk_consistency import plot_consistency, walk_runs
-    from ..walk_sensing import WalkSensing
+    from ..walk.consistency import plot_consistency, walk_runs
+    from ..walk.sensing import WalkSensing
 
     walks = walk_runs(CONSISTENCY_STEPS, 2 * job.seeds, "mujoco", "joint-kf",
                       sensing=WalkSensing(filter_accel_std=CONSISTENCY_ACCEL_STD))

@@ -23,7 +23,7 @@ state. Prices and loop times are measured in interleaved rounds with
 shared machine do not enter it) and one BLAS thread; medians are reported.
 
 Two workloads: a T2FLC + SRUKF lockstep batch of ``B`` = 16 runs (the
-default :class:`~t2biped.config.SimConfig`, paper noise) and Table 3's grid
+default :class:`~t2biped.loop.config.SimConfig`, paper noise) and Table 3's grid
 (:func:`~t2biped.experiments.table3.table3_specs` over
 :func:`~t2biped.experiments.configs.table3_configs`, both noise levels,
 the three readings, ``grid_seeds`` seeds) run serially by
@@ -253,8 +253,8 @@ def price_aba(sizes: Sequence[int], rounds: int = 3) -> dict[str, Any]:
 
 
 def _pricer() -> _Pricer:
-    from ..config import SimConfig
     from ..control.joint import feedforward_torques
+    from .config import SimConfig
     from .lockstep import _setup
 
     config = SimConfig()
@@ -291,7 +291,7 @@ def run_benchmark(n_runs: int = 16, rounds: int = 5, grid_seeds: int = 10, grid_
     """Count, price and time both workloads (module docstring); a dict for :func:`format_report`."""
     from threadpoolctl import threadpool_limits
 
-    from ..config import SimConfig
+    from .config import SimConfig
     from .lockstep import simulate_many
 
     config = SimConfig() if config is None else config

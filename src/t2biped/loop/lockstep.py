@@ -21,19 +21,19 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..build import _noise_covariances, make_batch_estimator, make_estimator, make_flc, make_plant, torque_noise
-from ..config import SimConfig
 from ..control.joint import PID, ComputedTorqueGains, feedforward_torques
-from ..dynamics.process import BipedProcess
-from ..errors import ParameterError
 from ..dynamics.exchange import exchange_jacobian
+from ..dynamics.process import BipedProcess
 from ..dynamics.touchdown import touchdown_map
+from ..errors import ParameterError
 from ..gait import GaitParams, set_trunk_pitch, trunk_reference
 from ..records.run_files import RunRecord
 from ..robot.model import landmarks, stance_model
 from ..robot.params import BipedParams
 from ..walk_plan import plan_walk
 from . import stages as st
+from .build import _noise_covariances, make_batch_estimator, make_estimator, make_flc, make_plant, torque_noise
+from .config import SimConfig
 from .estimators import BatchedBank, EstimatorBank, PerRunBank
 from .recorder import allocate_rows, finish_records
 from .registry import controller_kind, estimator_kind, gait_kind, plant_kind, resolve

@@ -46,7 +46,7 @@ class PlantKind:
     """How the reports name it."""
     walk_model_error: bool = True
     """The preview walk's plant of this kind is built from the run's perturbed robot
-    (:func:`t2biped.walk_readings.plant_robot`; MuJoCo's MJCF from it, :mod:`t2biped.robot.mjcf`)."""
+    (:func:`t2biped.walk.readings.plant_robot`; MuJoCo's MJCF from it, :mod:`t2biped.robot.mjcf`)."""
     exact_zero_noise: bool = False
     """A zero-variance noise reading adds exact zeros to its step, so at zero noise the three
     readings give the same record (checked by ``tests/test_experiments_chunks.py``; the grid
@@ -64,14 +64,14 @@ class EstimatorKind:
     text: str
     factory: str | None = None
     """``module:function`` ``(config, process, Q, R, x0, P0, seed) -> filter`` of its one-run
-    filter on the stage loop (:func:`t2biped.build.make_estimator`), None without one."""
+    filter on the stage loop (:func:`t2biped.loop.build.make_estimator`), None without one."""
     batch_factory: str | None = None
     """``module:function`` ``(process, Q, R, x0, P0, n_runs) -> filter`` of one filter for the
     whole batch (:mod:`t2biped.estimation.batch`, batch-size invariant), or None: the stage
     loop then runs one filter per run (the particle filters draw from per-run generators)."""
     walk_factory: str | None = None
     """``module:function`` ``(name, R, x0, P0, T, accel_std, q_variance, seed)`` of its estimator
-    on the walk loop's 14 channels (:func:`t2biped.walk_sensing.make_walk_estimator`), None
+    on the walk loop's 14 channels (:func:`t2biped.walk.sensing.make_walk_estimator`), None
     where it does not run on the walk."""
     paper_step: bool = True
     """Runs on the paper's step (the stage loop, :mod:`t2biped.estimation`)."""
@@ -83,7 +83,7 @@ class EstimatorKind:
 
     @property
     def walk(self) -> bool:
-        """Runs on the preview walk (:mod:`t2biped.walk_sensing`, on its 14 channels)."""
+        """Runs on the preview walk (:mod:`t2biped.walk.sensing`, on its 14 channels)."""
         return self.walk_factory is not None
 
 
@@ -124,7 +124,7 @@ class GaitKind:
     calibrate: str
     """``module:function`` ``(out) -> path`` writing that preset (``t2biped calibrate``)."""
     report: str
-    """``module:function`` of what ``t2biped run`` prints of its record (:mod:`t2biped.report`)."""
+    """``module:function`` of what ``t2biped run`` prints of its record (:mod:`t2biped.records.report`)."""
     readings: tuple[str, ...]
     """The noise readings it takes (``SimConfig.process_noise_on``)."""
     grid_readings: tuple[str, ...]
@@ -151,14 +151,14 @@ _ALL_READINGS = ("state", "model", "torque")
 
 GAIT_KINDS: dict[str, GaitKind] = {
     "paper": GaitKind("paper", runner=None, text="the paper's single-support step (repeated with --steps)",
-                      plant="rigid", steps=1, preset="calibrated", calibrate="t2biped.calibrate:write_calibrated",
-                      report="t2biped.report:run_report", readings=_ALL_READINGS,
+                      plant="rigid", steps=1, preset="calibrated", calibrate="t2biped.tuning.calibrate:write_calibrated",
+                      report="t2biped.records.report:run_report", readings=_ALL_READINGS,
                       grid_readings=("model", "state"), compare_readings=("model", "state", "torque"),
                       grid_presets="paper,calibrated"),
-    "preview": GaitKind("preview", runner="t2biped.preview_walk:preview_record",
+    "preview": GaitKind("preview", runner="t2biped.walk.loop:preview_record",
                         text="ZMP preview control with double support (Kajita 2003)",
-                        plant="mujoco", steps=10, preset="walk", calibrate="t2biped.calibrate_walk:write_walk_preset",
-                        report="t2biped.report:walk_report", readings=("model", "torque"),
+                        plant="mujoco", steps=10, preset="walk", calibrate="t2biped.tuning.calibrate_walk:write_walk_preset",
+                        report="t2biped.records.report:walk_report", readings=("model", "torque"),
                         grid_readings=("model", "torque"), compare_readings=("model", "torque"),
                         grid_presets="walk", grid="t2biped.experiments.walk_preview_grid:run_preview_walk",
                         double_support=True),
@@ -173,29 +173,29 @@ PLANT_KINDS: dict[str, PlantKind] = {
                         text="the MuJoCo contact plant (both feet on a floor; the ZMP is the measured centre "
                              "of pressure)"),
 }
-_WALK_FILTER = "t2biped.walk_sensing:walk_filter"
+_WALK_FILTER = "t2biped.walk.sensing:walk_filter"
 ESTIMATOR_KINDS: dict[str, EstimatorKind] = {
     "none": EstimatorKind("none", filters=False, random=False, text="no estimator (the raw measurement)",
-                          walk_factory="t2biped.walk_sensing:raw_feedback"),
+                          walk_factory="t2biped.walk.sensing:raw_feedback"),
     "srukf": EstimatorKind("srukf", filters=True, random=False, text="SRUKF predictions",
-                           factory="t2biped.build:srukf", batch_factory="t2biped.build:batch_srukf",
+                           factory="t2biped.loop.build:srukf", batch_factory="t2biped.loop.build:batch_srukf",
                            walk_factory=_WALK_FILTER),
     "ukf": EstimatorKind("ukf", filters=True, random=False, text="UKF predictions",
-                         factory="t2biped.build:ukf", batch_factory="t2biped.build:batch_ukf",
+                         factory="t2biped.loop.build:ukf", batch_factory="t2biped.loop.build:batch_ukf",
                          walk_factory=_WALK_FILTER),
     "ekf": EstimatorKind("ekf", filters=True, random=False, text="EKF predictions",
-                         factory="t2biped.build:ekf", batch_factory="t2biped.build:batch_ekf",
+                         factory="t2biped.loop.build:ekf", batch_factory="t2biped.loop.build:batch_ekf",
                          walk_factory=_WALK_FILTER),
-    # on the preview walk 'pf' draws from the optimal proposal (t2biped.walk_sensing.WalkFilter)
+    # on the preview walk 'pf' draws from the optimal proposal (t2biped.walk.sensing.WalkFilter)
     "pf": EstimatorKind("pf", filters=True, random=True, text="particle-filter predictions",
-                        factory="t2biped.build:particle_filter", walk_factory=_WALK_FILTER),
+                        factory="t2biped.loop.build:particle_filter", walk_factory=_WALK_FILTER),
     "pf-optimal": EstimatorKind("pf-optimal", filters=True, random=True,
                                 text="optimal-proposal particle-filter predictions",
-                                factory="t2biped.build:optimal_particle_filter"),
-    # the preview walk's own (t2biped.walk_sensing; refused on the paper's step)
+                                factory="t2biped.loop.build:optimal_particle_filter"),
+    # the preview walk's own (t2biped.walk.sensing; refused on the paper's step)
     "joint-kf": EstimatorKind("joint-kf", filters=True, random=False,
                               text="per-joint Kalman filter driven by the commanded acceleration",
-                              walk_factory="t2biped.walk_sensing:joint_kf", paper_step=False),
+                              walk_factory="t2biped.walk.sensing:joint_kf", paper_step=False),
 }
 CONTROLLER_KINDS: dict[str, ControllerKind] = {
     "pid": ControllerKind("pid", flc=None, pid=True, text="the PID baseline", paper_name="PID", walk=False),

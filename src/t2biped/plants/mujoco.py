@@ -53,7 +53,7 @@ import numpy as np
 
 from ..errors import ParameterError, ShapeError
 from ..robot.mjcf import DEFAULT_CONTACT, ContactParams, generate_mjcf
-from ..robot.params import BipedParams, DEFAULT_PARAMS
+from ..robot.params import DEFAULT_PARAMS, BipedParams
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["MujocoPlant", "FallCriterion", "FootContact", "ContactParams"]
@@ -126,7 +126,7 @@ class MujocoPlant(Plant):
 
     @classmethod
     def from_config(cls, config, model, n_runs: int, seeds=None) -> "MujocoPlant":
-        """The plant of a :class:`~t2biped.config.SimConfig` for ``n_runs`` runs (one robot
+        """The plant of a :class:`~t2biped.loop.config.SimConfig` for ``n_runs`` runs (one robot
         for the batch: ``model`` and ``seeds`` are not used)."""
         return cls(config.biped, dt=config.gait.dt, n_runs=n_runs)
 

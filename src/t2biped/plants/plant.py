@@ -118,7 +118,7 @@ class Plant(abc.ABC):
 
     @classmethod
     def from_config(cls, config: Any, model: Any, n_runs: int, seeds: Any = None) -> "Plant":
-        """The plant of a :class:`~t2biped.config.SimConfig` for ``n_runs`` runs (``seeds``: the
+        """The plant of a :class:`~t2biped.loop.config.SimConfig` for ``n_runs`` runs (``seeds``: the
         runs' seeds, for a plant that draws a robot per run). How the loop builds a plant of the
         registry (:data:`t2biped.loop.registry.PLANT_KINDS`); each plant implements it."""
         raise NotImplementedError(f"{cls.__name__} does not implement from_config")

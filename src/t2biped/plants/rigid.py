@@ -52,7 +52,7 @@ class RigidPlant(Plant):
 
     @classmethod
     def from_config(cls, config, model: pin.Model, n_runs: int, seeds=None) -> "RigidPlant":
-        """The plant of a :class:`~t2biped.config.SimConfig` for ``n_runs`` runs; ``seeds``
+        """The plant of a :class:`~t2biped.loop.config.SimConfig` for ``n_runs`` runs; ``seeds``
         draw each run's robot under model error (``config.model_error``, ``payload``)."""
         run_params = None
         if config.model_error or config.payload:

@@ -18,7 +18,7 @@ Events:
   put flat on the floor (the joint configuration is projected, mass
   weighted, onto z = 0 and pitch = 0 of that sole; how far it was is
   recorded: ``landing_height``, ``landing_pitch``), then a plastic impact
-  with both feet held (walker model, :func:`t2biped.whole_body.walker_model`):
+  with both feet held (walker model, :func:`t2biped.control.whole_body.walker_model`):
   :math:`v^+ = v^- - M^{-1} J^T (J M^{-1} J^T)^{-1} J v^-`. The record
   keeps each foot's impulse, the energy lost, and the change of angular
   momentum about the landing point together with the impulse moments that
@@ -35,7 +35,7 @@ times the normal one; a violation is a fall (reported like a tip). The
 swing sole's lowest point is checked at every substep of single support:
 its depth below the floor is reported (``swing_depth``), and the walk driver
 counts it as a scuff or, next to lift-off and touch-down, an early contact
-(:func:`t2biped.preview_walk.walk_preview`).
+(:func:`t2biped.walk.loop.walk_preview`).
 """
 
 from __future__ import annotations
@@ -45,10 +45,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from ..control.whole_body import walker_model
 from ..dynamics.exchange import mirror_q
 from ..robot.model import stance_model
 from ..robot.params import BipedParams
-from ..whole_body import walker_model
 from ..robot.zmp import ground_wrench
 
 __all__ = ["RigidWalkPlant"]

@@ -3,8 +3,8 @@ r"""The tuning objective: tip rate first, then mean MZSM, in closed loop.
 :func:`evaluate` decodes theta into a preset (:class:`~t2biped.tuning.params.ParamSpace`),
 builds its controller in memory (:class:`~t2biped.fuzzy.T2FLC` or
 :class:`~t2biped.fuzzy.T1FLC`), places it in our frames
-(:class:`~t2biped.trunk.TrunkCompensator`, identity
-:class:`~t2biped.trunk.FrameMap` by default: the template's frames, ours for
+(:class:`~t2biped.control.trunk.TrunkCompensator`, identity
+:class:`~t2biped.control.trunk.FrameMap` by default: the template's frames, ours for
 ``calibrated``) and runs the Figure 2 loop for every training seed in
 lockstep, :func:`t2biped.sim.simulate_many` with ``errors="return"``.
 
@@ -50,8 +50,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from t2biped.control.trunk import FrameMap, TrunkCompensator
 from t2biped.errors import ParameterError, SimulationError
-from t2biped.trunk import FrameMap, TrunkCompensator
 from t2biped.tuning.params import KINDS, ParamSpace
 
 __all__ = ["evaluate", "score", "Objective", "controller_for", "run_outcomes"]
@@ -227,7 +227,7 @@ class Objective:
         """Every setting that changes ``J``, flat and JSON-plain: the kind,
         the training seeds, the parameter space (template, widths, centres),
         the model error and payload, the frame map and every field of the
-        loop's :class:`~t2biped.config.SimConfig` (nested ones dotted, e.g.
+        loop's :class:`~t2biped.loop.config.SimConfig` (nested ones dotted, e.g.
         ``gait.steps``). A tuning checkpoint carries it, so that a
         checkpoint of another problem is refused, naming the keys that differ."""
         import dataclasses

@@ -50,8 +50,8 @@ def held_out(preset: Any, kind: str, sim_config: Any, seeds: Sequence[int]) -> d
     """Held-out statistics of an in-memory preset written in our frames (a tuned one)."""
     import dataclasses
 
+    from ..control.trunk import FrameMap, TrunkCompensator
     from ..sim import simulate_many
-    from ..trunk import FrameMap, TrunkCompensator
     from .objective import controller_for
 
     config = dataclasses.replace(sim_config, controller=f"{kind}flc")

@@ -21,9 +21,8 @@ from typing import Any, Union
 import numpy as np
 
 from ..robot.model import stance_to_floating
-from ..robot.params import BipedParams, DEFAULT_PARAMS
+from ..robot.params import DEFAULT_PARAMS, BipedParams
 from .errors import ReplayError
-
 
 #: A record, or the path of a run file (loaded with :func:`t2biped.records.run_files.load_run`).
 RecordLike = Union[Any, str, os.PathLike]
@@ -46,7 +45,7 @@ OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"trunk_target": (), "margin": (),
 #: ``support`` ([lo, hi] x of the support polygon relative to the stance
 #: ankle: the stance sole, or the hull of both soles in double support) and
 #: ``contacts`` ([stance, swing] planned on the floor) are a preview walk's
-#: (:func:`t2biped.preview_walk.preview_record`); so is ``q_walker``, whose
+#: (:func:`t2biped.walk.loop.preview_record`); so is ``q_walker``, whose
 #: first three columns (the stance sole's x, z, pitch in the world) stand in
 #: for ``foot_pose`` when the record has none.
 

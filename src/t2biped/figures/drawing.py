@@ -28,8 +28,8 @@ def stick_points(q: np.ndarray, model=None, data=None) -> dict[str, np.ndarray]:
     (heel, ankle, toe; (3, 2)), ``trunk_com`` (2,). Pinocchio's forward
     kinematics of :func:`t2biped.robot.model.stance_model`.
     """
-    from .robot.model import landmarks, stance_model
-    from .robot.params import DEFAULT_PARAMS
+    from ..robot.model import landmarks, stance_model
+    from ..robot.params import DEFAULT_PARAMS
 
     if model is None:
         model = stance_model()
@@ -73,7 +73,7 @@ def _figure(width: float, height: float):
 
 
 def _save_png(fig: Any, path: Path, dpi: int = 100) -> Path:
-    from .experiments.output import atomic_write_bytes
+    from ..experiments.output import atomic_write_bytes
 
     buf = io.BytesIO()
     # No "Software" entry: the bytes do not change with matplotlib's version.
@@ -96,8 +96,8 @@ def strip_figure(record: Any, path: str | Path, *, title: str, every: int = 4,
     extent shaded, the believed ZMP dotted, each sample where the true ZMP
     left the sole (margin < 0, a tipping foot) marked in red.
     """
-    from .robot.model import stance_model
-    from .sim import summarize
+    from ..robot.model import stance_model
+    from ..sim import summarize
 
     heel, toe = float(record.meta["heel_x"]), float(record.meta["toe_x"])
     t = np.asarray(record["t"])
@@ -168,8 +168,8 @@ def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[
     """
     from PIL import Image
 
-    from .experiments.output import atomic_write_bytes
-    from .robot.model import stance_model
+    from ..experiments.output import atomic_write_bytes
+    from ..robot.model import stance_model
 
     heel, toe = float(record.meta["heel_x"]), float(record.meta["toe_x"])
     t = np.asarray(record["t"])
@@ -237,7 +237,7 @@ def _gif_bytes(images: list, duration: int, colors: int = 64) -> bytes:
 
 def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[float, float] = (5.0, 2.6),
              dpi: int = 72, speed: float = 1.0, window: float = 0.7, title: str = "") -> Path:
-    """Animated GIF of a preview walk (a record of :func:`t2biped.preview_walk.preview_record`).
+    """Animated GIF of a preview walk (a record of :func:`t2biped.walk.loop.preview_record`).
 
     Each frame: the stick figure of both legs with both feet (Pinocchio FK of
     the stance model at the true joint angles, placed at the stance ankle's
@@ -249,8 +249,8 @@ def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[
     """
     from PIL import Image
 
-    from .experiments.output import atomic_write_bytes
-    from .robot.model import stance_model
+    from ..experiments.output import atomic_write_bytes
+    from ..robot.model import stance_model
 
     t = np.asarray(record["t"])
     x_true = np.asarray(record["x_true"])
@@ -317,15 +317,15 @@ def replay_screenshot(record: Any, path: str | Path, *, size: tuple[int, int] = 
     """
     import tempfile
 
-    from .viz.browser import find_chromium, screenshot
+    from ..viz.browser import find_chromium, screenshot
 
     if find_chromium() is None:
         return None
-    from .viz import export_html
+    from ..viz import export_html
 
     with tempfile.TemporaryDirectory(prefix="t2biped-figures-") as tmp:
         page = export_html(record, Path(tmp) / "replay.html", play=False)
         shot = screenshot(page, Path(tmp) / "replay.png", size=size, budget_ms=budget_ms, offline=True)
-        from .experiments.output import atomic_write_bytes
+        from ..experiments.output import atomic_write_bytes
 
         return atomic_write_bytes(Path(path), shot.read_bytes())

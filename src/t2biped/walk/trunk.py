@@ -2,7 +2,7 @@ r"""The paper's fuzzy trunk controller on the preview walk (issue 22, item 4).
 
 The controller is the paper's, unchanged: inputs the supporting-hip x and
 the swing-ankle x, output the trunk-centroid x, all measured from the
-stance ankle (through the preset's :class:`~t2biped.trunk.FrameMap`). On a
+stance ankle (through the preset's :class:`~t2biped.control.trunk.FrameMap`). On a
 walk the stance ankle changes at every exchange, and so do the inputs: the
 hip input jumps by about -L + (hip travel), the ankle input from +L to -L.
 Three things keep the trunk target continuous:
@@ -61,11 +61,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .errors import ParameterError
-from .control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch, trunk_reference
-from .loop.registry import CONTROLLER_KINDS, controller_kind, resolve
-from .robot.params import BipedParams, DEFAULT_PARAMS
-from .trunk import FrameMap, TrunkCompensator, paper_frame_map
+from ..control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch, trunk_reference
+from ..control.trunk import FrameMap, TrunkCompensator, paper_frame_map
+from ..errors import ParameterError
+from ..loop.registry import CONTROLLER_KINDS, controller_kind, resolve
+from ..robot.params import DEFAULT_PARAMS, BipedParams
 
 __all__ = ["MAX_TRUNK_RATE", "WALK_CONTROLLERS", "WalkTrunk", "WalkTrunkControl", "walk_trunk",
            "walk_paths"]
@@ -185,14 +185,14 @@ class WalkTrunkControl:
 
 @lru_cache(maxsize=8)
 def _upright_paths(gait, params: BipedParams):
-    from .gaits.preview import plan_preview_walk
+    from ..gaits.preview import plan_preview_walk
 
     return walk_paths(plan_preview_walk(gait, params))
 
 
 def _compensator(controller: str, preset, frame_map: FrameMap | None, gait, params: BipedParams):
-    from .fuzzy import load_preset
-    from .fuzzy.preset import FuzzyPreset
+    from ..fuzzy import load_preset
+    from ..fuzzy.preset import FuzzyPreset
 
     if not isinstance(preset, FuzzyPreset):
         if not isinstance(preset, str):
@@ -212,7 +212,7 @@ def walk_trunk(controller: str, preset, gait, params: BipedParams, frame_map: Fr
                max_lean: float = DEFAULT_MAX_LEAN, max_rate: float = MAX_TRUNK_RATE) -> WalkTrunk | None:
     """The :class:`WalkTrunk` of ``controller`` ('ctc': None) with ``preset`` (a name, a .toml
     path or a :class:`~t2biped.fuzzy.FuzzyPreset`). The ``paper`` preset (by name) is moved
-    into our frames by :func:`~t2biped.trunk.paper_frame_map` of the walk's single-support
+    into our frames by :func:`~t2biped.control.trunk.paper_frame_map` of the walk's single-support
     hip and swing paths (the upright plan of ``gait``); every other preset is in our frames."""
     if not controller_kind(controller).walk:
         raise ParameterError(f"the preview walk runs controller {' / '.join(WALK_CONTROLLERS)} (pid: the walk's "

@@ -1,6 +1,6 @@
 r"""What the walk's controller sees: joint encoders with the paper's noise, a trunk IMU, and the estimators.
 
-The preview walk (:mod:`t2biped.preview_walk`) feeds its whole-body
+The preview walk (:mod:`t2biped.walk.loop`) feeds its whole-body
 controller the nine walker coordinates (stance-sole base x, z, pitch and
 the six joints). Under noise the controller does not see them: it sees
 
@@ -61,9 +61,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError
-from .loop.registry import ESTIMATOR_KINDS, estimator_kind, resolve
-from .robot.params import reject_unknown_fields
+from ..errors import ParameterError
+from ..loop.registry import ESTIMATOR_KINDS, estimator_kind, resolve
+from ..robot.params import reject_unknown_fields
 
 __all__ = ["WalkSensing", "WalkSensors", "RawFeedback", "JointKF", "WalkSRUKF", "WalkFilter", "PF_PARTICLES", "WALK_ESTIMATORS",
            "channels_of_walker", "walker_of_channels", "mirror_channels", "channel_accel", "make_walk_estimator",
@@ -335,17 +335,17 @@ class JointKF(_ChannelNoise):
 
 
 def _build_srukf(f, h, Q, R, x0, P0, F, seed):
-    from .estimation.srukf import SRUKF
+    from ..estimation.srukf import SRUKF
     return SRUKF(f, h, Q, R, x0, P0=P0)
 
 
 def _build_ukf(f, h, Q, R, x0, P0, F, seed):
-    from .estimation.ukf import UKF
+    from ..estimation.ukf import UKF
     return UKF(f, h, Q, R, x0, P0=P0)
 
 
 def _build_ekf(f, h, Q, R, x0, P0, F, seed):
-    from .estimation.ekf import EKF
+    from ..estimation.ekf import EKF
     eye = np.eye(len(x0))
     # the model's exact Jacobians (it is linear), not finite differences
     return EKF(f, h, Q, R, x0, P0=P0, F_jac=lambda x, u: F, H_jac=lambda x: eye)
@@ -353,7 +353,7 @@ def _build_ekf(f, h, Q, R, x0, P0, F, seed):
 
 def _pf_builder(proposal: str):
     def build(f, h, Q, R, x0, P0, F, seed):
-        from .estimation.pf import ParticleFilter
+        from ..estimation.pf import ParticleFilter
         # its own generator from the run's seed, apart from the measurement's: the noise drawn for
         # a seed is the same whichever estimator runs
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7066]))

@@ -11,20 +11,20 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from .choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
-from .control.joint import ComputedTorqueGains, PIDGains
-from .errors import ParameterError
-from .gait import GaitParams
-from .loop.registry import controller_kind, estimator_kind, gait_kind, plant_kind
-from .gaits.preview import PreviewGaitParams
-from .robot.params import BipedParams, reject_unknown_fields
-from .walk_sensing import WALK_ESTIMATORS, WalkSensing
+from ..choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
+from ..control.joint import ComputedTorqueGains, PIDGains
+from ..errors import ParameterError
+from ..gait import GaitParams
+from ..gaits.preview import PreviewGaitParams
+from ..robot.params import BipedParams, reject_unknown_fields
+from ..walk.sensing import WALK_ESTIMATORS, WalkSensing
+from .registry import controller_kind, estimator_kind, gait_kind, plant_kind
 
 __all__ = ["SimConfig", "parse_noise", "NOISE_LEVELS"]
 
-#: Estimators of the preview walk (:mod:`t2biped.walk_sensing`) and of the paper's step (the stage loop).
+#: Estimators of the preview walk (:mod:`t2biped.walk.sensing`) and of the paper's step (the stage loop).
 PREVIEW_ESTIMATORS = WALK_ESTIMATORS
-#: Controllers of the preview walk (t2biped.walk_trunk.WALK_CONTROLLERS).
+#: Controllers of the preview walk (t2biped.walk.trunk.WALK_CONTROLLERS).
 PREVIEW_CONTROLLERS = tuple(name for name in CONTROLLERS if controller_kind(name).walk)
 PAPER_ESTIMATORS = tuple(e for e in ESTIMATORS if estimator_kind(e).paper_step)
 
@@ -56,7 +56,7 @@ class SimConfig:
     (bootstrap particle filter) or 'pf-optimal' (optimal importance density
     for the linear measurement y = x + v). The preview walk takes 'none',
     'joint-kf' (its per-joint Kalman filter) or 'srukf' (the SRUKF on the same
-    per-joint model), :mod:`t2biped.walk_sensing`; 'joint-kf' runs there only."""
+    per-joint model), :mod:`t2biped.walk.sensing`; 'joint-kf' runs there only."""
     preset: str = "paper"
     """Fuzzy preset: 'paper' (Table 2, mapped by a FrameMap), 'calibrated', or
     the path of a preset file ending in .toml (a tuned one, in our frames)."""
@@ -131,26 +131,26 @@ class SimConfig:
     gait: GaitParams = field(default_factory=GaitParams)
     gait_name: str = "paper"
     """Which gait: 'paper' (the paper's step, ``gait``) or 'preview' (ZMP preview
-    control with double support, ``preview``; :mod:`t2biped.preview_walk`).
+    control with double support, ``preview``; :mod:`t2biped.walk.loop`).
     The preview walk takes its number of steps from ``gait.steps`` (what
     ``--steps`` sets for both gaits) and runs with the whole-body computed
     torque, alone (controller 'ctc') or under the fuzzy trunk control
-    ('t1flc', 't2flc' with ``preset``; :mod:`t2biped.walk_trunk`). With ``measurement_noise`` = 0 and estimator
+    ('t1flc', 't2flc' with ``preset``; :mod:`t2biped.walk.trunk`). With ``measurement_noise`` = 0 and estimator
     'none' it feeds back the true state (issue 21's walk); otherwise the
     controller sees the joints with v of variance ``measurement_noise``, the
     trunk IMU of ``walk_sensing`` and the base rebuilt from the stance leg,
     through the estimator ('none': the raw measurement;
-    :mod:`t2biped.walk_sensing`). The process noise may only be the
+    :mod:`t2biped.walk.sensing`). The process noise may only be the
     ``model`` reading there (the walk's filters take their Q from
     ``walk_sensing.filter_accel_std``)."""
     preview: PreviewGaitParams = field(default_factory=PreviewGaitParams)
     """Settings of the preview walk (its ``steps`` is replaced by ``gait.steps``)."""
     walk_sensing: WalkSensing = field(default_factory=WalkSensing)
-    """The preview walk's trunk IMU and its filters' process noise (:class:`t2biped.walk_sensing.WalkSensing`)."""
+    """The preview walk's trunk IMU and its filters' process noise (:class:`t2biped.walk.sensing.WalkSensing`)."""
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
-        from .dynamics.exchange import SUPPORTS
+        from ..dynamics.exchange import SUPPORTS
 
         if isinstance(self.preset, str) and self.preset.endswith(".toml") and not is_preset_file(self.preset):
             raise ParameterError(f"SimConfig.preset: no preset file {self.preset!r}")

@@ -1,7 +1,7 @@
 r"""Drive the preview-control walk (:mod:`t2biped.gaits.preview`) on a plant.
 
 :func:`walk_preview` runs the plan at the paper's 25 ms zero-order hold
-with the whole-body computed torque (:mod:`t2biped.whole_body`), contacts
+with the whole-body computed torque (:mod:`t2biped.control.whole_body`), contacts
 switched on the plan's schedule, and returns a :class:`WalkResult`: the
 arrays keep the run records' names (``margin``, ``zmp_true``, ``cop``,
 ``foot_pitch``, ``swing_clearance``, ``step_index``) and the summary keys
@@ -34,13 +34,14 @@ from typing import Any
 
 import numpy as np
 
+from ..control.whole_body import WholeBodyGains
+from ..gaits.preview import PreviewGaitParams, PreviewPlan
+from ..robot.params import DEFAULT_PARAMS, BipedParams
+
 # FEEDFORWARDS stays importable from here, where walk_preview's docstring names the choices
-from ._walk_steps import FEEDFORWARDS, WalkRun, check_walk_options, walk_summary  # noqa: F401
-from .gaits.preview import PreviewGaitParams, PreviewPlan
-from .robot.params import BipedParams, DEFAULT_PARAMS
-from .walk_sensing import WalkSensing
-from .walk_trunk import MAX_TRUNK_RATE
-from .whole_body import WholeBodyGains
+from ._steps import FEEDFORWARDS, WalkRun, check_walk_options, walk_summary  # noqa: F401
+from .sensing import WalkSensing
+from .trunk import MAX_TRUNK_RATE
 
 __all__ = ["WalkResult", "walk_preview", "format_walk", "preview_record",
            "PHASES", "format_choice"]
@@ -71,7 +72,7 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     ``measurement_noise`` None (default): noise-free, the true state fed
     back (issue 21's walk, bit for bit). A variance (>= 0, the paper's
     v: 1e-3): the controller sees the joints with that noise and the trunk
-    IMU of ``sensing`` (:mod:`t2biped.walk_sensing`, defaults
+    IMU of ``sensing`` (:mod:`t2biped.walk.sensing`, defaults
     :class:`WalkSensing`), the base rebuilt from the stance leg, through
     ``estimator`` ('none': the raw measurement; 'joint-kf'; 'srukf'); the
     noise is drawn from ``numpy.random.default_rng(seed)``. The record then
@@ -93,10 +94,10 @@ def walk_preview(gait: PreviewGaitParams | None = None, plant: str = "mujoco", p
     stop a sole going through the floor).
 
     ``controller``: "ctc" (the whole-body computed torque alone), "t1flc" or
-    "t2flc" (the paper's fuzzy trunk control on top, :mod:`t2biped.walk_trunk`)
+    "t2flc" (the paper's fuzzy trunk control on top, :mod:`t2biped.walk.trunk`)
     with ``preset`` (a name -- 'walk', 'calibrated', 'paper' -- a .toml path
     or a :class:`~t2biped.fuzzy.FuzzyPreset`), ``frame_map`` (None: the
-    preset's own, see :func:`~t2biped.walk_trunk.walk_trunk`) and the rate
+    preset's own, see :func:`~t2biped.walk.trunk.walk_trunk`) and the rate
     limit ``max_trunk_rate`` (m/s) of the trunk target. The plan then
     carries the nominal lean (the CoM kept on the cart); the record gains
     ``trunk_target`` (world x, m), ``trunk_target_raw`` (before the rate
@@ -156,7 +157,7 @@ def preview_record(config, seed: int = 0, preset: Any = None):
     ``zmp_believed`` the true ZMP. Under noise (``config.preview_sensed``)
     ``y_meas``, ``x_est``, ``x_prior`` are the joints' measurement, estimate
     and prediction, and ``chan_true``, ``chan_meas``, ``chan_est``,
-    ``chan_prior`` (the 14 channels of :mod:`t2biped.walk_sensing`: joints
+    ``chan_prior`` (the 14 channels of :mod:`t2biped.walk.sensing`: joints
     and trunk pitch, angles then rates), ``nees``, ``nees_prior`` and
     ``nis`` (the update's normalized innovation squared) are added. New arrays: ``foot_cop``, ``foot_fz``,
     ``foot_margin`` (each foot's own CoP, force and margin, [stance,
@@ -170,12 +171,12 @@ def preview_record(config, seed: int = 0, preset: Any = None):
     when given; the record then gains ``trunk_target``, ``lean_ref`` and
     ``flc_inputs``.
     """
-    from .records.run_files import RunRecord
-    from .records.metrics import run_metrics
+    from ..records.metrics import run_metrics
+    from ..records.run_files import RunRecord
 
     g = config.preview.replace(steps=int(config.gait.steps))
     sensed = config.preview_sensed
-    from .walk_readings import walk_run_options  # (helper B: readings, model error, --filter-q VAR)
+    from .readings import walk_run_options  # (helper B: readings, model error, --filter-q VAR)
     r = walk_preview(g, config.plant, config.biped, measurement_noise=config.measurement_noise if sensed else None,
                      estimator=config.estimator, seed=seed, controller=config.controller,
                      preset=config.preset if preset is None else preset, **walk_run_options(config))
@@ -274,7 +275,7 @@ def format_walk(result) -> str:
 def format_choice(choice: dict[str, Any]) -> str:
     """The grid and the choice of :func:`auto_walk_sensing`, a line per sigma_a."""
     lo, hi = choice.get("nis_mc_band", (math.nan, math.nan))
-    if "channel_accel_std" in choice:  # per channel and hold class (helper B: t2biped.walk_consistency)
+    if "channel_accel_std" in choice:  # per channel and hold class (helper B: t2biped.walk.consistency)
         def fmt(v):
             return "[" + ", ".join(f"{x:g}" for x in v) + "]"
         head = (f"--filter-q auto ({choice['criterion'].upper()}): sigma_a per channel (6 joints, trunk) single "

@@ -1,8 +1,8 @@
-r"""The ``walk`` fuzzy preset: :mod:`t2biped.calibrate`'s procedure re-run on the preview walk.
+r"""The ``walk`` fuzzy preset: :mod:`t2biped.tuning.calibrate`'s procedure re-run on the preview walk.
 
 ``t2biped calibrate --gait preview`` rewrites ``fuzzy/presets/walk.toml``;
 ``tests/test_walk_trunk_preset.py`` checks the shipped file is what this
-procedure gives. The steps of :mod:`t2biped.calibrate`, on the walk
+procedure gives. The steps of :mod:`t2biped.tuning.calibrate`, on the walk
 (:func:`t2biped.gaits.preview.plan_preview_walk`, ``WALK_STEPS`` steps of
 the default preview gait):
 
@@ -15,10 +15,10 @@ the default preview gait):
    gives the world target x*(k) = x_hip(k) + l_c sin theta*(k).
 2. Inputs: the paper's hip and ankle sets moved into our frames by the
    paper FrameMap of the walk's single-support hip and swing paths
-   (:func:`t2biped.walk_trunk.walk_paths`); the rules are Table 2.
+   (:func:`t2biped.walk.trunk.walk_paths`); the rules are Table 2.
 3. Output: the nine consequent centres fitted by the same bounded ridge
-   least squares (:func:`t2biped.calibrate.fit_centres`), on the walk's
-   *blended* controller (:mod:`t2biped.walk_trunk`): the type-1 basis row
+   least squares (:func:`t2biped.tuning.calibrate.fit_centres`), on the walk's
+   *blended* controller (:mod:`t2biped.walk.trunk`): the type-1 basis row
    of sample k is (1 - w) A(rear frame) + w A(front frame), w the blend
    weight of the plan's load share, and its right-hand side
    x*(k) - (1 - w) x_rear - w x_front
@@ -43,17 +43,17 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
+from ..control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch
+from ..control.trunk import paper_frame_map, set_centres
+from ..errors import ParameterError
+from ..fuzzy import load_preset, preset_from_dict
+from ..fuzzy.preset import PRESET_DIR
+from ..records.safe_files import atomic_write, check_output_path
+from ..robot.model import stance_model
+from ..robot.params import BipedParams
+from ..robot.zmp import zmp
+from ..walk.trunk import walk_paths
 from .calibrate import REFINEMENT_GAIN, RIDGE, TARGET_MARGIN, _preset, _shifted, fit_centres, rule_basis, to_toml
-from .errors import ParameterError
-from .records.safe_files import atomic_write, check_output_path
-from .fuzzy import load_preset, preset_from_dict
-from .fuzzy.preset import PRESET_DIR
-from .control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch
-from .robot.model import stance_model
-from .robot.params import BipedParams
-from .trunk import paper_frame_map, set_centres
-from .walk_trunk import walk_paths
-from .robot.zmp import zmp
 
 __all__ = ["WALK_STEPS", "WALK_REFINEMENTS", "WALK_PLANT", "walk_trunk_targets", "walk_preset_dict",
            "write_walk_preset"]
@@ -107,13 +107,13 @@ def _walk_dict(hip, ankle, paper, fm, centres) -> dict:
     d = _preset(hip, ankle, paper, fm, centres)
     d["name"] = "walk"
     d["description"] = ("Table 2's rules, consequents fitted on the preview walk so its nominal ZMP keeps a "
-                        "margin (t2biped.calibrate_walk)")
+                        "margin (t2biped.tuning.calibrate_walk)")
     return d
 
 
 def _score(gait, params: BipedParams, preset: dict, plant: str):
     """(steps walked, min margin, MZSM) of the noise-free T2FLC walk, and its arrays (None: no plan)."""
-    from .preview_walk import walk_preview
+    from ..walk.loop import walk_preview
 
     try:
         r = walk_preview(gait, plant, params, controller="t2flc", preset=preset_from_dict(preset))
@@ -126,7 +126,7 @@ def _score(gait, params: BipedParams, preset: dict, plant: str):
 def walk_preset_dict(gait=None, params: BipedParams | None = None, ridge: float = RIDGE,
                      refinements: int = WALK_REFINEMENTS, plant: str = WALK_PLANT) -> dict:
     """The ``walk`` preset as a dict in the fuzzy preset schema (our frames)."""
-    from .gaits.preview import PreviewGaitParams, plan_preview_walk
+    from ..gaits.preview import PreviewGaitParams, plan_preview_walk
 
     gait = PreviewGaitParams(steps=WALK_STEPS) if gait is None else gait
     params = BipedParams() if params is None else params
@@ -155,5 +155,5 @@ def walk_preset_dict(gait=None, params: BipedParams | None = None, ridge: float 
 def write_walk_preset(path: str | Path | None = None) -> Path:
     """Write the ``walk`` preset (default: the shipped file), atomically; the path is checked first."""
     target = check_output_path(path if path is not None else PRESET_DIR / "walk.toml", "preset file")
-    text = to_toml(walk_preset_dict()).replace("t2biped/calibrate.py", "t2biped/calibrate_walk.py")
+    text = to_toml(walk_preset_dict()).replace("t2biped/tuning/calibrate.py", "t2biped/tuning/calibrate_walk.py")
     return atomic_write(target, text, what="preset file")

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .loop.registry import gait_kind
+from ..loop.registry import gait_kind
 
 __all__ = ["WALK_READINGS", "plant_robot", "walk_torque_variance", "walk_run_options"]
 
@@ -35,14 +35,14 @@ def plant_robot(params, model_error: float = 0.0, payload: float = 0.0, seed: in
     factors in [1 - E, 1 + E]); the plan, controller and filters keep ``params``."""
     if not model_error and not payload:
         return params
-    from .robot.uncertainty import plant_params_for_seed
+    from ..robot.uncertainty import plant_params_for_seed
     return plant_params_for_seed(params, float(model_error), float(payload), int(seed))
 
 
 def walk_torque_variance(config):
     """The ``torque`` reading's variance on the walk ((N m)^2, per joint and hold: (6,)), or None (other
     readings, or no noise). ``process_noise_torque`` if given (every joint); else the paper loop's
-    scale (:func:`t2biped.build.torque_noise`): sigma_j = sqrt(q_r) M_jj(q0) / T, q_r the rate
+    scale (:func:`t2biped.loop.build.torque_noise`): sigma_j = sqrt(q_r) M_jj(q0) / T, q_r the rate
     variance (``rate_noise``, paper 1e-3), M_jj the walker's joint inertia at the plan's initial
     state: over one hold its direct effect on joint j's rate, the others locked, is the paper's
     0.032 rad/s. (One variance for all joints would be meaningless here: the foot's inertia is
@@ -55,8 +55,8 @@ def walk_torque_variance(config):
         return None
     import pinocchio as pin
 
-    from .gaits.preview import plan_preview_walk
-    from .whole_body import walker_model
+    from ..control.whole_body import walker_model
+    from ..gaits.preview import plan_preview_walk
 
     g = config.preview.replace(steps=1)
     plan = plan_preview_walk(g, config.biped)
@@ -67,7 +67,7 @@ def walk_torque_variance(config):
 
 
 def walk_run_options(config) -> dict[str, Any]:
-    """The keywords of :func:`t2biped.preview_walk.walk_preview` a :class:`~t2biped.sim.SimConfig`
+    """The keywords of :func:`t2biped.walk.loop.walk_preview` a :class:`~t2biped.sim.SimConfig`
     sets beyond the gait, plant, robot, noise and estimator: ``sensing`` (``walk_sensing``, with
     ``filter_q`` = ``filter_process_noise`` when that is given: Q = VAR I_14), ``torque_noise``
     (:func:`walk_torque_variance`), ``model_error`` and ``payload``."""

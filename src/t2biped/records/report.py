@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from .choices import NOISE_READING_TEXT
-from .records.run_files import RunRecord
-from .loop.registry import controller_kind, estimator_kind, plant_kind
+from ..choices import NOISE_READING_TEXT
+from ..loop.registry import controller_kind, estimator_kind, plant_kind
+from .run_files import RunRecord
 
 __all__ = ["run_report", "walk_report", "GLOSSARY", "WIDTH"]
 
@@ -108,7 +108,7 @@ def run_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: in
     Parameters
     ----------
     record : the run record, as saved.
-    config : the :class:`t2biped.config.SimConfig` it was run with.
+    config : the :class:`t2biped.loop.config.SimConfig` it was run with.
     summary : :func:`t2biped.records.metrics.summarize` of the record.
     seed : the run's seed.
     out : the record's path as the user gave it (for the replay command).
@@ -180,7 +180,7 @@ def walk_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: i
     """The lines ``t2biped run --gait preview`` prints for one saved walk (without the final "saved" line).
 
     Parameters as :func:`run_report`; the numbers are the walk summary the record keeps in
-    ``meta['walk']`` (:func:`t2biped.preview_walk.walk_preview`) and ``summary`` (the estimation MSE).
+    ``meta['walk']`` (:func:`t2biped.walk.loop.walk_preview`) and ``summary`` (the estimation MSE).
     """
     w = {k: (float("nan") if v is None else v) for k, v in record.meta["walk"].items()}
     kind = controller_kind(config.controller)
@@ -214,7 +214,7 @@ def walk_report(record: RunRecord, config: Any, summary: dict[str, Any], seed: i
             f"{100 * w['nees_in_band']:.1f} % of samples in its 95 % band [{lo:.2f}, {hi:.2f}]",
         ]
     if isinstance(w.get("filter_q_auto"), dict):
-        from .preview_walk import format_choice
+        from ..walk.loop import format_choice
 
         lines += _wrap("  " + format_choice(w["filter_q_auto"]).splitlines()[0], "    ")
     lines.append("")

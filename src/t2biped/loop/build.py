@@ -1,4 +1,4 @@
-"""The parts of the Figure 2 loop, built from a :class:`~t2biped.config.SimConfig`:
+"""The parts of the Figure 2 loop, built from a :class:`~t2biped.loop.config.SimConfig`:
 the estimators (one per run, or one batched filter for a batch), the fuzzy
 trunk compensator, the plant, and the covariances of the noise readings.
 
@@ -15,11 +15,11 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .choices import is_preset_file
+from ..choices import is_preset_file
+from ..gait import GaitParams
+from ..robot.model import mass_matrix
 from .config import SimConfig
-from .gait import GaitParams
-from .loop.registry import ESTIMATOR_KINDS, controller_kind, estimator_kind, plant_kind, resolve
-from .robot.model import mass_matrix
+from .registry import ESTIMATOR_KINDS, controller_kind, estimator_kind, plant_kind, resolve
 
 __all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "make_plant",
            "BATCHED_ESTIMATORS", "srukf", "ukf", "ekf", "particle_filter", "optimal_particle_filter",
@@ -59,7 +59,7 @@ def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
         inertia = np.diag(mass_matrix(model, model.createData(), x0[:6]))
         sigma = math.sqrt(config.rate_noise) * inertia / config.gait.dt
     if process is None:
-        from .dynamics.process import BipedProcess
+        from ..dynamics.process import BipedProcess
 
         process = BipedProcess(model, dt=config.gait.dt)
     _, G = process.jacobian(x0, tau0)
@@ -111,28 +111,28 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
 
 def srukf(config: SimConfig, process, Q, R, x0, P0, seed: int):
     """The SRUKF (:class:`t2biped.estimation.SRUKF`) on the full-state measurement."""
-    from .estimation import SRUKF
+    from ..estimation import SRUKF
 
     return SRUKF(process, _identity, Q, R, x0, P0)
 
 
 def ukf(config: SimConfig, process, Q, R, x0, P0, seed: int):
     """The UKF (:class:`t2biped.estimation.UKF`)."""
-    from .estimation import UKF
+    from ..estimation import UKF
 
     return UKF(process, _identity, Q, R, x0, P0)
 
 
 def ekf(config: SimConfig, process, Q, R, x0, P0, seed: int):
     """The EKF (:class:`t2biped.estimation.EKF`) with the process model's exact state Jacobian."""
-    from .estimation import EKF
+    from ..estimation import EKF
 
     return EKF(process, _identity, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
 
 
 def particle_filter(config: SimConfig, process, Q, R, x0, P0, seed: int, **proposal):
     """The bootstrap particle filter (``config.n_particles``), drawing from ``seed``."""
-    from .estimation import ParticleFilter
+    from ..estimation import ParticleFilter
 
     return ParticleFilter(process, _identity, Q, R, x0, P0, n_particles=config.n_particles, seed=seed,
                           **proposal)
@@ -161,19 +161,19 @@ def make_batch_estimator(config: SimConfig, process, x0: np.ndarray, n_runs: int
 
 
 def batch_srukf(process, Q, R, x0, P0, n_runs: int):
-    from .estimation.batch import BatchSRUKF
+    from ..estimation.batch import BatchSRUKF
 
     return BatchSRUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
 
 
 def batch_ukf(process, Q, R, x0, P0, n_runs: int):
-    from .estimation.batch import BatchUKF
+    from ..estimation.batch import BatchUKF
 
     return BatchUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
 
 
 def batch_ekf(process, Q, R, x0, P0, n_runs: int):
-    from .estimation.batch import BatchEKF, jacobian_per_run
+    from ..estimation.batch import BatchEKF, jacobian_per_run
 
     return BatchEKF(process, _identity, Q, R, x0, P0, F_jac=jacobian_per_run(process.state_jacobian),
                     H_jac=_eye_jacobians, n_runs=n_runs)
@@ -199,8 +199,8 @@ def _cached_flc(controller: str, preset: str, gait: GaitParams, stamp: int | Non
 
 
 def _build_flc(config: SimConfig):
-    from .fuzzy import load_preset
-    from .trunk import FrameMap, TrunkCompensator, paper_frame_map
+    from ..control.trunk import FrameMap, TrunkCompensator, paper_frame_map
+    from ..fuzzy import load_preset
 
     flc = resolve(controller_kind(config.controller).flc).from_preset(config.preset)
     if config.preset == "paper":

@@ -1,4 +1,4 @@
-r"""The steps of one preview walk (:func:`t2biped.preview_walk.walk_preview`), each on its own.
+r"""The steps of one preview walk (:func:`t2biped.walk.loop.walk_preview`), each on its own.
 
 :class:`WalkRun` holds what a walk sets up once (the plan, the plant, the
 whole-body controller, the trunk control, the sensing and the record
@@ -12,7 +12,7 @@ arrays) and does one sample in named steps: :meth:`~WalkRun.advance_to`
 
 The order of the steps, and of the draws from the run's generator
 (measurement, then torque noise), is the walk's: changing it changes the
-records. Private: :mod:`t2biped.preview_walk` is the interface.
+records. Private: :mod:`t2biped.walk.loop` is the interface.
 """
 
 from __future__ import annotations
@@ -23,16 +23,26 @@ from typing import Any
 
 import numpy as np
 
-from .control.ik_box import set_trunk_pitch
-from .gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
-from .loop.registry import PLANT_KINDS, plant_kind, resolve
-from .robot.params import BipedParams
-from .walk_sensing import (N_CHANNELS, WalkSensing, WalkSensors, channel_accel, channels_of_walker,
-                           make_walk_estimator, nees, nees_band, nis, walker_of_channels)
-from .walk_trunk import WalkTrunkControl, walk_trunk
-from .whole_body import WholeBodyController, WholeBodyGains
+from ..control.ik_box import set_trunk_pitch
+from ..control.whole_body import WholeBodyController, WholeBodyGains
+from ..gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
+from ..loop.registry import PLANT_KINDS, plant_kind, resolve
+from ..robot.params import BipedParams
+from .sensing import (
+    N_CHANNELS,
+    WalkSensing,
+    WalkSensors,
+    channel_accel,
+    channels_of_walker,
+    make_walk_estimator,
+    nees,
+    nees_band,
+    nis,
+    walker_of_channels,
+)
+from .trunk import WalkTrunkControl, walk_trunk
 
-#: Feed-forward choices of :func:`t2biped.preview_walk.walk_preview`.
+#: Feed-forward choices of :func:`t2biped.walk.loop.walk_preview`.
 FEEDFORWARDS = ("midpoint", "sample")
 
 #: A foot carries load (its CoP is defined) above this normal force (N).
@@ -59,7 +69,7 @@ def check_walk_options(plant: str, feedforward: str, scuff_height: float) -> Non
 def make_plant(plant: str, params: BipedParams, sample_time: float, contact, model_error: float,
                payload: float, seed: int):
     """The plant's driver at the hold ``sample_time`` (s), built from the robot under model error."""
-    from .walk_readings import plant_robot
+    from .readings import plant_robot
 
     # resolved on use: MuJoCo and the welded plant are heavy, and a walk needs only one of them
     driver = resolve(plant_kind(plant).walk_factory)
@@ -83,7 +93,7 @@ def new_record(n: int) -> dict[str, np.ndarray]:
 
 @dataclass
 class WalkEstimation:
-    """The noisy sensing of a walk and its filter: the 14 channels of :mod:`t2biped.walk_sensing`.
+    """The noisy sensing of a walk and its filter: the 14 channels of :mod:`t2biped.walk.sensing`.
 
     The filter is built at the first measurement, on the plan's initial
     state (where the plant starts); ``a_cmd`` is the channels' commanded

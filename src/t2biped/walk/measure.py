@@ -1,5 +1,5 @@
 """The walk's measurements, printed: the noise-free bench, its variants, and the walk under noise
-with each estimator (and ``--filter-q auto``), over seeds. ``python -m t2biped.walk_measure``
+with each estimator (and ``--filter-q auto``), over seeds. ``python -m t2biped.walk.measure``
 (``--variants``, ``--noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-CRITERION] ...``);
 the numbers of docs/walking.md come from it.
 """
@@ -8,17 +8,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gaits.preview import PreviewGaitParams
-from .loop.registry import estimator_kind
-from .preview_walk import PHASES, format_walk, walk_preview
-from .walk_consistency import CRITERIA, auto_walk_sensing, format_choice
-from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
+from ..gaits.preview import PreviewGaitParams
+from ..loop.registry import estimator_kind
+from .consistency import CRITERIA, auto_walk_sensing, format_choice
+from .loop import PHASES, format_walk, walk_preview
+from .sensing import N_CHANNELS, WalkSensing, nees_band
 
 __all__ = ["bench_walk", "measure_variants", "measure_noise", "measure_readings", "VARIANTS"]
 
 
 def bench_walk(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
-    """The 20-step measurement on each plant (not a timed test): `python -m t2biped.walk_measure`."""
+    """The 20-step measurement on each plant (not a timed test): `python -m t2biped.walk.measure`."""
     return "\n".join(format_walk(walk_preview(PreviewGaitParams(steps=steps), plant)) for plant in plants)
 
 
@@ -29,7 +29,7 @@ VARIANTS = ((0.10, 1.0, 0.25, "midpoint"), (0.10, 1.0, 0.25, "sample"), (0.06, 0
 
 
 def measure_variants(steps: int = 20, plants: tuple[str, ...] = ("mujoco", "rigid")) -> str:
-    """One line per setting of :data:`VARIANTS` and plant: `python -m t2biped.walk_measure --variants`."""
+    """One line per setting of :data:`VARIANTS` and plant: `python -m t2biped.walk.measure --variants`."""
     lines = ["step  single double ff        plant   walked  min SS margin  max flat-foot pitch  scuffs"]
     for L, ss, ds, ff in VARIANTS:
         for plant in plants:
@@ -56,14 +56,14 @@ def measure_noise(steps: int = 10, seeds: int = 20, estimators: tuple[str, ...] 
                   gait: PreviewGaitParams | None = None, first_seed: int = 0, filter_q: str | None = None) -> str:
     """The walk under noise, one line per estimator over seeds ``first_seed ..``: steps walked, margins, NEES.
 
-    ``python -m t2biped.walk_measure --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-CRITERION]
+    ``python -m t2biped.walk.measure --noise STEPS SEEDS [ESTIMATORS] [PLANT] [ACCEL_STD|auto|auto-CRITERION]
     [ACCEL_STD_DOUBLE] [FIRST_SEED]`` (with ``auto``, ACCEL_STD_DOUBLE is a placeholder: give ``-``).
     NEES columns: the mean over every sample of every run, the share of
     samples whose NEES lies in the single-run 95 % band chi^2_14, and the
     share of samples (while every run is up) whose average over the runs
     lies in the Monte Carlo band chi^2_(14 R) / R. ``filter_q`` 'auto'
     (the default rule, per channel by the NEES; or 'auto-nis', 'auto-nees', 'auto-channel-nis'): sigma_a is first chosen on the training seeds
-    (:func:`t2biped.walk_consistency.auto_walk_sensing`, with the first
+    (:func:`t2biped.walk.consistency.auto_walk_sensing`, with the first
     filter of ``estimators``), its table printed, and every estimator then
     walks the evaluation seeds with it. NIS columns (the
     update's r^T S^-1 r, measurement dimension 14, the same bands): its mean,
@@ -116,10 +116,10 @@ def measure_readings(steps: int = 10, seeds: int = 10, plant: str = "mujoco", es
                      model_error: float = 0.1) -> str:
     """The walk under the ``torque`` reading (the paper loop's scale) and under model error, with the
     filters' sigma_a chosen by ``--filter-q auto`` (training seeds 1000-1004), over seeds 0 ..:
-    ``python -m t2biped.walk_measure --readings STEPS SEEDS [PLANT] [ESTIMATOR] [MODEL_ERROR]``."""
-    from .sim import SimConfig
-    from .walk_consistency import format_runs
-    from .walk_readings import walk_torque_variance
+    ``python -m t2biped.walk.measure --readings STEPS SEEDS [PLANT] [ESTIMATOR] [MODEL_ERROR]``."""
+    from ..sim import SimConfig
+    from .consistency import format_runs
+    from .readings import walk_torque_variance
 
     g = PreviewGaitParams(steps=steps)
     sn, choice = auto_walk_sensing(g, plant, estimator)

@@ -1,6 +1,6 @@
 r"""The walk's filter process noise chosen from the runs' own consistency (``--filter-q auto``).
 
-The walk's filters (:mod:`t2biped.walk_sensing`) model every channel as a
+The walk's filters (:mod:`t2biped.walk.sensing`) model every channel as a
 double integrator driven by the commanded acceleration, with an unmodelled
 acceleration of std sigma_a (``WalkSensing.filter_accel_std``). On a plant
 that is not the filter's model no sigma_a is right by construction, so it
@@ -16,7 +16,7 @@ the mean NIS and the share of samples whose NIS averaged over the training
 runs lies in the Monte Carlo band chi^2(14 R)/R (Bar-Shalom, Li and
 Kirubarajan, ch. 5). :func:`auto_walk_sensing` does it on the walk itself
 (training seeds :data:`AUTO_TRAIN_SEEDS`, kept apart from the evaluation
-seeds 0, 1, ...), and returns the :class:`~t2biped.walk_sensing.WalkSensing`
+seeds 0, 1, ...), and returns the :class:`~t2biped.walk.sensing.WalkSensing`
 with the chosen sigma_a (one for every phase) and the record of the choice.
 """
 
@@ -28,10 +28,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .preview_walk import format_choice  # noqa: F401  (printed with the walk)
-from .errors import ParameterError
-from .loop.registry import estimator_kind
-from .walk_sensing import N_CHANNELS, WalkSensing, nees_band
+from ..errors import ParameterError
+from ..loop.registry import estimator_kind
+from .loop import format_choice  # noqa: F401  (printed with the walk)
+from .sensing import N_CHANNELS, WalkSensing, nees_band
 
 __all__ = ["DEFAULT_GRID", "AUTO_TRAIN_SEEDS", "choose_accel_std", "auto_walk_sensing", "format_choice", "plot_consistency", "walk_runs", "format_runs", "consistency_series"]
 
@@ -110,9 +110,9 @@ def auto_walk_sensing(gait=None, plant: str = "mujoco", estimator: str = "joint-
     its consistency recorded. The NEES rules use the true state: a simulation's choice, not one a
     robot could make; the NIS ones need no truth (but the NIS is not consistent with the NEES on the
     walk: docs/walking.md "Under noise")."""
-    from .gaits.preview import PreviewGaitParams
-    from .preview_walk import walk_preview
-    from .walk_sensing import WalkSensors
+    from ..gaits.preview import PreviewGaitParams
+    from .loop import walk_preview
+    from .sensing import WalkSensors
 
     criterion = DEFAULT_CRITERION if criterion is None else criterion
     if criterion not in CRITERIA:
@@ -192,10 +192,10 @@ def hold_is_double(plan, n: int) -> np.ndarray:
 def channel_consistency(result, sensing: WalkSensing, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(NEES, NIS), each (N, 7): per sample and channel, the 2-dimensional NEES of the posterior
     (angle and rate error) and NIS of the update's innovation, of a sensed walk ``result``. The
-    covariances are replayed with :class:`~t2biped.walk_sensing.JointKF` on the walk's schedule of
+    covariances are replayed with :class:`~t2biped.walk.sensing.JointKF` on the walk's schedule of
     holds and exchanges: a linear filter's P does not depend on the data, so they are the covariances
     of the joint-kf, the SRUKF, UKF and EKF (to rounding); for a particle filter, the Kalman filter's."""
-    from .walk_sensing import JointKF
+    from .sensing import JointKF
 
     a, plan = result.arrays, result.plan
     n, m = len(a["nees"]), N_CHANNELS
@@ -241,12 +241,12 @@ def consistency_series(results: Sequence[Any], key: str) -> tuple[np.ndarray, np
 
 def plot_consistency(results: Sequence[Any], path, *, title: str = "") -> Any:
     """NEES (top) and NIS (bottom) over time, the mean over the runs ``results`` (sensed
-    :class:`~t2biped.preview_walk.WalkResult` of one configuration, one per seed), against the
+    :class:`~t2biped.walk.loop.WalkResult` of one configuration, one per seed), against the
     Monte Carlo 95 % band chi^2(14 R)/R (shaded) and the single-run band chi^2_14 (dotted); the
     plan's double support in grey. Writes a PNG to ``path`` and returns its path."""
     from pathlib import Path
 
-    from .drawing import _figure, _save_png
+    from ..figures.drawing import _figure, _save_png
 
     if not results or any("nis" not in r.arrays for r in results):
         raise ParameterError("plot_consistency needs sensed walks (measurement noise and an estimator)")
@@ -283,8 +283,8 @@ def walk_runs(steps: int = 10, seeds: int = 20, plant: str = "mujoco", estimator
     """The walks of seeds ``first_seed ..``; ``filter_q`` a variance: the filters' Q is that
     variance times the identity on the 14 channels, angles and rates (:attr:`WalkSensing.filter_q`,
     the paper's Q = 1e-3 read per channel, outside the sigma_a family) instead of the sigma_a model."""
-    from .gaits.preview import PreviewGaitParams
-    from .preview_walk import walk_preview
+    from ..gaits.preview import PreviewGaitParams
+    from .loop import walk_preview
 
     g = PreviewGaitParams(steps=steps)
     sn = WalkSensing() if sensing is None else sensing
@@ -313,7 +313,7 @@ def format_runs(results: Sequence[Any]) -> str:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    # python -m t2biped.walk_consistency STEPS SEEDS PLANT (SIGMA_A | q=VAR | auto[-CRITERION]) [ESTIMATOR] [FIGURE.png]
+    # python -m t2biped.walk.consistency STEPS SEEDS PLANT (SIGMA_A | q=VAR | auto[-CRITERION]) [ESTIMATOR] [FIGURE.png]
     import sys
 
     a = sys.argv[1:]
@@ -322,7 +322,7 @@ if __name__ == "__main__":  # pragma: no cover
     if how.startswith("q="):
         rs = walk_runs(steps, seeds, plant, est, filter_q=float(how[2:]))
     elif how.startswith("auto"):
-        from .gaits.preview import PreviewGaitParams
+        from ..gaits.preview import PreviewGaitParams
         sn, choice = auto_walk_sensing(PreviewGaitParams(steps=steps), plant, est,
                                        criterion=how[5:] or None)
         print(format_choice(choice))
