@@ -29,13 +29,22 @@ SRUKF -- or of the first estimator if the SRUKF is not among them) and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 from .aggregate import STAT_COLUMNS, group_results, group_stats
-from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_NOTE, PAPER_FIG4_TIME, PAPER_NOISE, ConfigSpec, figure3_estimator
+from .configs import (
+    FIGURE3_JOINTS,
+    PAPER_FIG4_MSE,
+    PAPER_FIG4_NOTE,
+    PAPER_FIG4_TIME,
+    PAPER_NOISE,
+    ConfigSpec,
+    figure3_estimator,
+)
 from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
+from .result import ExperimentResult
 from .runner import _KINDS, Backend, GridResult, RunSpec, run_grid
 from .store import prepare_store
 from .table3 import RUN_COLUMNS, partial_header, run_line, runs_rows
@@ -165,14 +174,12 @@ def figure3_record(grid: GridResult, estimator: str):
     return None
 
 
-@dataclass
-class FiltersResult:
-    rows: list[dict[str, Any]]
-    grid: GridResult
-    markdown: str
+@dataclass(kw_only=True)
+class FiltersResult(ExperimentResult):
     figure3_estimator: str
+    """The estimator whose run Figure 3 draws."""
     figure3_seed: int | None
-    files: list[Path] = field(default_factory=list)
+    """Its seed (the first successful run), None when every run failed."""
 
 
 def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence[str] = FILTERS,
@@ -223,7 +230,8 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
     fig_seed = None if record is None else record.seed
     note = (f"figure3.png: the {fig_est.upper()} run of seed {fig_seed}, the first successful one."
             if record is not None else f"figure3.png: every {fig_est.upper()} run failed; no figure.")
-    result = FiltersResult(rows, grid, filters_markdown(rows, grid, n_seeds, note), fig_est, fig_seed)
+    result = FiltersResult(rows, grid, filters_markdown(rows, grid, n_seeds, note), figure3_estimator=fig_est,
+                           figure3_seed=fig_seed)
     if out_dir is not None:
         out = ensure_dir(out_dir)
         files = [write_csv(out / "filters.csv", rows, FILTERS_COLUMNS),

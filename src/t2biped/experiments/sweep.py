@@ -20,7 +20,7 @@ Outputs: ``sweep.csv``, ``sweep.md``, ``sweep.png``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -29,6 +29,7 @@ import numpy as np
 from .aggregate import STAT_COLUMNS, group_results, group_stats
 from .configs import PAPER_NOISE, ConfigSpec, parse_config_list
 from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
+from .result import ExperimentResult
 from .runner import Backend, GridResult, RunSpec, run_grid
 from .store import prepare_store
 from .table3 import RUN_COLUMNS, partial_header, run_line, runs_rows
@@ -163,13 +164,10 @@ def sweep_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec]
     return "\n".join(lines) + "\n"
 
 
-@dataclass
-class SweepResult:
-    rows: list[dict[str, Any]]
-    grid: GridResult
-    markdown: str
+@dataclass(kw_only=True)
+class SweepResult(ExperimentResult):
     breaks: dict[str, dict[str, float | None]]
-    files: list[Path] = field(default_factory=list)
+    """Per configuration, where its MZSM crosses zero (:func:`break_points`)."""
 
 
 def run_sweep(configs: str | Sequence[str] | Sequence[ConfigSpec] = DEFAULT_SWEEP_CONFIGS, *,
@@ -213,7 +211,7 @@ def run_sweep(configs: str | Sequence[str] | Sequence[ConfigSpec] = DEFAULT_SWEE
     rows = sweep_rows(grid, configs, variances, vary=vary, fixed=fixed)
     breaks = {c.label: break_points(rows, c.label) for c in configs}
     result = SweepResult(rows, grid, sweep_markdown(rows, configs, variances, grid, n_seeds, vary, fixed),
-                         breaks)
+                         breaks=breaks)
     if out_dir is not None:
         out = ensure_dir(out_dir)
         xlabel = {"both": "variance of w and v", "process": f"variance of w (v at {fixed:g})",

@@ -25,7 +25,6 @@ invocation). Every finished run is also kept in the results store
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -33,7 +32,8 @@ from ..choices import NOISE_READING_TEXT, NOISE_READINGS
 from ..loop.registry import plant_kind
 from .aggregate import STAT_COLUMNS, group_results, group_stats
 from .configs import PAPER_NOISE, ConfigSpec, table3_configs
-from .output import ensure_dir, fmt, fmt_ci, markdown_table, write_csv, atomic_write_text
+from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
+from .result import ExperimentResult
 from .runner import Backend, GridResult, RunSpec, run_grid
 from .store import prepare_store
 
@@ -224,12 +224,8 @@ def table3_markdown(rows: Sequence[dict[str, Any]], configs: Sequence[ConfigSpec
     return "\n".join(lines) + "\n"
 
 
-@dataclass
-class Table3Result:
-    rows: list[dict[str, Any]]
-    grid: GridResult
-    markdown: str
-    files: list[Path] = field(default_factory=list)
+#: Table 3's result (the one kind every grid experiment returns).
+Table3Result = ExperimentResult
 
 
 def write_table3(result: Table3Result, out_dir: str | Path, write_runs: bool = True) -> list[Path]:

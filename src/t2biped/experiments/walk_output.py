@@ -5,19 +5,18 @@ the lines that say why the runs ended."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from .aggregate import group_results
 from .configs import PAPER_NOISE
 from .output import atomic_write_text, ensure_dir, write_csv
 from .plots import survival_figure
+from .result import ExperimentResult
 from .runner import Backend, GridResult, RunSpec, run_grid
-from .aggregate import group_results
 from .store import prepare_store
-from .table3 import Table3Result
 
 __all__ = ["WalkResult", "run_and_write", "ended_by", "noise_line", "endings_line", "walk_cells"]
 
@@ -33,10 +32,8 @@ def walk_cells(grid: GridResult, configs: Sequence[Any], readings: Sequence[str]
                 yield plant, reading, c, groups.get((plant, reading, c.label), [])
 
 
-@dataclass
-class WalkResult(Table3Result):
-    note: str = ""
-    """A note on the grid (the preview walk: the preset taken for a missing 'walk' preset)."""
+#: A walk grid's result (the one kind every grid experiment returns).
+WalkResult = ExperimentResult
 
 
 def run_and_write(specs: Sequence[RunSpec], rows_of: Any, markdown: Any, columns: Sequence[str], *,
@@ -46,7 +43,7 @@ def run_and_write(specs: Sequence[RunSpec], rows_of: Any, markdown: Any, columns
     db = prepare_store(store, out_dir, resume=resume, fresh=fresh)
     grid = run_grid(specs, backend, progress=progress, desc="walk", store=db, resume=resume, partial=partial)
     rows = rows_of(grid)
-    result = WalkResult(rows, grid, markdown(rows, grid))
+    result = ExperimentResult(rows, grid, markdown(rows, grid))
     if out_dir is not None:
         out = ensure_dir(out_dir)
         result.files = [write_csv(out / "walk.csv", rows, columns),
