@@ -313,9 +313,13 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
 
 def add_parsers(subparsers: Any) -> None:
-    """Register ``table3``, ``filters``, ``sweep`` and ``walk-sweep`` on ``subparsers``."""
-    from .sweep import DEFAULT_SWEEP_CONFIGS
+    """Register ``table3``, ``filters``, ``sweep``, ``walk-sweep`` and ``walk`` on ``subparsers``."""
+    for add in (_add_table3_parser, _add_filters_parser, _add_sweep_parser, _add_walk_sweep_parser,
+                _add_walk_parser):
+        add(subparsers)
 
+
+def _add_table3_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "table3", help="Table 3: MZSM of every controller configuration, with and without noise",
         description="Every configuration of the walking loop (PID, computed torque alone, T1FLC "
@@ -331,6 +335,8 @@ def add_parsers(subparsers: Any) -> None:
     add_physics_arguments(p, readings=True)
     p.set_defaults(func=cmd_table3)
 
+
+def _add_filters_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "filters", help="Figures 3 and 4: MSE and execution time of EKF, UKF, SRUKF, PF",
         description="Each estimator in the loop (T2FLC by default) at the paper's noise. Writes "
@@ -351,6 +357,10 @@ def add_parsers(subparsers: Any) -> None:
                         "estimator under test on its measurements and torques (same data for all)")
     add_physics_arguments(p)
     p.set_defaults(func=cmd_filters)
+
+
+def _add_sweep_parser(subparsers: Any) -> None:
+    from .sweep import DEFAULT_SWEEP_CONFIGS
 
     p = subparsers.add_parser(
         "sweep", help="MZSM against the noise variance (log range): where each controller breaks",
@@ -373,6 +383,8 @@ def add_parsers(subparsers: Any) -> None:
     add_physics_arguments(p)
     p.set_defaults(func=cmd_sweep)
 
+
+def _add_walk_sweep_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "walk-sweep", help="the preview walk over step length x double support x time per step x CoM height",
         description="Noise-free preview walks (t2biped.gaits.preview) on each plant over a gait grid. Writes "
@@ -390,14 +402,12 @@ def add_parsers(subparsers: Any) -> None:
                    help="time per step, single plus double support, in s (default 0.8)")
     p.add_argument("--com-heights", type=_floats(0.1, 0.3, "CoM heights (m)"), default=[0.26], metavar="LIST",
                    help="CoM heights in m (default 0.26)")
-    p.add_argument("--plants", type=_list_of(("mujoco", "rigid"), "plants"), default=["mujoco", "rigid"],
+    p.add_argument("--plants", type=_list_of(PLANTS, "plants"), default=["mujoco", "rigid"],
                    metavar="LIST", help="mujoco, rigid or both (default both)")
     p.add_argument("--out", type=path_arg, default=Path("out/walk_sweep"), metavar="DIR",
                    help="output folder (default out/walk_sweep)")
     p.add_argument("--no-progress", action="store_true", help="no line per walk")
     p.set_defaults(func=cmd_walk_sweep)
-
-    _add_walk_parser(subparsers)
 
 
 def _add_walk_parser(subparsers: Any) -> None:
