@@ -49,31 +49,11 @@ step. Each touch-down is kept once, as the first sample of the step it
 starts (after the support exchange of :mod:`t2biped.dynamics.exchange`); see
 :class:`WalkPlan`.
 
-Joint angles (analytic two-link IK, knee forward)
--------------------------------------------------
-Describe a leg hanging from the hip by the absolute pitches phi1 of its
-thigh and phi2 of its shank, with u(phi) = (-sin phi, -cos phi) the unit
-vector a link of pitch phi points along, hip to distal end:
-
-    ankle - hip = L1 u(phi1) + L2 u(phi2),   knee flexion kappa = phi2 - phi1 >= 0.
-
-For d = ankle - hip with r = |d|:  cos kappa = (r^2 - L1^2 - L2^2) / (2 L1 L2),
-psi = atan2(-d_x, -d_z) (pitch of the hip-to-ankle line),
-alpha = atan2(L2 sin kappa, L1 + L2 cos kappa),  phi1 = psi - alpha,
-phi2 = phi1 + kappa. The minus sign on alpha puts the knee ahead of the
-hip-ankle line (human-like). With trunk pitch theta, the joints of the
-stance-rooted model are (reversed stance chain: its shank pitch is q0, its
-thigh pitch q0 + q1, the trunk's q0 + q1 + q2):
-
-    q0 = phi2_st, q1 = phi1_st - phi2_st (< 0), q2 = theta - phi1_st,
-    q3 = phi1_sw - theta, q4 = phi2_sw - phi1_sw (> 0), q5 = -phi2_sw.
-
-Rates and accelerations are analytic, not finite differences: with
-J = [L1 u'(phi1), L2 u'(phi2)], u'(phi) = (-cos phi, sin phi), u'' = -u,
-
-    phid = J^-1 dd,   phidd = J^-1 (ddd + L1 u(phi1) phid1^2 + L2 u(phi2) phid2^2),
-
-and det J = -L1 L2 sin kappa, so the knee must stay bent.
+Joint angles
+------------
+By the analytic two-link IK of :mod:`t2biped.leg_ik` (knee forward; the
+formulas, the stance model's joints from the link pitches, and the analytic
+rates and accelerations are in its docstring).
 
 The trunk (the IK box of the paper's Figure 2)
 ----------------------------------------------
@@ -98,6 +78,7 @@ from .choices import MAX_STEPS
 from .errors import ParameterError
 from .control.ik_box import (DEFAULT_MAX_LEAN, planar_fk, set_trunk_pitch, trunk_com_height,  # noqa: F401
                      trunk_com_x, trunk_reference)
+from .gaits.base import Plan, sole_hull
 from .leg_ik import _du, _u, joints_from_links, leg_fk, leg_ik, leg_ik_derivatives  # noqa: F401
 from .robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 
@@ -343,12 +324,21 @@ def lift_profile(tau: np.ndarray, profile: str = "sextic") -> tuple[np.ndarray, 
 # --- the step plan -----------------------------------------------------------
 
 @dataclass(frozen=True)
-class GaitPlan:
+class GaitPlan(Plan):
     """Joint and Cartesian references of one step at times ``t`` (N samples).
 
     Positions are (x, z) in metres in the stance-rooted world frame; joint
     arrays follow the stance model's order [stance ankle, knee, hip, swing
     hip, knee, ankle] (rad, rad/s, rad/s^2).
+
+    The fields every plan carries (:class:`t2biped.gaits.base.Plan`) are
+    filled from ``t``, ``gait`` and ``params`` when not given: single
+    support throughout (``contacts`` [True, False], ``phase`` "single"),
+    ``support`` the stance sole [-heel_length, toe_length] in the stance
+    frame, and no ``exchange`` (a :class:`~t2biped.walk_plan.WalkPlan`
+    flags its instantaneous ones). At the plan's last sample the swing foot
+    touches the floor; the exchange that would follow is not part of a
+    one-step plan, so ``contacts`` stays [True, False] there.
     """
 
     t: np.ndarray
@@ -373,6 +363,27 @@ class GaitPlan:
     """(N, 2) swing-ankle acceleration."""
     gait: GaitParams = field(default=DEFAULT_GAIT)
     params: BipedParams = field(default=DEFAULT_PARAMS)
+    contacts: np.ndarray = None  # type: ignore[assignment]
+    """(N, 2) bool [stance, swing] foot on the floor: [True, False] (single support)."""
+    support: np.ndarray = None  # type: ignore[assignment]
+    """(N, 2) support polygon [x_min, x_max] (m), the stance sole [-heel_length, toe_length]
+    in the stance frame (the frame the stance model's FK, and the loop's ZMP, use)."""
+    phase: np.ndarray = None  # type: ignore[assignment]
+    """(N,) str: "single"."""
+    exchange: np.ndarray = None  # type: ignore[assignment]
+    """(N,) bool: the support passed to the other foot just before this sample (never, in one step)."""
+
+    def __post_init__(self) -> None:
+        n = self.t.shape[0]
+        filled = {"contacts": lambda: np.tile(np.array([True, False]), (n, 1)),
+                  "support": lambda: sole_hull(np.zeros(n), None, None, self.params),
+                  "phase": lambda: np.full(n, "single"), "exchange": self._exchange}
+        for name, make in filled.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, make())
+
+    def _exchange(self) -> np.ndarray:
+        return np.zeros(self.t.shape[0], dtype=bool)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -477,8 +488,3 @@ def plan_step(gait: GaitParams | None = None, params: BipedParams | None = None)
     if not isinstance(g, GaitParams):
         raise ParameterError(f"gait must be a GaitParams, got {type(g).__name__}")
     return plan_at(g.times, g, params)
-
-
-# --- many steps --------------------------------------------------------------
-
-# --- trunk: the IK box of Figure 2 -----------------------------------------

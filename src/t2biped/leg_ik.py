@@ -1,9 +1,31 @@
 """Two-link leg kinematics in the sagittal plane: FK, closed-form IK with the knee forward, and
 its analytic rates and accelerations; and the stance-rooted model's joints from absolute link pitches.
 
-The formulas are in :mod:`t2biped.gait`'s docstring ("Legs"): for d = ankle - hip,
-cos kappa = (r^2 - L1^2 - L2^2) / (2 L1 L2), phi1 = psi - alpha, phi2 = phi1 + kappa;
-phid = J^-1 dd, phidd = J^-1 (ddd + L1 u(phi1) phid1^2 + L2 u(phi2) phid2^2).
+The formulas (the paper's step and the preview walk use them)
+------------------------------------------------------------
+Describe a leg hanging from the hip by the absolute pitches phi1 of its
+thigh and phi2 of its shank, with u(phi) = (-sin phi, -cos phi) the unit
+vector a link of pitch phi points along, hip to distal end:
+
+    ankle - hip = L1 u(phi1) + L2 u(phi2),   knee flexion kappa = phi2 - phi1 >= 0.
+
+For d = ankle - hip with r = |d|:  cos kappa = (r^2 - L1^2 - L2^2) / (2 L1 L2),
+psi = atan2(-d_x, -d_z) (pitch of the hip-to-ankle line),
+alpha = atan2(L2 sin kappa, L1 + L2 cos kappa),  phi1 = psi - alpha,
+phi2 = phi1 + kappa. The minus sign on alpha puts the knee ahead of the
+hip-ankle line (human-like). With trunk pitch theta, the joints of the
+stance-rooted model are (reversed stance chain: its shank pitch is q0, its
+thigh pitch q0 + q1, the trunk's q0 + q1 + q2):
+
+    q0 = phi2_st, q1 = phi1_st - phi2_st (< 0), q2 = theta - phi1_st,
+    q3 = phi1_sw - theta, q4 = phi2_sw - phi1_sw (> 0), q5 = -phi2_sw.
+
+Rates and accelerations are analytic, not finite differences: with
+J = [L1 u'(phi1), L2 u'(phi2)], u'(phi) = (-cos phi, sin phi), u'' = -u,
+
+    phid = J^-1 dd,   phidd = J^-1 (ddd + L1 u(phi1) phid1^2 + L2 u(phi2) phid2^2),
+
+and det J = -L1 L2 sin kappa, so the knee must stay bent.
 """
 
 from __future__ import annotations

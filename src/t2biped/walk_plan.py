@@ -46,6 +46,13 @@ class WalkPlan(GaitPlan):
     leg it will stand on. With one step the arrays are exactly
     :func:`plan_step`'s. The :class:`GaitPlan` fields hold the walk (hip and
     swing ankle in the world frame); three fields are added.
+
+    The plan's contacts, support and phase (:class:`t2biped.gaits.base.Plan`)
+    are the step's: single support on the stance sole, ``support`` in the
+    frame the step is expressed in (its stance frame, as q: add
+    ``stance_ankle_x`` for the world), ``exchange`` True at the first sample
+    of every step after the first (the exchange is instantaneous: no double
+    support).
     """
 
     t_step: np.ndarray
@@ -54,6 +61,11 @@ class WalkPlan(GaitPlan):
     """(N,) int, the current step s = 0 .. steps - 1."""
     stance_ankle_x: np.ndarray
     """(N,) world x of the current stance ankle, s * step_advance (m)."""
+
+    def _exchange(self) -> np.ndarray:
+        out = np.zeros(self.t.shape[0], dtype=bool)
+        out[self.exchanges] = True
+        return out
 
     @property
     def stance_ankle(self) -> np.ndarray:

@@ -60,11 +60,12 @@ import numpy as np
 from ..errors import ParameterError
 from ..gait import timing_profile
 from ..robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
+from .base import Gait, Plan, sole_hull
 from .preview_body import _hip_and_lean, _joints, _segment_derivatives, hip_for_com  # noqa: F401
 from .zmp_preview import cart_table_zmp, preview_gains, preview_track  # noqa: F401
 
-__all__ = ["PreviewGaitParams", "PreviewPlan", "plan_preview_walk", "preview_gains", "preview_track",
-           "cart_table_zmp"]
+__all__ = ["PreviewGaitParams", "PreviewPlan", "PreviewGait", "plan_preview_walk", "preview_gains",
+           "preview_track", "cart_table_zmp"]
 
 _GRID_TOL = 1e-9
 #: Shapes of the swing lift, see :func:`lift_shape`.
@@ -187,7 +188,7 @@ class PreviewGaitParams:
 # --- the cart-table preview controller ---------------------------------------
 
 @dataclass(frozen=True)
-class PreviewPlan:
+class PreviewPlan(Plan):
     """The preview walk sampled every ``gait.sample_time`` (N samples).
 
     World frame: x forward, z up, origin on the floor under the first stance
@@ -195,7 +196,9 @@ class PreviewPlan:
     that carries the robot at that sample ([stance ankle, knee, hip, swing
     hip, knee, ankle]); the *swing*-labelled foot may be on the floor
     (double support): see ``contacts``. Foot index 0 is the left foot (the
-    first stance foot), 1 the right.
+    first stance foot), 1 the right. The fields every plan carries
+    (:class:`t2biped.gaits.base.Plan`): ``support`` is in the world frame,
+    so :attr:`support_origin` is the stance ankle's x, ``base[:, 0]``.
     """
 
     t: np.ndarray
@@ -261,6 +264,17 @@ class PreviewPlan:
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
+
+    @property
+    def support_origin(self) -> np.ndarray:
+        """(N,) world x of the stance ankle (m): the stance model's origin in the support frame."""
+        return self.base[:, 0]
+
+    @property
+    def difference_step(self) -> float:
+        """``gait.plan_dt`` (s): the hip's offset from the CoM (and a lean) are differentiated
+        on the planning grid by second-order differences (module docstring, step 6)."""
+        return float(self.gait.plan_dt)
 
     @property
     def x(self) -> np.ndarray:
@@ -423,8 +437,7 @@ def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams
     sw = tl["swing"][pick]
     on_floor = np.abs(sw[:, 1] - p.ankle_height) < 1e-12
     contacts = np.stack([np.ones(N, bool), (phase != "single") & on_floor], axis=1)
-    lo = np.where(contacts[:, 1], np.minimum(st_x, sw[:, 0]), st_x) - p.heel_length
-    hi = np.where(contacts[:, 1], np.maximum(st_x, sw[:, 0]), st_x) + p.toe_length
+    support = sole_hull(st_x, sw[:, 0], contacts[:, 1], p)
     exchange = np.concatenate([[False], np.diff(stance) != 0])
     zeros3 = np.zeros((N, 3))
     ankles = np.stack([np.stack([st_x, np.full(N, p.ankle_height)], 1), sw], axis=1)
@@ -437,6 +450,33 @@ def plan_preview_walk(gait: PreviewGaitParams | None = None, params: BipedParams
         trunk_dd=np.column_stack([hip_dd[pick], np.broadcast_to(pitch_dd, (N,))]),
         com=com[pick], com_d=com_d[pick], com_dd=com_dd[pick], zmp_ref=tl["zmp_ref"][pick], zmp_cart=zmp[pick],
         stance_foot=stance, ankles=ankles, ankles_d=ankles_d, contacts=contacts,
-        load_share=np.where(contacts[:, 1], tl["share"][pick], 0.0), support=np.stack([lo, hi], 1),
+        load_share=np.where(contacts[:, 1], tl["share"][pick], 0.0), support=support,
         step_index=tl["step"][pick], exchange=exchange, phase=phase, gait=g, params=p,
         blend=np.where(contacts[:, 1], tl["blend"][pick], 0.0), hip_upright=upright[pick, 0])
+
+
+class PreviewGait(Gait):
+    """The preview-control walk as a :class:`~t2biped.gaits.base.Gait` (upright trunk: the plan
+    without a ``lean``; :mod:`t2biped.preview_walk` runs it with its own loop).
+
+    Promises the planned multibody ZMP inside the support polygon at every sample
+    (:meth:`zmp_in_support`): the ZMP reference sits ``zmp_offset`` ahead of the stance
+    ankle (the sole centre by default) and moves from sole to sole only in double support,
+    and the preview servo tracks it within 7 mm on the defaults (docs/walking.md); a
+    ``zmp_offset`` within that of a sole edge could break the promise.
+    """
+
+    name = "preview"
+    settings_type = PreviewGaitParams
+
+    @classmethod
+    def from_config(cls, config: Any) -> "PreviewGait":
+        """``config.preview`` with ``config.gait.steps`` steps, as :func:`t2biped.preview_walk.preview_record`."""
+        return cls(config.preview.replace(steps=int(config.gait.steps)))
+
+    def plan(self, params: BipedParams) -> PreviewPlan:
+        """:func:`plan_preview_walk` of the settings for the robot ``params``."""
+        return plan_preview_walk(self.settings, params)
+
+    def zmp_in_support(self, plan: Plan) -> np.ndarray:
+        return np.ones(plan.t.shape[0], dtype=bool)

@@ -30,7 +30,7 @@ from ..dynamics.exchange import exchange_jacobian
 from ..dynamics.touchdown import touchdown_map
 from ..gait import GaitParams, set_trunk_pitch, trunk_reference
 from ..records.run_files import RunRecord
-from ..robot.model import landmarks, stance_model
+from ..robot.model import stance_model
 from ..robot.params import BipedParams
 from ..walk_plan import plan_walk
 from . import stages as st
@@ -157,14 +157,14 @@ def build_parts(config: SimConfig, seeds: Sequence[int], compensator: Any = None
                                       max_lean=config.gait.max_lean))
     x0 = np.concatenate([set_trunk_pitch(plan.q[0], lean0), plan.qd[0]])
     tau_ff = feedforward_torques(model, plan.q, plan.qd, plan.qdd)
-    marks0 = landmarks(model, data, plan.q[0])
+    heel, toe = plan.fixed_support()  # the plan's support polygon (the stance sole, stance frame)
     Q_process, tau_sigma = None, np.zeros(6)
     if config.process_noise_on == "torque":
         tau_sigma, Q_process = torque_noise(config, model, x0, tau_ff[0], process)
     noise = _draw_noise(config, seeds, plan.t.shape[0], tau_sigma)
     bank = _bank(config, process, x0, noise, Q_process, estimator_wrapper)
     return Parts(config, model, data, plan, plant, process, flc, bank, noise, x0, tau_ff, tau_sigma,
-                 heel=marks0["heel"][0], toe=marks0["toe"][0],
+                 heel=heel, toe=toe,
                  exchanges=frozenset(int(k) for k in plan.exchanges))  # samples that start a new step
 
 

@@ -115,6 +115,8 @@ class GaitKind:
     itself (the walk loop: floating base, whole-body control, two feet, a trunk IMU), or
     None for the stage loop (:mod:`t2biped.loop.lockstep`)."""
     text: str
+    gait: str
+    """``module:class`` of its :class:`~t2biped.gaits.base.Gait` (settings -> plan)."""
     plant: str
     """``t2biped run``'s default plant with this gait."""
     steps: int
@@ -151,12 +153,14 @@ _ALL_READINGS = ("state", "model", "torque")
 
 GAIT_KINDS: dict[str, GaitKind] = {
     "paper": GaitKind("paper", runner=None, text="the paper's single-support step (repeated with --steps)",
+                      gait="t2biped.gaits.paper:PaperGait",
                       plant="rigid", steps=1, preset="calibrated", calibrate="t2biped.calibrate:write_calibrated",
                       report="t2biped.report:run_report", readings=_ALL_READINGS,
                       grid_readings=("model", "state"), compare_readings=("model", "state", "torque"),
                       grid_presets="paper,calibrated"),
     "preview": GaitKind("preview", runner="t2biped.preview_walk:preview_record",
                         text="ZMP preview control with double support (Kajita 2003)",
+                        gait="t2biped.gaits.preview:PreviewGait",
                         plant="mujoco", steps=10, preset="walk", calibrate="t2biped.calibrate_walk:write_walk_preset",
                         report="t2biped.report:walk_report", readings=("model", "torque"),
                         grid_readings=("model", "torque"), compare_readings=("model", "torque"),
