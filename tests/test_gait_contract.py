@@ -10,9 +10,10 @@ steps, so every kind of phase and an exchange occur) and its plan checked:
   ``qd`` within a phase, to the central difference's own error bound
   h^2 / 6 max|f'''| (f''' estimated from the third differences of the
   differentiated array itself), doubled;
-* every foot in contact is on the floor and flat by Pinocchio's forward
-  kinematics of q (stance-rooted model), and ``support`` is the hull of
-  the contact soles' heel and toe frames, in the plan's support frame;
+* every foot in contact is on the floor, flat and still by Pinocchio's
+  forward kinematics of q and qd (stance-rooted model), and ``support`` is
+  the hull of the contact soles' heel and toe frames, in the plan's support
+  frame;
 * in single support the swing sole is above the floor, except at
   lift-off (the phase's first sample) and a touch-down that ends the plan,
   where it is on it;
@@ -30,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from t2biped.config import SimConfig
@@ -41,6 +43,8 @@ from t2biped.loop.registry import GAIT_KINDS, gait_kind, resolve
 from t2biped.robot.model import landmarks, stance_model
 from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.robot.zmp import zmp
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 P = DEFAULT_PARAMS
 KINDS = list(GAIT_KINDS)
@@ -82,6 +86,16 @@ def feet(plan: Plan) -> dict[str, np.ndarray]:
         xyz = np.array([m[name] for m in marks])
         xyz[:, 0] += plan.support_origin
         out[name] = xyz
+    return out
+
+
+def swing_sole_speed(plan: Plan) -> np.ndarray:
+    """(N,) largest linear speed (m/s) of the swing-labelled heel and toe frames, by FK of q, qd."""
+    data, out = MODEL.createData(), np.empty(plan.t.shape[0])
+    frames = [MODEL.getFrameId(name) for name in ("swing_heel", "swing_toe")]
+    for k in range(out.shape[0]):
+        pin.forwardKinematics(MODEL, data, plan.q[k], plan.qd[k])
+        out[k] = max(np.linalg.norm(pin.getFrameVelocity(MODEL, data, f, LWA).linear) for f in frames)
     return out
 
 
@@ -190,6 +204,12 @@ def check_feet(plan: Plan, marks: dict[str, np.ndarray]) -> None:
     np.testing.assert_allclose(plan.support, np.stack([lo, hi], axis=1), rtol=0, atol=FOOT_TOL)
 
 
+def check_still(plan: Plan, speed: np.ndarray) -> None:
+    """A swing-labelled foot in contact does not move (the stance foot is the model's root)."""
+    down = plan.contacts[:, 1]
+    assert np.abs(speed[down]).max(initial=0.0) < FOOT_TOL, f"a foot in contact slides at {speed[down].max()} m/s"
+
+
 def check_clearance(plan: Plan, marks: dict[str, np.ndarray]) -> None:
     """Single support: swing sole above the floor; on it at lift-off and at a final touch-down."""
     sole = np.minimum(marks["swing_heel"][:, 2], marks["swing_toe"][:, 2])
@@ -243,6 +263,7 @@ def test_feet_in_contact_are_flat_on_the_floor_and_span_the_support(planned, kin
     _, plan = planned[kind]
     marks = feet(plan)
     check_feet(plan, marks)
+    check_still(plan, swing_sole_speed(plan))
     check_clearance(plan, marks)
 
 
@@ -325,6 +346,8 @@ def test_the_checks_catch_a_broken_plan(planned):
         down[plan.phase == "single", 1] = True  # the swinging foot claimed on the floor
         with pytest.raises(AssertionError):
             check_feet(dataclasses.replace(plan, contacts=down), marks)
+        with pytest.raises(AssertionError):
+            check_still(dataclasses.replace(plan, contacts=down), swing_sole_speed(plan))
     _, plan = planned["paper"]
     flat = {k: v.copy() for k, v in feet(plan).items()}
     flat["swing_heel"][5, 2] = flat["swing_toe"][5, 2] = 0.0  # the swing foot dragging mid-step
@@ -354,3 +377,6 @@ def test_a_gait_refuses_settings_of_another_gait():
     with pytest.raises(ParameterError, match="takes a PreviewGaitParams"):
         preview(GaitParams())
     assert paper().settings == GaitParams()
+    for gait in (paper(), preview()):
+        with pytest.raises(ParameterError, match="plans for a BipedParams, got dict"):
+            gait.plan({})

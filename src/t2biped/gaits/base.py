@@ -97,10 +97,10 @@ def phases_of(t: np.ndarray, phase: np.ndarray, contacts: np.ndarray, exchange: 
 
 def sole_hull(ankle_x: np.ndarray, other_x: np.ndarray | None, other_down: np.ndarray | None,
               params: BipedParams) -> np.ndarray:
-    """(N, 2) [x_min, x_max] (m) of the soles on the floor: the sole under ``ankle_x``
-    ([ankle_x - heel_length, ankle_x + toe_length]), joined where ``other_down`` by the sole
-    under ``other_x``. With ``other_x`` None: the first sole alone, as
-    [ankle_x - heel_length, ankle_x + toe_length] computed once per sample."""
+    """(N, 2) [x_min, x_max] (m) of the soles on the floor, each sole spanning
+    [ankle x - heel_length, ankle x + toe_length]: the one under ``ankle_x`` (N,), joined
+    where ``other_down`` (N,) bool by the one under ``other_x`` (N,). ``other_x`` None: the
+    first sole alone."""
     ankle_x = np.asarray(ankle_x, float)
     if other_x is None:
         return np.stack([ankle_x - params.heel_length, ankle_x + params.toe_length], axis=1)
@@ -183,7 +183,15 @@ class Gait(abc.ABC):
 
     @abc.abstractmethod
     def plan(self, params: BipedParams) -> Plan:
-        """The plan for the robot ``params`` (SI units; frames in the module docstring)."""
+        """The plan for the robot ``params`` (SI units; frames in the module docstring);
+        a subclass passes ``params`` through :meth:`robot` first."""
+
+    @staticmethod
+    def robot(params: Any) -> BipedParams:
+        """``params`` if it is a :class:`~t2biped.robot.params.BipedParams`, else ParameterError."""
+        if not isinstance(params, BipedParams):
+            raise ParameterError(f"a gait plans for a BipedParams, got {type(params).__name__}")
+        return params
 
     def zmp_in_support(self, plan: Plan) -> np.ndarray:
         """(N,) bool: the samples at which this gait promises the planned multibody ZMP

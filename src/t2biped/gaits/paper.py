@@ -41,4 +41,4 @@ class PaperGait(Gait):
 
     def plan(self, params: BipedParams) -> WalkPlan:
         """:func:`~t2biped.walk_plan.plan_walk` of the settings for the robot ``params``."""
-        return plan_walk(self.settings, params)
+        return plan_walk(self.settings, self.robot(params))

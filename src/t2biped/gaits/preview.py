@@ -476,7 +476,7 @@ class PreviewGait(Gait):
 
     def plan(self, params: BipedParams) -> PreviewPlan:
         """:func:`plan_preview_walk` of the settings for the robot ``params``."""
-        return plan_preview_walk(self.settings, params)
+        return plan_preview_walk(self.settings, self.robot(params))
 
     def zmp_in_support(self, plan: Plan) -> np.ndarray:
         return np.ones(plan.t.shape[0], dtype=bool)
