@@ -278,7 +278,7 @@ def test_from_config_is_the_configured_gait(kind):
     config = SimConfig(gait_name=kind, gait=GaitParams(steps=2), controller="ctc", estimator="none")
     gait = resolve(gait_kind(kind).gait).from_config(config)
     assert gait.settings.steps == 2
-    assert gait.settings == (config.gait if kind == "paper" else config.preview.replace(steps=2))
+    assert gait.settings == (config.gait if gait.settings_type is GaitParams else config.preview.replace(steps=2))
 
 
 # --- what each gait promises beyond the contract -------------------------------
