@@ -1,7 +1,9 @@
 """The gait contract, checked on every registered gait (``GAIT_KINDS``) against independent truth.
 
 Each gait is planned once from a short configuration (:data:`SHORT`: two
-steps, so every kind of phase and an exchange occur) and its plan checked:
+steps, so every kind of phase and an exchange occur) and its plan checked
+(and again, but for the hand-written phases, from a second one,
+:data:`VARIANTS`):
 
 * the phases tile [t0, tN] with no gap or overlap, agree sample by sample
   with ``contacts`` and ``phase``, and are the sequence written out by hand
@@ -52,6 +54,15 @@ KINDS = list(GAIT_KINDS)
 SHORT = {
     "paper": GaitParams(steps=2),
     "preview": PreviewGaitParams(steps=2, initial_standing=0.5, final_standing=0.5),
+}
+#: A second configuration of every registered gait, away from the defaults: the checks
+#: but the hand-written phases. The paper's: cubic timing and the quartic lift (the swing
+#: starts with a jump of its vertical acceleration); the preview's: the "liftoff" lift (the
+#: same) and a shorter double support.
+VARIANTS = {
+    "paper": GaitParams(steps=2, profile="cubic", hip_profile="cubic", lift_profile="quartic"),
+    "preview": PreviewGaitParams(steps=2, lift_profile="liftoff", double_support=0.1, initial_standing=0.5,
+                                 final_standing=0.5),
 }
 ONE, BOTH = (True, False), (True, True)
 #: The phases of each SHORT plan, written from its settings: (kind, contacts, t0, t1) in s.
@@ -121,7 +132,7 @@ def check_fields(plan: Plan) -> None:
     assert plan.support_origin.shape == (n,)
 
 
-def check_phases(plan: Plan, expected: list) -> None:
+def check_phases(plan: Plan, expected: list | None) -> None:
     phases = plan.phases()
     n = plan.t.shape[0]
     assert phases[0].start == 0 and phases[-1].stop == n and phases[0].t0 == plan.t[0]
@@ -135,6 +146,8 @@ def check_phases(plan: Plan, expected: list) -> None:
         assert not plan.exchange[ph.start + 1:ph.stop].any()  # an exchange starts a phase
         # the kind says which feet are down: single support on the stance foot alone
         assert ph.contacts == (ONE if ph.kind == "single" else BOTH), ph
+    if expected is None:
+        return
     got = [(ph.kind, ph.contacts) for ph in phases]
     assert got == [(k, c) for k, c, _, _ in expected]
     np.testing.assert_allclose([(ph.t0, ph.t1) for ph in phases], [(a, b) for *_, a, b in expected],
@@ -237,7 +250,7 @@ def check_zmp(plan: Plan, claimed: np.ndarray, x_zmp: np.ndarray) -> None:
 # --- the contract, on every registered gait --------------------------------------
 
 def test_every_registered_gait_has_a_gait_class_and_a_short_configuration():
-    assert set(SHORT) == set(GAIT_KINDS) == set(EXPECTED_PHASES)
+    assert set(SHORT) == set(GAIT_KINDS) == set(EXPECTED_PHASES) == set(VARIANTS)
     for kind in KINDS:
         cls = resolve(gait_kind(kind).gait)
         assert issubclass(cls, Gait) and cls.name == kind
@@ -270,6 +283,21 @@ def test_feet_in_contact_are_flat_on_the_floor_and_span_the_support(planned, kin
 @pytest.mark.parametrize("kind", KINDS)
 def test_planned_zmp_lies_in_the_support_where_the_gait_promises_it(planned, kind):
     gait, plan = planned[kind]
+    check_zmp(plan, gait.zmp_in_support(plan), planned_zmp(plan))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_second_configuration_keeps_the_contract(kind):
+    gait = resolve(gait_kind(kind).gait)(VARIANTS[kind])
+    plan = gait.plan(P)
+    check_fields(plan)
+    check_phases(plan, None)
+    check_derivative(plan, plan.q, plan.qd, "qd")
+    check_derivative(plan, plan.qd, plan.qdd, "qdd")
+    marks = feet(plan)
+    check_feet(plan, marks)
+    check_still(plan, swing_sole_speed(plan))
+    check_clearance(plan, marks)
     check_zmp(plan, gait.zmp_in_support(plan), planned_zmp(plan))
 
 
