@@ -69,7 +69,7 @@ def _factories():
     for table in (PLANT_KINDS, ESTIMATOR_KINDS, CONTROLLER_KINDS, GAIT_KINDS):
         for name, kind in table.items():
             for field in ("factory", "walk_factory", "batch_factory", "flc", "runner", "calibrate", "report",
-                          "grid"):
+                          "grid", "gait"):
                 path = getattr(kind, field, None)
                 if path is not None:
                     yield f"{type(kind).__name__}[{name}].{field}", path
