@@ -37,7 +37,7 @@ def fingerprint() -> str:
 
 
 def loop_config(estimator: str):
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig
 
     return SimConfig(controller="t2flc", estimator=estimator, preset="calibrated", n_particles=50,

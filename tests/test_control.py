@@ -4,7 +4,7 @@ import pytest
 
 from t2biped.control.joint import PID, ComputedTorqueGains, PIDGains, computed_torque, feedforward_torques
 from t2biped.errors import ParameterError
-from t2biped.gait import plan_step
+from t2biped.gaits.paper_step import plan_step
 from t2biped.robot.model import mass_matrix
 from t2biped.sim import SimConfig, simulate, summarize
 

@@ -9,11 +9,20 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.errors import ParameterError, ShapeError
-from t2biped.dynamics.exchange import (PI, PI_Q, SUPPORTS, exchange_jacobian, impact_map, impact_velocity_derivatives,
-                              mirror_q, mirror_state, released_model)
+from t2biped.dynamics.exchange import (
+    PI,
+    PI_Q,
+    SUPPORTS,
+    exchange_jacobian,
+    impact_map,
+    impact_velocity_derivatives,
+    mirror_q,
+    mirror_state,
+    released_model,
+)
 from t2biped.dynamics.exchange_maps import map_covariance, map_mean, map_sqrt
-from t2biped.gait import joints_from_links, leg_ik, plan_step
+from t2biped.errors import ParameterError, ShapeError
+from t2biped.gaits.paper_step import joints_from_links, leg_ik, plan_step
 from t2biped.robot.model import mass_matrix, stance_to_floating, total_com
 from t2biped.robot.params import DEFAULT_PARAMS
 
@@ -326,7 +335,7 @@ def tracked_touchdown():
     walk on the welded plant (computed torque): the tracking error leaves
     the landing foot about 1 mm through the floor, pitched about 1 deg."""
     import t2biped.dynamics.touchdown as exchange_module
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
 
     seen = []

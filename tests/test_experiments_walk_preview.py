@@ -14,7 +14,7 @@ from t2biped.errors import ParameterError
 from t2biped.experiments.runner import Backend
 from t2biped.experiments.walk import run_walk
 from t2biped.experiments.walk_preview_grid import SKIP_PREFIX, fall_cause_kind, refusal, resolve_presets
-from t2biped.gait import GaitParams
+from t2biped.gaits.paper_step import GaitParams
 from t2biped.loop.config import SimConfig
 from t2biped.walk.loop import preview_record
 

@@ -1,4 +1,4 @@
-"""Tests of t2biped.gait against independent oracles: Pinocchio forward
+"""Tests of t2biped.gaits.paper_step against independent oracles: Pinocchio forward
 kinematics (model.landmarks), finite differences, and the boundary
 conditions the paper's step must meet."""
 
@@ -10,9 +10,22 @@ import numpy as np
 import pytest
 
 from t2biped.errors import ParameterError
-from t2biped.gait import (DEFAULT_GAIT, GaitParams, cartesian_plan, leg_fk, leg_ik, leg_ik_derivatives,
-                          lift_profile, plan_at, plan_step, planar_fk, set_trunk_pitch, timing_profile,
-                          trunk_com_x, trunk_reference)
+from t2biped.gaits.paper_step import (
+    DEFAULT_GAIT,
+    GaitParams,
+    cartesian_plan,
+    leg_fk,
+    leg_ik,
+    leg_ik_derivatives,
+    lift_profile,
+    plan_at,
+    plan_step,
+    planar_fk,
+    set_trunk_pitch,
+    timing_profile,
+    trunk_com_x,
+    trunk_reference,
+)
 from t2biped.robot.model import landmarks
 from t2biped.robot.params import DEFAULT_PARAMS
 

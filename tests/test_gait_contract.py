@@ -36,11 +36,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from t2biped.loop.config import SimConfig
 from t2biped.errors import ParameterError
-from t2biped.gait import GaitParams
 from t2biped.gaits.base import PHASE_KINDS, Gait, Phase, Plan, phases_of
+from t2biped.gaits.paper_step import GaitParams
 from t2biped.gaits.preview import PreviewGaitParams
+from t2biped.loop.config import SimConfig
 from t2biped.loop.registry import GAIT_KINDS, gait_kind, resolve
 from t2biped.robot.model import landmarks, stance_model
 from t2biped.robot.params import DEFAULT_PARAMS

@@ -7,9 +7,8 @@ import pinocchio as pin
 import pytest
 
 from t2biped.errors import ParameterError
-from t2biped.gait import planar_fk
-from t2biped.gaits.preview import (PreviewGaitParams, cart_table_zmp, plan_preview_walk, preview_gains,
-                                   preview_track)
+from t2biped.gaits.paper_step import planar_fk
+from t2biped.gaits.preview import PreviewGaitParams, cart_table_zmp, plan_preview_walk, preview_gains, preview_track
 from t2biped.robot.model import stance_model, total_com
 from t2biped.robot.params import DEFAULT_PARAMS
 from t2biped.robot.zmp import zmp

@@ -1,4 +1,4 @@
-"""Tests of the multi-step walk plan (t2biped.walk_plan.plan_walk) against
+"""Tests of the multi-step walk plan (t2biped.gaits.paper_walk.plan_walk) against
 independent truth: the one-step plan bit for bit, and Pinocchio forward
 kinematics of the stance model placed at each step's stance ankle, which
 must show no jump of any link, of the CoM or of their velocities at the
@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 
 from t2biped.errors import ParameterError
-from t2biped.gait import DEFAULT_GAIT, GaitParams, plan_step
-from t2biped.walk_plan import LEGS, plan_walk
+from t2biped.gaits.paper_step import DEFAULT_GAIT, GaitParams, plan_step
+from t2biped.gaits.paper_walk import LEGS, plan_walk
 from t2biped.robot.model import total_com
 from t2biped.robot.params import DEFAULT_PARAMS
 

@@ -56,8 +56,9 @@ def test_a_preset_sigma_below_a_micrometre_is_refused_before_any_run(tmp_path, c
 
 def test_a_sigma_of_one_micrometre_is_accepted():
     text = CALIBRATED.replace("sigma = 0.01", "sigma = 1e-6", 1)
-    from t2biped.fuzzy.preset import preset_from_dict
     import tomllib
+
+    from t2biped.fuzzy.preset import preset_from_dict
 
     preset = preset_from_dict(tomllib.loads(text))
     assert min(v.sigma for v in (preset.hip, preset.ankle, preset.trunk)) == 1e-6
@@ -188,7 +189,7 @@ def test_a_npy_member_header_nested_deep_is_refused(tmp_path):
 
 
 def test_a_genuine_run_file_still_loads(tmp_path):
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
 
     record = simulate(SimConfig(controller="ctc", estimator="none", process_noise=0.0,
@@ -217,7 +218,7 @@ def test_steps_beyond_the_cap_is_a_usage_error_not_a_memory_error(tmp_path, caps
 
 
 def test_gait_params_refuse_more_steps_than_the_cap():
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
 
     with pytest.raises(ParameterError, match="GaitParams.steps must be at most 1000"):
         GaitParams(steps=10**9)

@@ -32,13 +32,14 @@ NEW_PACKAGES = {
     "loop": ("config", "build", "registry"),
     "tuning": ("calibrate", "calibrate_walk"),
     "figures": ("drawing",),
+    "gaits": ("base", "paper", "paper_step", "paper_walk", "leg_ik", "preview"),
 }
 #: the top-level names they had before the move (aliases at the old paths).
 OLD_NAMES = ("params", "urdf", "mjcf", "_xml", "model", "uncertainty", "io", "record", "fileio", "metrics",
              "integration", "exchange", "exchange_maps", "touchdown", "zmp", "ik_box", "stability",
              "preview_walk", "_walk_steps", "walk_sensing", "walk_consistency", "walk_measure", "walk_readings",
              "walk_trunk", "calibrate", "calibrate_walk", "whole_body", "trunk", "config", "build", "report",
-             "drawing")
+             "drawing", "gait", "walk_plan", "leg_ik")
 #: old modules whose names are now packages: the package re-exports the old module's names until the
 #: rewrite; a moved module imports them from the new module, never through the package.
 OLD_MODULES_NOW_PACKAGES = ("dynamics", "control")

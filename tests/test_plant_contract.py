@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from t2biped.control.joint import feedforward_torques
-from t2biped.gait import plan_step
+from t2biped.gaits.paper_step import plan_step
 from t2biped.loop.build import make_plant
 from t2biped.loop.config import SimConfig
 from t2biped.loop.registry import PLANT_KINDS, plant_kind, resolve

@@ -11,11 +11,11 @@ import pytest
 
 from t2biped.control.joint import computed_torque, feedforward_torques
 from t2biped.errors import ParameterError, ShapeError
-from t2biped.gait import plan_at, plan_step
+from t2biped.gaits.paper_step import plan_at, plan_step
+from t2biped.plants.mujoco import FallCriterion, MujocoPlant
 from t2biped.robot.mjcf import MJCF_FILE, ContactParams, generate_mjcf
 from t2biped.robot.model import STANCE_JOINTS, total_com
 from t2biped.robot.params import BipedParams
-from t2biped.plants.mujoco import FallCriterion, MujocoPlant
 from t2biped.robot.zmp import ground_wrench, zmp
 
 REPO = Path(__file__).resolve().parents[1]

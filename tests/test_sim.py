@@ -6,7 +6,7 @@ import pytest
 
 from t2biped.errors import ParameterError
 from t2biped.fuzzy import load_preset
-from t2biped.gait import GaitParams
+from t2biped.gaits.paper_step import GaitParams
 from t2biped.records.run_files import records_equal
 from t2biped.robot.model import stance_model
 from t2biped.robot.zmp import margin, zmp, zmp_link_sum

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from t2biped.control.joint import PID, PIDGains, feedforward_torques
-from t2biped.dynamics.process import BipedProcess
-from t2biped.gait import plan_step
-from t2biped.robot.model import stance_model
 from t2biped.control.stability import computed_torque_radius, pid_radius, search_pid_gains
+from t2biped.dynamics.process import BipedProcess
+from t2biped.gaits.paper_step import plan_step
+from t2biped.robot.model import stance_model
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from t2biped.errors import ParameterError
 from t2biped.experiments.runner import Backend
 from t2biped.experiments.typecompare_walk import DIFFERENCE, _held_out, run_walk_type_comparison, verdict, welch_ci
 from t2biped.experiments.walk_preview_grid import SKIP_PREFIX, refusal
-from t2biped.gait import GaitParams
+from t2biped.gaits.paper_step import GaitParams
 from t2biped.loop.config import SimConfig
 from t2biped.tuning.walk_objective import walk_score
 from t2biped.walk.loop import preview_record

@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-from t2biped.gait import GaitParams
+from t2biped.gaits.paper_step import GaitParams
 from t2biped.records.run_files import save_run
 from t2biped.robot.model import stance_model
 from t2biped.robot.params import DEFAULT_PARAMS as P

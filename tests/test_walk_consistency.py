@@ -76,7 +76,7 @@ def test_joint_kf_nis_on_a_linear_truth_is_in_its_monte_carlo_band():
 
 
 def test_a_noisy_walk_records_its_nis_and_a_noise_free_one_does_not():
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
     from t2biped.walk.loop import format_walk, walk_preview
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from t2biped import estimation
-from t2biped.dynamics.process import BipedProcess
 from t2biped.dynamics.exchange import exchange_jacobian, impact_map, mirror_state
+from t2biped.dynamics.process import BipedProcess
 from t2biped.dynamics.touchdown import touchdown_map
-from t2biped.gait import GaitParams, plan_step
+from t2biped.gaits.paper_step import GaitParams, plan_step
 from t2biped.sim import SimConfig, simulate, simulate_many, summarize
 
 STEPS = GaitParams(steps=3)
@@ -194,7 +194,7 @@ def test_replay_of_a_walk_moves_forward_with_the_stance_foot(walk, tmp_path):
 def test_a_pulling_touch_down_is_in_the_record():
     """The rigid plant's touch-down that would pull (a rising heel) records the impulses it did not
     apply, one pair per touch-down; the plant's own Touchdown says the same."""
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
 
     record = simulate(SimConfig(process_noise=0.0, measurement_noise=0.0, gait=GaitParams(steps=3)), 0)

@@ -161,7 +161,7 @@ def test_srukf_on_the_walk_model_is_the_joint_kf():
 
 @pytest.mark.parametrize("estimator", ["none", "joint-kf", "srukf"])
 def test_a_noisy_walk_runs_and_is_deterministic(estimator):
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
 
     c = SimConfig(gait_name="preview", controller="ctc", estimator=estimator, plant="mujoco",
@@ -187,7 +187,7 @@ def test_a_noisy_walk_runs_and_is_deterministic(estimator):
 def test_noise_free_walk_is_unchanged():
     """The true-state walk (measurement_noise None, or a SimConfig with no noise and 'none') is
     issue 21's, to the last bit: numbers of that code on this walk."""
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
     from t2biped.walk.loop import walk_preview
 

@@ -97,7 +97,7 @@ def test_mujoco_walks_three_steps():
 
 def test_simconfig_gait_preview_is_wired_and_paper_records_unchanged():
     from t2biped.errors import ParameterError
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.loop.config import SimConfig
     from t2biped.records.metrics import summarize
     from t2biped.sim import simulate

@@ -62,7 +62,7 @@ def test_model_error_builds_the_plant_from_the_perturbed_robot():
 
 
 def test_config_takes_the_walk_readings_and_model_error_on_both_plants():
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig
 
     for plant in ("mujoco", "rigid"):

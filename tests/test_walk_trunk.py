@@ -142,7 +142,7 @@ def test_a_lean_the_legs_cannot_follow_is_a_named_error():
 
 def test_simconfig_runs_the_fuzzy_walk_and_takes_a_preset_object():
     from t2biped.fuzzy import load_preset
-    from t2biped.gait import GaitParams
+    from t2biped.gaits.paper_step import GaitParams
     from t2biped.loop.config import SimConfig
     from t2biped.walk.loop import preview_record
 

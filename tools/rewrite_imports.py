@@ -77,6 +77,9 @@ MAPPING = {
     "t2biped.build": "t2biped.loop.build",
     "t2biped.report": "t2biped.records.report",
     "t2biped.drawing": "t2biped.figures.drawing",
+    "t2biped.gait": "t2biped.gaits.paper_step",
+    "t2biped.walk_plan": "t2biped.gaits.paper_walk",
+    "t2biped.leg_ik": "t2biped.gaits.leg_ik",
 }
 
 #: an old module whose name is now a package (task F): old module -> (its new module, the package's

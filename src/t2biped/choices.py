@@ -16,8 +16,8 @@ PRESETS = ("paper", "calibrated", "walk")
 #: Most steps of a walk (``GaitParams.steps``, the CLI's ``--steps``): 1000
 #: steps are 1000 s of the loop, 40,000 samples at the paper's timing.
 MAX_STEPS = 1000
-#: Gaits: ``paper`` (the paper's step, :mod:`t2biped.gait`, repeated by
-#: :mod:`t2biped.walk_plan`) or ``preview`` (ZMP preview control with double
+#: Gaits: ``paper`` (the paper's step, :mod:`t2biped.gaits.paper_step`, repeated by
+#: :mod:`t2biped.gaits.paper_walk`) or ``preview`` (ZMP preview control with double
 #: support, :mod:`t2biped.gaits.preview`).
 GAITS = tuple(GAIT_KINDS)
 

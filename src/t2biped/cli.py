@@ -85,7 +85,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     """One step of the Figure 2 loop, saved as a run record."""
-    from .gait import GaitParams
+    from .gaits.paper_step import GaitParams
     from .loop.registry import gait_kind, resolve
     from .records.run_files import check_run_path, save_run
     from .sim import SimConfig, parse_noise, simulate, summarize

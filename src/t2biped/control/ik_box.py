@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from ..errors import ParameterError, ShapeError
-from ..leg_ik import _u, leg_fk
-from ..robot.params import BipedParams, DEFAULT_PARAMS
+from ..gaits.leg_ik import _u, leg_fk
+from ..robot.params import DEFAULT_PARAMS, BipedParams
 
 __all__ = ["DEFAULT_MAX_LEAN", "trunk_com_height", "trunk_reference", "set_trunk_pitch", "planar_fk",
            "trunk_com_x"]

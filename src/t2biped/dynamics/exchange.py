@@ -1,7 +1,7 @@
 """Support exchange at touch-down: the impact of the landing foot and the
 relabelling of the legs, and the same map for estimators.
 
-A walk (:func:`t2biped.walk_plan.plan_walk`) is a chain of single-support
+A walk (:func:`t2biped.gaits.paper_walk.plan_walk`) is a chain of single-support
 steps, each in the stance model's coordinates (:func:`t2biped.robot.model.stance_model`,
 x = [q, qd], q = [stance ankle, knee, hip, swing hip, knee, ankle]). At
 touch-down the swing foot lands flat; the exchange map takes the state just
@@ -117,10 +117,9 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ShapeError
-from ..errors import ParameterError
+from ..errors import ParameterError, ShapeError
 from ..robot.model import as_vector, load_urdf
-from ..robot.params import BipedParams, DEFAULT_PARAMS
+from ..robot.params import DEFAULT_PARAMS, BipedParams
 from ..robot.urdf import generate
 
 #: Mirror on q (or qd): q+_i = -q-_(5-i), 6 x 6, an involution.

@@ -1,7 +1,7 @@
 """The walking experiment: how many steps does each configuration walk?
 
 Every Table 3 configuration, for each noise reading and plant, walks
-``steps`` steps of the paper's periodic gait (:func:`t2biped.walk_plan.plan_walk`)
+``steps`` steps of the paper's periodic gait (:func:`t2biped.gaits.paper_walk.plan_walk`)
 from ``n_seeds`` seeds, with a tip ending the walk on the rigid plant
 (``SimConfig.stop_at_tip``: the true ZMP off the sole is a tipping foot)
 and the contact plant's own fall criterion on MuJoCo. Per cell:

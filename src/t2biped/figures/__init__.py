@@ -144,7 +144,7 @@ def strip_config(reading: str | None):
 def walk_record(steps: int = WALK_GIF_STEPS, plant: str = "mujoco"):
     """The main job's walk (``t2biped run``'s defaults): T2FLC (walk preset) on SRUKF predictions, the paper's
     joint noise with the trunk IMU, ``model`` reading, ``steps`` steps on ``plant``; its run record."""
-    from ..gait import GaitParams
+    from ..gaits.paper_step import GaitParams
     from ..sim import SimConfig, simulate
 
     return simulate(SimConfig(controller="t2flc", estimator="srukf", preset="walk", process_noise=1e-3,

@@ -113,7 +113,7 @@ def sole_hull(ankle_x: np.ndarray, other_x: np.ndarray | None, other_down: np.nd
 class Plan:
     """The fields every gait's plan carries (module docstring), and the phases made from them.
 
-    A base of the plan dataclasses (:class:`t2biped.gait.GaitPlan`,
+    A base of the plan dataclasses (:class:`t2biped.gaits.paper_step.GaitPlan`,
     :class:`t2biped.gaits.preview.PreviewPlan`); it holds no field itself.
     """
 

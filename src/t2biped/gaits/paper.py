@@ -1,9 +1,9 @@
 """The paper's gait as a :class:`~t2biped.gaits.base.Gait`: its single-support step, repeated.
 
-The step itself is :mod:`t2biped.gait` (:class:`~t2biped.gait.GaitParams`,
-:func:`~t2biped.gait.plan_step`); ``GaitParams.steps`` > 1 repeats it in
-each step's own stance frame (:func:`t2biped.walk_plan.plan_walk`, which
-with one step is :func:`~t2biped.gait.plan_step` bit for bit). The plan is
+The step itself is :mod:`t2biped.gaits.paper_step` (:class:`~t2biped.gaits.paper_step.GaitParams`,
+:func:`~t2biped.gaits.paper_step.plan_step`); ``GaitParams.steps`` > 1 repeats it in
+each step's own stance frame (:func:`t2biped.gaits.paper_walk.plan_walk`, which
+with one step is :func:`~t2biped.gaits.paper_step.plan_step` bit for bit). The plan is
 what the stage loop runs (:mod:`t2biped.loop.lockstep`).
 """
 
@@ -11,17 +11,17 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..gait import GaitParams
 from ..robot.params import BipedParams
-from ..walk_plan import WalkPlan, plan_walk
 from .base import Gait
+from .paper_step import GaitParams
+from .paper_walk import WalkPlan, plan_walk
 
 __all__ = ["PaperGait"]
 
 
 class PaperGait(Gait):
     """The paper's step, ``settings.steps`` times: single support only, the support exchanged
-    instantaneously at each touch-down (:class:`~t2biped.walk_plan.WalkPlan`).
+    instantaneously at each touch-down (:class:`~t2biped.gaits.paper_walk.WalkPlan`).
 
     What it promises about the ZMP: nothing (:meth:`zmp_in_support` is all False). It plans
     the hip and the swing ankle, not the ZMP: with the defaults (hip at constant speed from
@@ -40,5 +40,5 @@ class PaperGait(Gait):
         return cls(config.gait)
 
     def plan(self, params: BipedParams) -> WalkPlan:
-        """:func:`~t2biped.walk_plan.plan_walk` of the settings for the robot ``params``."""
+        """:func:`~t2biped.gaits.paper_walk.plan_walk` of the settings for the robot ``params``."""
         return plan_walk(self.settings, self.robot(params))

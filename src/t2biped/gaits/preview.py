@@ -37,7 +37,7 @@ The plan, step by step
 5. **Swing foot**: x on the minimum-jerk quintic, z = ankle height +
    ``swing_lift`` * 64 tau^3 (1 - tau)^3, pitch 0: it lands flat with zero
    velocity and acceleration.
-6. **Joints** by the analytic two-link IK of :mod:`t2biped.gait` (knee
+6. **Joints** by the analytic two-link IK of :mod:`t2biped.gaits.paper_step` (knee
    forward), rates and accelerations analytic from the hip's and ankle's
    (the hip's correction to the cart's CoM is differentiated on the grid
    by second-order differences).
@@ -58,9 +58,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
-from ..gait import timing_profile
-from ..robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
+from ..robot.params import DEFAULT_PARAMS, BipedParams, reject_unknown_fields
 from .base import Gait, Plan, sole_hull
+from .paper_step import timing_profile
 from .preview_body import _hip_and_lean, _joints, _segment_derivatives, hip_for_com  # noqa: F401
 from .zmp_preview import cart_table_zmp, preview_gains, preview_track  # noqa: F401
 

@@ -10,8 +10,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ParameterError, ReachError
-from ..gait import joints_from_links, leg_ik, leg_ik_derivatives
 from ..robot.params import BipedParams
+from .paper_step import joints_from_links, leg_ik, leg_ik_derivatives
 
 __all__ = ["hip_for_com"]
 

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..choices import is_preset_file
-from ..gait import GaitParams
+from ..gaits.paper_step import GaitParams
 from ..robot.model import mass_matrix
 from .config import SimConfig
 from .registry import ESTIMATOR_KINDS, controller_kind, estimator_kind, plant_kind, resolve

@@ -14,7 +14,7 @@ from typing import Any
 from ..choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 from ..control.joint import ComputedTorqueGains, PIDGains
 from ..errors import ParameterError
-from ..gait import GaitParams
+from ..gaits.paper_step import GaitParams
 from ..gaits.preview import PreviewGaitParams
 from ..robot.params import BipedParams, reject_unknown_fields
 from ..walk.sensing import WALK_ESTIMATORS, WalkSensing

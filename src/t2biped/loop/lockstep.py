@@ -26,11 +26,11 @@ from ..dynamics.exchange import exchange_jacobian
 from ..dynamics.process import BipedProcess
 from ..dynamics.touchdown import touchdown_map
 from ..errors import ParameterError
-from ..gait import GaitParams, set_trunk_pitch, trunk_reference
+from ..gaits.paper_step import GaitParams, set_trunk_pitch, trunk_reference
+from ..gaits.paper_walk import plan_walk
 from ..records.run_files import RunRecord
 from ..robot.model import stance_model
 from ..robot.params import BipedParams
-from ..walk_plan import plan_walk
 from . import stages as st
 from .build import _noise_covariances, make_batch_estimator, make_estimator, make_flc, make_plant, torque_noise
 from .config import SimConfig

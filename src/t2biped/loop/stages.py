@@ -38,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.joint import _computed_torque_unchecked, _triangles
-from ..gait import set_trunk_pitch, trunk_reference
+from ..gaits.paper_step import set_trunk_pitch, trunk_reference
 from ..robot.model import _total_com_unchecked, check_data, total_com
 from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
 from .estimators import EstimatorBank

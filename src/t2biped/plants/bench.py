@@ -2,7 +2,7 @@
 
 Both plants start from the plan's first state and get the plan's inverse
 dynamics torques :func:`t2biped.control.joint.feedforward_torques` at the sample
-times of :func:`t2biped.gait.plan_step` (T = 0.025 s):
+times of :func:`t2biped.gaits.paper_step.plan_step` (T = 0.025 s):
 
 * ``mode="open_loop"``: those torques alone. The MuJoCo robot then
   collapses (hip below half height near sample 20) and later diverges, so
@@ -29,8 +29,8 @@ import pinocchio as pin
 
 from ..control.joint import computed_torque, feedforward_torques
 from ..errors import ParameterError
+from ..gaits.paper_step import GaitParams, GaitPlan, plan_step
 from ..loop.registry import PLANT_KINDS
-from ..gait import GaitParams, GaitPlan, plan_step
 from ..robot.mjcf import ContactParams
 from ..robot.model import stance_model
 from .mujoco import MujocoPlant

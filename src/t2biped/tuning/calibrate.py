@@ -40,7 +40,7 @@ from scipy.optimize import brentq, lsq_linear
 from ..control.trunk import FrameMap, paper_frame_map, set_centres
 from ..fuzzy import load_preset
 from ..fuzzy.preset import PRESET_DIR
-from ..gait import GaitParams, plan_step, set_trunk_pitch
+from ..gaits.paper_step import GaitParams, plan_step, set_trunk_pitch
 from ..records.safe_files import atomic_write, check_output_path
 from ..robot.model import landmarks, stance_model
 from ..robot.params import BipedParams

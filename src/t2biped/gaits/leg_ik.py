@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ShapeError
+from ..errors import ShapeError
 
 __all__ = ["leg_fk", "leg_ik", "leg_ik_derivatives", "joints_from_links"]
 

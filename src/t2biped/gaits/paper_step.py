@@ -51,7 +51,7 @@ starts (after the support exchange of :mod:`t2biped.dynamics.exchange`); see
 
 Joint angles
 ------------
-By the analytic two-link IK of :mod:`t2biped.leg_ik` (knee forward; the
+By the analytic two-link IK of :mod:`t2biped.gaits.leg_ik` (knee forward; the
 formulas, the stance model's joints from the link pitches, and the analytic
 rates and accelerations are in its docstring).
 
@@ -74,13 +74,19 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .choices import MAX_STEPS
-from .errors import ParameterError
-from .control.ik_box import (DEFAULT_MAX_LEAN, planar_fk, set_trunk_pitch, trunk_com_height,  # noqa: F401
-                     trunk_com_x, trunk_reference)
-from .gaits.base import Plan, sole_hull
+from ..choices import MAX_STEPS
+from ..control.ik_box import (  # noqa: F401
+    DEFAULT_MAX_LEAN,
+    planar_fk,
+    set_trunk_pitch,
+    trunk_com_height,
+    trunk_com_x,
+    trunk_reference,
+)
+from ..errors import ParameterError
+from ..robot.params import DEFAULT_PARAMS, BipedParams, reject_unknown_fields
+from .base import Plan, sole_hull
 from .leg_ik import _du, _u, joints_from_links, leg_fk, leg_ik, leg_ik_derivatives  # noqa: F401
-from .robot.params import BipedParams, DEFAULT_PARAMS, reject_unknown_fields
 
 Profile = Literal["quintic", "cubic"]
 LiftProfile = Literal["sextic", "quartic"]
@@ -335,7 +341,7 @@ class GaitPlan(Plan):
     filled from ``t``, ``gait`` and ``params`` when not given: single
     support throughout (``contacts`` [True, False], ``phase`` "single"),
     ``support`` the stance sole [-heel_length, toe_length] in the stance
-    frame, and no ``exchange`` (a :class:`~t2biped.walk_plan.WalkPlan`
+    frame, and no ``exchange`` (a :class:`~t2biped.gaits.paper_walk.WalkPlan`
     flags its instantaneous ones). At the plan's last sample the swing foot
     touches the floor; the exchange that would follow is not part of a
     one-step plan, so ``contacts`` stays [True, False] there.

@@ -1,6 +1,6 @@
 """A walk of many steps: the paper's periodic step repeated, each in its own stance frame.
 
-:func:`plan_walk` and :class:`WalkPlan` (re-exported by :mod:`t2biped.gait`).
+:func:`plan_walk` and :class:`WalkPlan` (re-exported by :mod:`t2biped.gaits.paper_step`).
 """
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
-from .gait import DEFAULT_GAIT, GaitParams, GaitPlan, plan_step
-from .robot.params import BipedParams
+from ..errors import ParameterError
+from ..robot.params import BipedParams
+from .paper_step import DEFAULT_GAIT, GaitParams, GaitPlan, plan_step
 
 __all__ = ["WalkPlan", "plan_walk", "LEGS"]
 
