@@ -43,12 +43,14 @@ def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarr
 
 
 def _multibody_com(params: BipedParams, q: np.ndarray, st_x: np.ndarray) -> np.ndarray:
-    from ..robot.model import total_com
+    # the fixed point calls this some 80,000 times a plan: the unchecked path (q comes from the
+    # IK, finite and of the model's size; the model and data are this module's own)
+    from ..robot.model import _total_com_unchecked
 
     model, data = _stance(params)
     out = np.empty((q.shape[0], 2))
     for i, qi in enumerate(q):
-        _, c = total_com(model, data, qi)
+        _, c = _total_com_unchecked(model, data, qi)
         out[i] = (c[0] + st_x[i], c[2])
     return out
 
