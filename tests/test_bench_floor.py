@@ -15,10 +15,12 @@ def test_counted_aba_equals_the_process_counters(estimator: str) -> None:
     count = count_batch(SimConfig(estimator=estimator), [0, 1])
     src = count["sources"]
     assert sum(src.values()) == count["total"]
-    # independent counts: the BipedProcess counters and one believed-ZMP call per run-sample
+    # independent counts: the BipedProcess counters and one believed-ZMP evaluation per run-sample
+    # (batched over the runs: no single pin.aba call is left)
     assert src.get("filter", 0) + src.get("look-ahead", 0) == count["process_n_aba"]
     assert src["plant"] == count["plant_n_aba"]
-    assert src["single pin.aba"] == count["single"] == count["run_samples"]
+    assert src["believed ZMP"] == count["run_samples"]
+    assert count["single"] == 0 and "single pin.aba" not in src
     assert src.get("other", 0) == 0
     if estimator == "srukf":  # 25 sigma points x DP5 (6 stages) x 2 substeps per predict
         n_predicts = count["run_samples"] - count["n_runs"]

@@ -165,6 +165,20 @@ def _combine(weights: np.ndarray, K: np.ndarray) -> np.ndarray:
     return np.zeros(K.shape[1:]) if out is None else out
 
 
+def _weighted_sum(x: np.ndarray, weights: np.ndarray, K: np.ndarray, acc: np.ndarray,
+                  out: np.ndarray) -> np.ndarray:
+    """x + sum_j weights[j] K[j] into ``out`` (``out`` may be ``x``); K (s, M), x, acc, out (M,).
+
+    One ``einsum`` for the sum: it accumulates the products in j, one element at a time, from
+    0, the same products and sums in the same order as :func:`_combine` (whose zero weights it
+    skips: a zero weight adds +-0 to a finite sum, which leaves it unchanged), elementwise, so
+    a state's result does not depend on its batch (``tests/test_process_batching.py``)."""
+    if not weights.size:
+        return np.add(x, 0.0, out=out)
+    np.einsum("j,jm->m", weights, K[:weights.size], out=acc)
+    return np.add(x, acc, out=out)
+
+
 def _default_model() -> pin.Model:
     from ..robot.model import stance_model
 
@@ -236,6 +250,7 @@ class BipedProcess:
         self.nv = model.nv
         self.nx = 2 * model.nv
         self.nu = model.nv
+        self._stage_weights: tuple[list, np.ndarray] | None = None
         self.n_aba_calls = 0
         """Running count of ``pin.aba`` calls (for cost accounting)."""
 
@@ -272,21 +287,23 @@ class BipedProcess:
         """Joint accelerations (rad/s^2) by ABA for a batch: q, v (N, nv); tau (nv,) or (N, nv)."""
         N = q.shape[0]
         out = np.empty((N, self.nv))
+        if tau.ndim == 1:
+            tau = np.repeat(tau[None, :], N, axis=0)
+        self._acceleration_into(q, v, tau, out)
+        return out
+
+    def _acceleration_into(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`acceleration` written into ``out`` (N, nv), which may be a strided view; tau (N, nv)."""
         if self._pool is not None:
-            tau_b = np.repeat(tau[:, None], N, axis=1) if tau.ndim == 1 else tau.T
             # Pinocchio takes (nv, N) column batches: the transposes of row-major (N, nv)
-            # arrays are exactly that (copies only for strided inputs); it writes into out.
-            pin.abaInParallel(self.aba_threads, self._pool, q.T, v.T, tau_b, out.T)
+            # arrays (or of their column slices, an outer stride) are exactly that; it writes
+            # into out's transpose in place.
+            pin.abaInParallel(self.aba_threads, self._pool, q.T, v.T, tau.T, out.T)
         else:
             aba, model, data = pin.aba, self.model, self.data
-            if tau.ndim == 1:
-                for i in range(N):
-                    out[i] = aba(model, data, q[i], v[i], tau)
-            else:
-                for i in range(N):
-                    out[i] = aba(model, data, q[i], v[i], tau[i])
-        self.n_aba_calls += N
-        return out
+            for i in range(q.shape[0]):
+                out[i] = aba(model, data, q[i], v[i], tau[i])
+        self.n_aba_calls += q.shape[0]
 
     def continuous(self, X: Any, u: Any) -> np.ndarray:
         """Continuous-time state derivative g(x, tau) = [qdot, qddot], batched like __call__."""
@@ -307,21 +324,41 @@ class BipedProcess:
         X2, single = self._states(X)
         N = X2.shape[0]
         u = self._torque(u, N)
-        nv, nx = self.nv, self.nx
-        tab = self.tableau
-        h = self.dt / self.substeps
-        ha, hb = h * tab.a, h * tab.b
         if u.ndim == 1:
             u = np.repeat(u[None, :], N, axis=0)  # one (N, nv) torque batch for every stage
-        x = np.array(X2)
-        K = np.empty((tab.stages, N, nx))
-        for _ in range(self.substeps):
-            for i in range(tab.stages):
-                xi = x if i == 0 else x + _combine(ha[i, :i], K)
-                K[i, :, :nv] = xi[:, nv:]
-                K[i, :, nv:] = self.acceleration(xi[:, :nv], xi[:, nv:], u)
-            x = x + _combine(hb, K)
+        x = self._integrate(np.array(X2), u)
         return x[0] if single else x
+
+    def _weights(self) -> tuple[list, np.ndarray]:
+        """h a_ij per stage (stage i: the first i weights) and h b_i (built once)."""
+        if self._stage_weights is None:
+            h = self.dt / self.substeps
+            ha, hb = h * self.tableau.a, h * self.tableau.b
+            self._stage_weights = ([np.ascontiguousarray(ha[i, :i]) for i in range(self.tableau.stages)],
+                                   np.ascontiguousarray(hb))
+        return self._stage_weights
+
+    def _integrate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The RK steps of :meth:`__call__` on ``x`` (N, 2 nv), an array of its own (updated in
+        place), ``u`` (N, nv): the stage sums by :func:`_weighted_sum` on flat views of buffers
+        made once per call; ABA reads the stage state's column slices and writes straight into
+        the stage's slot of K (no per-stage arrays or copies beyond K's velocity half)."""
+        N, nv, stages = x.shape[0], self.nv, self.tableau.stages
+        rows, final = self._weights()
+        K = np.empty((stages, N, self.nx))
+        xi, acc = np.empty_like(x), np.empty(x.size)
+        K_flat, x_flat, xi_flat = K.reshape(stages, -1), x.reshape(-1), xi.reshape(-1)
+        slots = [(K[i, :, :nv], K[i, :, nv:]) for i in range(stages)]
+        halves = ((x[:, :nv], x[:, nv:]), (xi[:, :nv], xi[:, nv:]))  # stage 0 reads x, the others xi
+        for _ in range(self.substeps):
+            for i, weights in enumerate(rows):
+                if i:
+                    _weighted_sum(x_flat, weights, K_flat, acc, xi_flat)
+                q, v = halves[i > 0]
+                np.copyto(slots[i][0], v)
+                self._acceleration_into(q, v, u, slots[i][1])
+            _weighted_sum(x_flat, final, K_flat, acc, x_flat)
+        return x
 
     step = __call__
 

@@ -402,18 +402,29 @@ def _dedup_key(spec: RunSpec) -> str | None:
     """
     if spec.kind != "simulate" or spec.options.get("save_dir"):
         return None
+    text = json.dumps(dict(spec.config), sort_keys=True, default=str)
+    if text not in _DEDUP_KEYS:  # a grid repeats each configuration over its seeds: parse it once
+        _DEDUP_KEYS[text] = _config_dedup_key(spec.config)
+    return _DEDUP_KEYS[text]
+
+
+#: The configuration's JSON -> its :func:`_dedup_key` (a config's key does not depend on the seed).
+_DEDUP_KEYS: dict[str, str | None] = {}
+
+
+def _config_dedup_key(spec_config: Mapping[str, Any]) -> str | None:
     try:
         from ..sim import SimConfig
 
-        config = SimConfig.from_dict(dict(spec.config))
+        config = SimConfig.from_dict(dict(spec_config))
     except Exception:  # noqa: BLE001 - a bad config fails in its run, with its message
         return None
     if not config.deterministic:
         return None
-    key = dict(spec.config)
+    key = dict(spec_config)
     if _reading_free(config):
         key.pop("process_noise_on", None)
-    return json.dumps([key, spec.kind], sort_keys=True, default=str)
+    return json.dumps([key, "simulate"], sort_keys=True, default=str)
 
 
 def _reading_free(config: Any) -> bool:

@@ -12,8 +12,9 @@ records every call: one evaluation per state (column) of a batched call,
 attributed to its source by the ``ModelPool`` it was given (the filter's
 process model, the plant's) and by the loop stage it happened in (the
 filter's update, predict and exchange; the look-ahead; the plant step,
-whose single ``pin.aba`` calls are the believed ZMP's acceleration). The
-counted pass is not timed; the timed passes run the same code unwrapped.
+with the believed ZMP's acceleration: one batched call on its own pool, or
+single ``pin.aba`` calls). The counted pass is not timed; the timed passes
+run the same code unwrapped.
 
 Pricing: ``pin.abaInParallel`` (one thread, a ``ModelPool`` of the same
 model) at every batch size the counted pass used, and ``pin.aba`` single;
@@ -131,7 +132,7 @@ _FILTER_STAGES = ("Estimate", "Predict", "Exchange")
 def count_batch(config: Any, seeds: Sequence[int]) -> dict[str, Any]:
     """One counted lockstep batch: the ABA evaluations by source, and the counters they must equal.
 
-    Returns ``sources`` (filter, look-ahead, plant, single pin.aba, other:
+    Returns ``sources`` (filter, look-ahead, plant, believed ZMP, single pin.aba, other:
     evaluations), ``sizes`` (batch size -> calls), ``run_samples`` (samples
     summed over the runs), and the independent counts of the objects
     themselves: ``process_n_aba`` (the filter's and look-ahead's
@@ -150,6 +151,9 @@ def count_batch(config: Any, seeds: Sequence[int]) -> dict[str, Any]:
             pools[id(proc._pool)] = "plant"
     state = initial_state(parts, seeds)
     sample, passage = build_stages(parts)
+    for stage in sample:
+        if getattr(stage, "pool", None) is not None:  # the plant step's batched believed-ZMP ABA
+            pools[id(stage.pool)] = "believed ZMP"
     with AbaCounter(pools) as counter:
         run_stages(state, [_Tagged(s, counter) for s in sample], [_Tagged(s, counter) for s in passage],
                    parts.plan.t.shape[0])
@@ -159,8 +163,8 @@ def count_batch(config: Any, seeds: Sequence[int]) -> dict[str, Any]:
             sources["filter"] += n
         elif kind == "process" and stage == "LookAhead":
             sources["look-ahead"] += n
-        elif kind == "plant":
-            sources["plant"] += n
+        elif kind in ("plant", "believed ZMP"):
+            sources[kind] += n
         elif kind == "pin.aba":
             sources["single pin.aba"] += n
         elif kind == "pin.computeABADerivatives":

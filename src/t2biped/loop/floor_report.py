@@ -15,6 +15,13 @@ def _verdict(ratio: float, target: float) -> str:
     return f"{ratio:.2f}x its ABA floor (target <= {target:g}x: {'met' if ratio <= target else 'MISSED'})"
 
 
+def _counted(b: dict[str, Any]) -> int:
+    """The independent counters' sum: the process objects', one believed ZMP per run-sample
+    where the plant step batches it (else its single ``pin.aba`` calls), the rest."""
+    believed = b["run_samples"] if b["sources"].get("believed ZMP") else 0
+    return b["process_n_aba"] + b["plant_n_aba"] + believed + b["single"] + b["derivatives"]
+
+
 def format_report(result: dict[str, Any]) -> str:
     """The benchmark's dict as lines of text: counts by source, prices, ratios against the targets."""
     b, p, c = result["batch"], result["prices"], result["config"]
@@ -27,14 +34,15 @@ def format_report(result: dict[str, Any]) -> str:
         f"{c['reading']} reading, B = {b['n_runs']} runs, {b['run_samples']} run-samples",
         f"  {'source':<16} {'ABA evaluations':>16} {'per run-sample':>15}",
     ]
-    for name in ("filter", "look-ahead", "plant", "single pin.aba", "other"):
+    for name in ("filter", "look-ahead", "plant", "believed ZMP", "single pin.aba", "other"):
         n = b["sources"].get(name, 0)
-        if n or name != "other":
+        if n or name in ("filter", "look-ahead", "plant"):
             lines.append(f"  {name:<16} {n:>16,} {n / per:>15.1f}")
     lines += [
         f"  {'total':<16} {b['total']:>16,} {b['total'] / per:>15.1f}",
         f"  counters: filter + look-ahead process {b['process_n_aba']:,}, plant process {b['plant_n_aba']:,}, "
-        f"single calls {b['single']:,} (sum {b['process_n_aba'] + b['plant_n_aba'] + b['single'] + b['derivatives']:,})",
+        f"believed ZMP one per run-sample {b['run_samples']:,}, single calls {b['single']:,} "
+        f"(sum {_counted(b):,})",
         "",
         "price of one ABA evaluation on this machine (per state):",
         "  " + ", ".join(f"abaInParallel x{size}: {_us(v)}" for size, v in sorted(p["parallel"].items())
