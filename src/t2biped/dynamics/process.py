@@ -148,34 +148,25 @@ TABLEAUS: dict[str, RungeKuttaTableau] = {
 ABA_BACKENDS = ("auto", "pool", "loop")
 
 
-def _combine(weights: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """sum_j weights[j] K[j], term by term in j.
-
-    Elementwise NumPy arithmetic, not a BLAS product: BLAS kernels round a
-    column differently depending on where it falls in the batch (vector
-    body or tail, with or without FMA), so a state's result would depend
-    on the batch it was integrated in. Term by term it does not: a run
-    gives the same numbers alone and in a lockstep batch.
-    """
-    out = None
-    for j, w in enumerate(weights):
-        if w:
-            term = w * K[j]
-            out = term if out is None else out + term
-    return np.zeros(K.shape[1:]) if out is None else out
+try:  # NumPy's C einsum without the Python wrapper's argument handling (~2.5 us a call); the same loop
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - another NumPy layout
+    _einsum = np.einsum
 
 
 def _weighted_sum(x: np.ndarray, weights: np.ndarray, K: np.ndarray, acc: np.ndarray,
                   out: np.ndarray) -> np.ndarray:
     """x + sum_j weights[j] K[j] into ``out`` (``out`` may be ``x``); K (s, M), x, acc, out (M,).
 
-    One ``einsum`` for the sum: it accumulates the products in j, one element at a time, from
-    0, the same products and sums in the same order as :func:`_combine` (whose zero weights it
-    skips: a zero weight adds +-0 to a finite sum, which leaves it unchanged), elementwise, so
-    a state's result does not depend on its batch (``tests/test_process_batching.py``)."""
+    Elementwise, never a BLAS product: BLAS kernels round a column differently depending on
+    where it falls in the batch (vector body or tail, with or without FMA), so a state's result
+    would depend on its batch. ``einsum`` accumulates the products in j, one element at a time,
+    from 0: the products and sums of ``w_0 K_0 + w_1 K_1 + ...`` in that order (a zero weight
+    adds +-0 to a finite sum: no change), so a run gives the same numbers alone and in a
+    lockstep batch, and the same as the term-by-term sum it replaced."""
     if not weights.size:
         return np.add(x, 0.0, out=out)
-    np.einsum("j,jm->m", weights, K[:weights.size], out=acc)
+    _einsum("j,jm->m", weights, K[:weights.size], out=acc)
     return np.add(x, acc, out=out)
 
 

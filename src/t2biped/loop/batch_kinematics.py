@@ -31,6 +31,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from ..robot.model import is_revolute_y_chain
+
 __all__ = ["PlanarChain"]
 
 
@@ -49,12 +51,7 @@ class PlanarChain:
     def of(cls, model: pin.Model, frames: Sequence[int]) -> "PlanarChain | None":
         """The chain of ``model`` for the frame ids ``frames``, or None where the closed form
         does not apply (a joint not revolute about y, not in series, or a rotated placement)."""
-        for j in range(1, model.njoints):
-            if (model.joints[j].shortname() != "JointModelRY" or model.parents[j] != j - 1
-                    or model.joints[j].idx_q != j - 1
-                    or not np.array_equal(model.jointPlacements[j].rotation, np.eye(3))):
-                return None
-        if model.nq != model.njoints - 1:
+        if not is_revolute_y_chain(model):
             return None
         if any(not np.array_equal(model.frames[f].placement.rotation, np.eye(3)) for f in frames):
             return None

@@ -40,7 +40,8 @@ import pinocchio as pin
 from ..control.joint import _computed_torque_unchecked, _triangles
 from ..gait import set_trunk_pitch, trunk_reference
 from ..robot.model import _total_com_unchecked, check_data, total_com
-from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
+from ..robot.zmp import (PlanarWrench, _ground_wrench_unchecked, _wrench_constants, ground_point, ground_points,
+                         ground_wrench, margin)
 from .batch_kinematics import PlanarChain
 from .estimators import EstimatorBank
 from .state import BatchState
@@ -310,6 +311,7 @@ class PlantStep:
                         self.model.getFrameId("swing_heel"), self.model.getFrameId("swing_toe"))
         # the swing sole's two landmarks (t2biped.robot.model.landmarks), in closed form for the batch
         self._chain = PlanarChain.of(self.model, self._consts[1:])
+        self._wrench = PlanarWrench.of(self.model)
         self.pool = pin.ModelPool(self.model, 1) if hasattr(pin, "abaInParallel") else None
 
     def __call__(self, k: int, state: BatchState) -> None:
@@ -323,9 +325,9 @@ class PlantStep:
         zmp_ok = None if step.zmp is None else np.isfinite(step.zmp).all(axis=1)
         if idx.size:
             self._clearance(k, state, idx)
-            a_believed = self._believed_acceleration(state, idx)
-        for i, b in enumerate(idx):
-            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok, a_believed[i])
+            self._believed_zmp(k, state, idx)
+        for b in idx:
+            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok)
         state.refresh()
 
     def _clearance(self, k: int, state: BatchState, idx: np.ndarray) -> None:
@@ -358,8 +360,23 @@ class PlantStep:
                 out[i] = pin.aba(self.model, self.data, belief[i, :nv], belief[i, nv:], tau[i])
         return out
 
+    def _believed_zmp(self, k: int, state: BatchState, idx: np.ndarray) -> None:
+        """The ZMP the controller believes in (:func:`believed_zmp`) for the batch: the ground
+        wrench at the beliefs in closed form, the CoM projection where it implies no contact."""
+        a_believed = self._believed_acceleration(state, idx)
+        rec, belief = state.rec, state.belief
+        if self._wrench is None:
+            for i, b in enumerate(idx):
+                rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
+                    self.model, self.data, belief[b], a_believed[i], self._consts[0])
+            return
+        points, valid = ground_points(*self._wrench.wrench(belief[idx, :6], belief[idx, 6:], a_believed))
+        for i in np.flatnonzero(~valid):
+            points[i] = _total_com_unchecked(self.model, self.data, belief[idx[i], :6])[1][:2]
+        rec["zmp_believed"][idx, k], rec["zmp_believed_valid"][idx, k] = points, valid
+
     def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any,
-                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None, a_believed: np.ndarray) -> None:
+                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None) -> None:
         rec, run = state.rec, state.runs[b]
         constants = self._consts[0]
         if support_ok is not None and support_ok[b]:
@@ -369,8 +386,6 @@ class PlantStep:
         else:  # computed here; where the foot is pulled off the ground, the CoM projection
             rec["zmp_true"][b, k] = _flat_foot_zmp_unchecked(self.model, self.data, x, step.acceleration[b],
                                                              constants)[0]
-        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
-            self.model, self.data, state.belief[b], a_believed, constants)
         run.n_samples = k + 1
         if step.fallen[b]:
             run.physical_fall = True
