@@ -40,9 +40,7 @@ import pinocchio as pin
 from ..control.joint import _computed_torque_unchecked, _triangles
 from ..gait import set_trunk_pitch, trunk_reference
 from ..robot.model import _total_com_unchecked, check_data, total_com
-from ..robot.zmp import (PlanarWrench, _ground_wrench_unchecked, _wrench_constants, ground_point, ground_points,
-                         ground_wrench, margin)
-from .batch_kinematics import PlanarChain
+from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
 from .estimators import EstimatorBank
 from .state import BatchState
 
@@ -171,25 +169,23 @@ class TrunkTarget:
     max_lean: float
 
     _ids: tuple = field(init=False, repr=False)
-    _chain: Any = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
         self._ids = (self.model.getJointId("stance_hip"), self.model.getFrameId("swing_ankle"))
-        # the two landmarks the FLC reads (t2biped.robot.model.landmarks "hip" and "swing_ankle"):
-        # the stance hip joint's origin (its joint frame) and the swing ankle frame
-        self._chain = PlanarChain.of(self.model, (self.model.getFrameId("stance_hip"), self._ids[1]))
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx = state.idx
         if not idx.size:
             return
-        if self._chain is not None:  # one closed-form FK for the batch
-            x, _ = self._chain.positions(state.source[idx, :6])
-            state.flc_inputs[idx, k] = x
-        else:
-            self._landmarks_per_run(k, state, idx)
+        model, data = self.model, self.data
+        hip, ankle = self._ids
         for b in idx:
+            # the two landmarks the FLC reads (t2biped.robot.model.landmarks "hip" and "swing_ankle"):
+            # the joint placements and the one frame, the same numbers as all frames' FK
+            pin.forwardKinematics(model, data, state.source[b, :6])
+            pin.updateFramePlacement(model, data, ankle)
+            state.flc_inputs[b, k] = (data.oMi[hip].translation[0], data.oMf[ankle].translation[0])
             # One scalar inference per run (~12 us), not one batched call: the
             # batched path's matrix products round differently with the batch
             # size (1e-17), and the closed loop would carry that into a run's
@@ -197,15 +193,6 @@ class TrunkTarget:
             state.trunk_target[b, k] = float(self.flc(state.flc_inputs[b, k, 0], state.flc_inputs[b, k, 1]))
         state.lean[idx, k] = trunk_reference(state.trunk_target[idx, k], self.plan.hip[state.target_sample, 0],
                                              self.params, max_lean=self.max_lean)
-
-    def _landmarks_per_run(self, k: int, state: BatchState, idx: np.ndarray) -> None:
-        """The FLC's inputs by Pinocchio's FK, one run at a time (a model the closed form does not fit)."""
-        model, data = self.model, self.data
-        hip, ankle = self._ids
-        for b in idx:
-            pin.forwardKinematics(model, data, state.source[b, :6])
-            pin.updateFramePlacement(model, data, ankle)
-            state.flc_inputs[b, k] = (data.oMi[hip].translation[0], data.oMf[ankle].translation[0])
 
 
 @dataclass
@@ -302,16 +289,12 @@ class PlantStep:
     toe: float
     stop_at_tip: bool
     _consts: tuple = field(init=False, repr=False)
-    _chain: Any = field(init=False, repr=False)
     pool: Any = field(init=False, repr=False)
     """The ``pin.ModelPool`` of the believed ZMP's batched ABA (None: ``pin.aba`` per run)."""
 
     def __post_init__(self) -> None:
         self._consts = (_checked_once(self.model, self.data),
                         self.model.getFrameId("swing_heel"), self.model.getFrameId("swing_toe"))
-        # the swing sole's two landmarks (t2biped.robot.model.landmarks), in closed form for the batch
-        self._chain = PlanarChain.of(self.model, self._consts[1:])
-        self._wrench = PlanarWrench.of(self.model)
         self.pool = pin.ModelPool(self.model, 1) if hasattr(pin, "abaInParallel") else None
 
     def __call__(self, k: int, state: BatchState) -> None:
@@ -323,35 +306,21 @@ class PlantStep:
             rec[name][idx, k] = value[idx]
         support_ok = None if step.support is None else np.isfinite(step.support).all(axis=1)
         zmp_ok = None if step.zmp is None else np.isfinite(step.zmp).all(axis=1)
-        if idx.size:
-            self._clearance(k, state, idx)
-            self._believed_zmp(k, state, idx)
-        for b in idx:
-            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok)
+        a_believed = self._believed_acceleration(state, idx)
+        for i, b in enumerate(idx):
+            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok, a_believed[i])
         state.refresh()
-
-    def _clearance(self, k: int, state: BatchState, idx: np.ndarray) -> None:
-        """The swing sole's lower edge height (m): min over its heel and toe, for the batch."""
-        if self._chain is not None:
-            _, z = self._chain.positions(state.X[idx, :6])
-            state.rec["swing_clearance"][idx, k] = np.minimum(z[:, 0], z[:, 1])
-            return
-        model, data = self.model, self.data
-        _, swing_heel, swing_toe = self._consts
-        for b in idx:
-            pin.forwardKinematics(model, data, state.X[b, :6])
-            pin.updateFramePlacement(model, data, swing_heel)
-            pin.updateFramePlacement(model, data, swing_toe)
-            state.rec["swing_clearance"][b, k] = min(data.oMf[swing_heel].translation[2],
-                                                     data.oMf[swing_toe].translation[2])
 
     def _believed_acceleration(self, state: BatchState, idx: np.ndarray) -> np.ndarray:
         """ABA at the beliefs with tau(k), (len(idx), nv): one ``pin.abaInParallel`` for the batch
-        (equal to ``pin.aba`` per state to a few ulps: the pool's algorithm runs in another frame
-        convention), or ``pin.aba`` per run."""
-        belief, tau = state.belief[idx], state.tau[idx]
+        (equal to ``pin.aba`` per state to a few ulps, 1e-15 relative: the pool runs the algorithm
+        in another frame convention; the believed ZMP is recorded, never fed back), or ``pin.aba``
+        per run."""
         nv = self.model.nv
         out = np.empty((idx.size, nv))
+        if not idx.size:
+            return out
+        belief, tau = state.belief[idx], state.tau[idx]
         if self.pool is not None:
             pin.abaInParallel(1, self.pool, np.ascontiguousarray(belief[:, :nv]).T,
                               np.ascontiguousarray(belief[:, nv:]).T, np.ascontiguousarray(tau).T, out.T)
@@ -360,25 +329,16 @@ class PlantStep:
                 out[i] = pin.aba(self.model, self.data, belief[i, :nv], belief[i, nv:], tau[i])
         return out
 
-    def _believed_zmp(self, k: int, state: BatchState, idx: np.ndarray) -> None:
-        """The ZMP the controller believes in (:func:`believed_zmp`) for the batch: the ground
-        wrench at the beliefs in closed form, the CoM projection where it implies no contact."""
-        a_believed = self._believed_acceleration(state, idx)
-        rec, belief = state.rec, state.belief
-        if self._wrench is None:
-            for i, b in enumerate(idx):
-                rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
-                    self.model, self.data, belief[b], a_believed[i], self._consts[0])
-            return
-        points, valid = ground_points(*self._wrench.wrench(belief[idx, :6], belief[idx, 6:], a_believed))
-        for i in np.flatnonzero(~valid):
-            points[i] = _total_com_unchecked(self.model, self.data, belief[idx[i], :6])[1][:2]
-        rec["zmp_believed"][idx, k], rec["zmp_believed_valid"][idx, k] = points, valid
-
     def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any,
-                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None) -> None:
+                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None, a_believed: np.ndarray) -> None:
         rec, run = state.rec, state.runs[b]
-        constants = self._consts[0]
+        model, data = self.model, self.data
+        constants, swing_heel, swing_toe = self._consts
+        # the swing sole's two landmarks (t2biped.robot.model.landmarks): the same numbers as all frames' FK
+        pin.forwardKinematics(model, data, x[:6])
+        pin.updateFramePlacement(model, data, swing_heel)
+        pin.updateFramePlacement(model, data, swing_toe)
+        rec["swing_clearance"][b, k] = min(data.oMf[swing_heel].translation[2], data.oMf[swing_toe].translation[2])
         if support_ok is not None and support_ok[b]:
             rec["support"][b, k] = step.support[b]  # measured by the plant (a contact plant)
         if zmp_ok is not None and zmp_ok[b]:
@@ -386,6 +346,8 @@ class PlantStep:
         else:  # computed here; where the foot is pulled off the ground, the CoM projection
             rec["zmp_true"][b, k] = _flat_foot_zmp_unchecked(self.model, self.data, x, step.acceleration[b],
                                                              constants)[0]
+        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
+            self.model, self.data, state.belief[b], a_believed, constants)
         run.n_samples = k + 1
         if step.fallen[b]:
             run.physical_fall = True

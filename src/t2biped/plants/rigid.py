@@ -37,7 +37,7 @@ import pinocchio as pin
 from ..dynamics.process import BipedProcess
 from ..errors import ParameterError, ShapeError
 from ..robot.params import BipedParams
-from ..robot.zmp import PlanarWrench, _ground_wrench_unchecked, _wrench_constants, ground_point, ground_points
+from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point
 from .plant import Exchange, Plant, PlantStep
 
 __all__ = ["RigidPlant"]
@@ -95,8 +95,6 @@ class RigidPlant(Plant):
                 self._groups.append((members, BipedProcess(m, dt=dt, substeps=substeps), m, m.createData()))
         else:
             self._groups.append((np.arange(self.n_runs), self.process, model, self.data))
-        # each group's ground wrench for the batch in closed form (None: Pinocchio per run)
-        self._wrenches = [PlanarWrench.of(g[2]) for g in self._groups]
         self._impact_params = [self.params] * self.n_runs if run_params is None else list(run_params)
         self._x = np.zeros((self.n_runs, 12))
 
@@ -146,19 +144,21 @@ class RigidPlant(Plant):
         cop = np.full((B, 2), np.nan)
         fallen = np.zeros(B, dtype=bool)
         x_next = x.copy()
-        for (members, process, model, data), wrench in zip(self._groups, self._wrenches):
+        for members, process, model, data in self._groups:
             run = members[active[members]]
             if not run.size:
                 continue
             acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
                                             tau[run])
-            if wrench is not None:  # the group's runs at once
-                force[run], moment = wrench.wrench(x[run, :6], x[run, 6:], acc[run])
-                points, pressing = ground_points(force[run], moment)
-                fallen[run] = ~pressing
-                cop[run[pressing]] = points[pressing]
-            else:
-                self._wrench_per_run(model, data, x, acc, run, force, cop, fallen)
+            # the plant's own model and data, made together: checked once, not per run and sample
+            constants = _wrench_constants(model)
+            for i in run:
+                force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
+                point = ground_point(force[i], moment)
+                if point is None:
+                    fallen[i] = True
+                else:
+                    cop[i] = point
             moving = run[~fallen[run]]
             if moving.size:
                 x_next[moving] = process(x[moving], tau[moving])
@@ -170,17 +170,3 @@ class RigidPlant(Plant):
                                             np.nan),
                          heel_contact=contact.copy(), toe_contact=contact.copy(), fallen=fallen,
                          fall_offset=np.where(fallen, 0.0, np.nan), zmp=cop.copy())
-
-    @staticmethod
-    def _wrench_per_run(model: pin.Model, data: pin.Data, x: np.ndarray, acc: np.ndarray, run: np.ndarray,
-                        force: np.ndarray, cop: np.ndarray, fallen: np.ndarray) -> None:
-        """The ground wrench and CoP by Pinocchio, one run at a time (a model the closed form does
-        not fit); the plant's own model and data, made together: checked once, not per run."""
-        constants = _wrench_constants(model)
-        for i in run:
-            force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
-            point = ground_point(force[i], moment)
-            if point is None:
-                fallen[i] = True
-            else:
-                cop[i] = point

@@ -398,14 +398,3 @@ def summary(model: pin.Model) -> str:
         lines.append(f"  joint {j} {model.names[j]:<13} q[{i}:{i + nq}] limits "
                      + ", ".join(f"[{a:+.2f}, {b:+.2f}]" for a, b in zip(lo, hi)))
     return "\n".join(lines)
-
-
-def is_revolute_y_chain(model: pin.Model) -> bool:
-    """Whether ``model`` is a serial chain of revolute joints about y whose placements are pure
-    translations, joint j moving q[j - 1] (the stance-rooted model): the planar closed forms of
-    :class:`t2biped.loop.batch_kinematics.PlanarChain` and :class:`t2biped.robot.zmp.PlanarWrench`."""
-    if model.nq != model.njoints - 1:
-        return False
-    return all(model.joints[j].shortname() == "JointModelRY" and model.parents[j] == j - 1
-               and model.joints[j].idx_q == j - 1
-               and np.array_equal(model.jointPlacements[j].rotation, np.eye(3)) for j in range(1, model.njoints))

@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ShapeError
-from .model import as_vector, call_checked, is_revolute_y_chain
+from .model import as_vector, call_checked
 
 
 def ground_point(force: np.ndarray, moment: np.ndarray) -> np.ndarray | None:
@@ -186,90 +186,3 @@ def mzsm(x_zmp_series: np.ndarray, heel: np.ndarray | float, toe: np.ndarray | f
     if series.ndim == 0 or series.shape[-1] == 0:
         raise ShapeError("x_zmp_series needs at least one sample on its last axis")
     return margin(series, heel, toe).mean(axis=-1)
-
-
-class PlanarWrench:
-    r"""The ground wrench of the welded model (:func:`t2biped.robot.zmp.ground_wrench`) for a batch.
-
-    The centroidal momentum rate in closed form for plane motion: with link j's
-    absolute angular rate and acceleration :math:`\omega_j = \sum_{k \le j} \dot q_k`,
-    :math:`\alpha_j = \sum_{k \le j} \ddot q_k`, a vector :math:`w = R(\theta) r` fixed
-    to a link moves as :math:`\ddot w = \alpha (w_z, -w_x) - \omega^2 (w_x, w_z)`, so the
-    joint origins' and the bodies' CoM accelerations accumulate along the chain. Then
-    :math:`\dot P = \sum m_j a_j` and the angular momentum rate about the moving CoM c
-    is :math:`\sum m_j (c_j - c) \times a_j + I_{yy,j} \alpha_j e_y` (each body's y axis a
-    principal axis: no products of inertia with y); the ground supplies
-    F = dP/dt - m g and, about O, c x (dP/dt - m g) + dL/dt, plus the welded bodies'
-    static wrench, as :func:`~t2biped.robot.zmp._ground_wrench_unchecked`. Not
-    Pinocchio's operations: equal to its result to rounding (``tests/test_batch_kinematics.py``:
-    1e-12 relative), elementwise and sums over the links only, so a state's
-    result does not depend on its batch.
-    """
-
-    def __init__(self, model: pin.Model) -> None:
-        js = range(1, model.njoints)
-        self._t = np.array([model.jointPlacements[j].translation for j in js])
-        self._m = np.array([model.inertias[j].mass for j in js])
-        self._r = np.array([model.inertias[j].lever for j in js])
-        self._Iyy = np.array([model.inertias[j].inertia[1, 1] for j in js])
-        self._y = np.cumsum(self._t[:, 1]) + self._r[:, 1]          # plane motion: every body's y is fixed
-        self._mass = float(self._m.sum())
-        self._com_y = float((self._m * self._y).sum() / self._mass)
-        self._constants = _wrench_constants(model)
-
-    @classmethod
-    def of(cls, model: pin.Model) -> "PlanarWrench | None":
-        """The closed form for ``model``, or None where it does not apply (not a revolute-y
-        chain, or a body with a product of inertia involving y)."""
-        if not is_revolute_y_chain(model):
-            return None
-        for j in range(1, model.njoints):
-            inertia = model.inertias[j].inertia
-            if inertia[0, 1] != 0.0 or inertia[1, 2] != 0.0:
-                return None
-        return cls(model)
-
-    def wrench(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(force (n, 3) N, moment about O (n, 3) N m) at states (Q, V) with accelerations A, (n, nv) each."""
-        n = Q.shape[0]
-        rot = np.empty(Q.shape, dtype=complex)
-        rot.real, rot.imag = np.cos(Q), np.sin(Q)
-        rot = np.cumprod(rot, axis=1)
-        c, s = rot.real, rot.imag
-        om, al = np.cumsum(V, axis=1), np.cumsum(A, axis=1)
-        zero, one = np.zeros((n, 1)), np.ones((n, 1))
-        c_p, s_p = np.concatenate([one, c[:, :-1]], axis=1), np.concatenate([zero, s[:, :-1]], axis=1)
-        om_p, al_p = np.concatenate([zero, om[:, :-1]], axis=1), np.concatenate([zero, al[:, :-1]], axis=1)
-        tx, tz = self._t[:, 0], self._t[:, 2]
-        ux, uz = c_p * tx + s_p * tz, c_p * tz - s_p * tx             # R(theta_{j-1}) t_j
-        px, pz = np.cumsum(ux, axis=1), np.cumsum(uz, axis=1)
-        apx = np.cumsum(al_p * uz - om_p ** 2 * ux, axis=1)           # joint origins' accelerations
-        apz = np.cumsum(-al_p * ux - om_p ** 2 * uz, axis=1)
-        rx, rz = self._r[:, 0], self._r[:, 2]
-        wx, wz = c * rx + s * rz, c * rz - s * rx                      # R(theta_j) lever_j
-        cx, cz = px + wx, pz + wz
-        acx, acz = apx + al * wz - om ** 2 * wx, apz - al * wx - om ** 2 * wz
-        m, M = self._m, self._mass
-        com_x, com_z, com_y = (m * cx).sum(axis=1) / M, (m * cz).sum(axis=1) / M, self._com_y
-        dPx, dPz = (m * acx).sum(axis=1), (m * acz).sum(axis=1)
-        dx, dz, dy = cx - com_x[:, None], cz - com_z[:, None], self._y - com_y
-        Lx = (m * dy * acz).sum(axis=1)
-        Ly = (m * (dz * acx - dx * acz)).sum(axis=1) + (self._Iyy * al).sum(axis=1)
-        Lz = -(m * dy * acx).sum(axis=1)
-        g0, g1, g2, f0, f1, f2, m0, m1, m2 = self._constants
-        fx, fy, fz = dPx - M * g0, np.full(n, -M * g1), dPz - M * g2
-        force = np.stack([fx + f0, fy + f1, fz + f2], axis=1)
-        moment = np.stack([(com_y * fz - com_z * fy) + Lx + m0, (com_z * fx - com_x * fz) + Ly + m1,
-                           (com_x * fy - com_y * fx) + Lz + m2], axis=1)
-        return force, moment
-
-
-def ground_points(force: np.ndarray, moment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`t2biped.robot.zmp.ground_point` for a batch: (points (n, 2) m, valid (n,) bool);
-    where the vertical force is not > 0 (no ZMP) the point is NaN and ``valid`` False."""
-    fz = force[:, 2]
-    valid = fz > 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        points = np.stack([-moment[:, 1] / fz, moment[:, 0] / fz], axis=1)
-    points[~valid] = np.nan
-    return points, valid
