@@ -158,12 +158,10 @@ def _weighted_sum(x: np.ndarray, weights: np.ndarray, K: np.ndarray, acc: np.nda
                   out: np.ndarray) -> np.ndarray:
     """x + sum_j weights[j] K[j] into ``out`` (``out`` may be ``x``); K (s, M), x, acc, out (M,).
 
-    Elementwise, never a BLAS product: BLAS kernels round a column differently depending on
-    where it falls in the batch (vector body or tail, with or without FMA), so a state's result
-    would depend on its batch. ``einsum`` accumulates the products in j, one element at a time,
-    from 0: the products and sums of ``w_0 K_0 + w_1 K_1 + ...`` in that order (a zero weight
-    adds +-0 to a finite sum: no change), so a run gives the same numbers alone and in a
-    lockstep batch, and the same as the term-by-term sum it replaced."""
+    Elementwise, never a BLAS product (BLAS rounds a column by where it falls in the batch:
+    vector body or tail, with or without FMA). ``einsum`` accumulates in j, element by element,
+    from 0: ``w_0 K_0 + w_1 K_1 + ...`` in that order (a zero weight adds +-0 to a finite sum),
+    so a run gives the same numbers alone and in any batch, and the term-by-term sum's."""
     if not weights.size:
         return np.add(x, 0.0, out=out)
     _einsum("j,jm->m", weights, K[:weights.size], out=acc)
@@ -194,9 +192,8 @@ class BipedProcess:
     aba_backend : {"auto", "pool", "loop"}
         How a batch of ABA evaluations is run (see :data:`ABA_BACKENDS`).
     aba_threads : int
-        Threads for the "pool" backend. Default 1: on the 2-core test
-        machine 2 OpenMP threads made a 25-state batch ~30x *slower*
-        (~1 ms vs 36 us), the batches being far too small to split.
+        Threads for the "pool" backend. Default 1: 2 OpenMP threads made a 25-state
+        batch ~30x *slower* on the 2-core test machine (~1 ms vs 36 us).
 
     Calling ``proc(X, u)``: ``X`` (N, 2 nv) or (2 nv,) states [q (rad),
     qdot (rad/s)]; ``u`` torque (N·m), (nv,) for all states or (N, nv) per
@@ -286,9 +283,8 @@ class BipedProcess:
     def _acceleration_into(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
         """:meth:`acceleration` written into ``out`` (N, nv), which may be a strided view; tau (N, nv)."""
         if self._pool is not None:
-            # Pinocchio takes (nv, N) column batches: the transposes of row-major (N, nv)
-            # arrays (or of their column slices, an outer stride) are exactly that; it writes
-            # into out's transpose in place.
+            # Pinocchio takes (nv, N) column batches: the transposes of row-major (N, nv) arrays
+            # or of their column slices (an outer stride); it writes into out's transpose.
             pin.abaInParallel(self.aba_threads, self._pool, q.T, v.T, tau.T, out.T)
         else:
             aba, model, data = pin.aba, self.model, self.data
@@ -313,10 +309,8 @@ class BipedProcess:
         x <- x + h sum_i b_i k_i. One batched ABA per stage.
         """
         X2, single = self._states(X)
-        N = X2.shape[0]
-        u = self._torque(u, N)
-        if u.ndim == 1:
-            u = np.repeat(u[None, :], N, axis=0)  # one (N, nv) torque batch for every stage
+        u = self._torque(u, X2.shape[0])
+        u = np.repeat(u[None, :], X2.shape[0], axis=0) if u.ndim == 1 else u  # (N, nv) for every stage
         x = self._integrate(np.array(X2), u)
         return x[0] if single else x
 
@@ -330,10 +324,9 @@ class BipedProcess:
         return self._stage_weights
 
     def _integrate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The RK steps of :meth:`__call__` on ``x`` (N, 2 nv), an array of its own (updated in
-        place), ``u`` (N, nv): the stage sums by :func:`_weighted_sum` on flat views of buffers
-        made once per call; ABA reads the stage state's column slices and writes straight into
-        the stage's slot of K (no per-stage arrays or copies beyond K's velocity half)."""
+        """The RK steps of :meth:`__call__` on ``x`` (N, 2 nv, its own: updated in place), ``u``
+        (N, nv): stage sums by :func:`_weighted_sum` into buffers made once per call; ABA reads
+        the stage state's column slices and writes into the stage's slot of K."""
         N, nv, stages = x.shape[0], self.nv, self.tableau.stages
         rows, final = self._weights()
         K = np.empty((stages, N, self.nx))
@@ -341,14 +334,24 @@ class BipedProcess:
         K_flat, x_flat, xi_flat = K.reshape(stages, -1), x.reshape(-1), xi.reshape(-1)
         slots = [(K[i, :, :nv], K[i, :, nv:]) for i in range(stages)]
         halves = ((x[:, :nv], x[:, nv:]), (xi[:, :nv], xi[:, nv:]))  # stage 0 reads x, the others xi
+        # the (nv, N) column batches Pinocchio takes: transposed views, made once
+        halves_t = tuple((q.T, v.T) for q, v in halves)
+        slots_t = [a.T for _, a in slots]
+        u_t, pool, aba = u.T, self._pool, pin.abaInParallel
         for _ in range(self.substeps):
             for i, weights in enumerate(rows):
                 if i:
                     _weighted_sum(x_flat, weights, K_flat, acc, xi_flat)
-                q, v = halves[i > 0]
-                np.copyto(slots[i][0], v)
-                self._acceleration_into(q, v, u, slots[i][1])
+                np.copyto(slots[i][0], halves[i > 0][1])
+                if pool is not None:
+                    q_t, v_t = halves_t[i > 0]
+                    aba(self.aba_threads, pool, q_t, v_t, u_t, slots_t[i])
+                else:
+                    q, v = halves[i > 0]
+                    self._acceleration_into(q, v, u, slots[i][1])
             _weighted_sum(x_flat, final, K_flat, acc, x_flat)
+        if pool is not None:
+            self.n_aba_calls += N * stages * self.substeps
         return x
 
     step = __call__

@@ -45,6 +45,7 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, heel
     """
     out: list = []
     n_samples = plan.t.shape[0]
+    config_dict = config.to_dict()  # once for the batch: each RunRecord keeps its own JSON copy of it
     for b, run in enumerate(state.runs):
         if run.error is not None:
             if errors == "raise":
@@ -72,5 +73,5 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, heel
                 **({"touchdown_pull_impulse": run.pull_impulse} if run.pull_impulse else {}),
                 "planned_samples": int(n_samples), "torque_noise_std": tau_sigma.tolist()}
         meta.update(run_metrics(arrays, heel, toe, meta))
-        out.append(RunRecord(arrays=arrays, config=config.to_dict(), seed=run.seed, meta=meta))
+        out.append(RunRecord(arrays=arrays, config=config_dict, seed=run.seed, meta=meta))
     return out

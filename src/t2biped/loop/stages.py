@@ -41,6 +41,7 @@ from ..control.joint import _computed_torque_unchecked, _triangles
 from ..gait import set_trunk_pitch, trunk_reference
 from ..robot.model import _total_com_unchecked, check_data, total_com
 from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
+from ..trunk import TrunkCompensator
 from .estimators import EstimatorBank
 from .state import BatchState
 
@@ -151,6 +152,19 @@ class LookAhead:
         state.rec["x_lookahead"][idx, k] = state.source[idx]
 
 
+def _scalar_compensator(flc: Any) -> Callable[[float, float], float] | None:
+    """A :class:`~t2biped.trunk.TrunkCompensator`'s map on Python floats, bypassing its
+    0-d array wrapping: the same three double additions around the FLC's own scalar path
+    (bit for bit, ~5 us less a call); None for any other compensator (called as given)."""
+    from ..trunk import TrunkCompensator
+
+    if type(flc) is not TrunkCompensator:
+        return None
+    inner, fm = flc.flc, flc.frame_map
+    hip, ankle, trunk = float(fm.hip_shift), float(fm.ankle_shift), float(fm.trunk_shift)
+    return lambda x_hip, x_ankle: inner(float(x_hip) + hip, float(x_ankle) + ankle) + trunk
+
+
 @dataclass
 class TrunkTarget:
     """Fuzzy trunk control: FK of the look-ahead -> (hip x, swing-ankle x) -> trunk target -> lean.
@@ -169,10 +183,12 @@ class TrunkTarget:
     max_lean: float
 
     _ids: tuple = field(init=False, repr=False)
+    _scalar: Any = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
         self._ids = (self.model.getJointId("stance_hip"), self.model.getFrameId("swing_ankle"))
+        self._scalar = _scalar_compensator(self.flc)
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx = state.idx
@@ -180,17 +196,20 @@ class TrunkTarget:
             return
         model, data = self.model, self.data
         hip, ankle = self._ids
+        flc = self._scalar or self.flc
         for b in idx:
             # the two landmarks the FLC reads (t2biped.robot.model.landmarks "hip" and "swing_ankle"):
             # the joint placements and the one frame, the same numbers as all frames' FK
             pin.forwardKinematics(model, data, state.source[b, :6])
             pin.updateFramePlacement(model, data, ankle)
-            state.flc_inputs[b, k] = (data.oMi[hip].translation[0], data.oMf[ankle].translation[0])
+            x_hip, x_ankle = data.oMi[hip].translation[0], data.oMf[ankle].translation[0]
+            state.flc_inputs[b, k] = (x_hip, x_ankle)
             # One scalar inference per run (~12 us), not one batched call: the
             # batched path's matrix products round differently with the batch
             # size (1e-17), and the closed loop would carry that into a run's
-            # numbers; this way a run is the same alone and in any batch.
-            state.trunk_target[b, k] = float(self.flc(state.flc_inputs[b, k, 0], state.flc_inputs[b, k, 1]))
+            # numbers (the particle filter's resampling turns 1e-17 into 1e-8);
+            # this way a run is the same alone and in any batch.
+            state.trunk_target[b, k] = float(flc(x_hip, x_ankle))
         state.lean[idx, k] = trunk_reference(state.trunk_target[idx, k], self.plan.hip[state.target_sample, 0],
                                              self.params, max_lean=self.max_lean)
 
