@@ -53,3 +53,20 @@ def test_unchecked_paths_equal_the_public_functions_bit_for_bit() -> None:
     for i in range(16):
         assert np.array_equal(h[i], pin.rnea(model, data, Q[i], V[i], np.zeros(6)))
         assert np.isfinite(computed_torque(model, data, Q[i], V[i], Q[i], V[i], V[i])).all()
+
+
+def test_believed_zmp_of_the_batched_aba_equals_the_single_aba_one() -> None:
+    """The believed ZMP's acceleration comes from one ``abaInParallel`` for the batch; recomputed
+    here from the record (belief x_est, torque tau) with ``pin.aba`` per sample: the same ZMP to
+    1e-12 m (the two ABAs differ by a few ulps), and the same validity flag."""
+    from t2biped.loop.stages import believed_zmp
+
+    model = stance_model()
+    data = model.createData()
+    rec = simulate_many(SimConfig(), [0, 5])[1]
+    x_est, tau = rec["x_est"], rec["tau"]
+    for k in range(0, x_est.shape[0], 4):
+        a = pin.aba(model, data, x_est[k, :6], x_est[k, 6:], tau[k])
+        point, valid = believed_zmp(model, data, x_est[k], a)
+        np.testing.assert_allclose(rec["zmp_believed"][k], point, rtol=0, atol=1e-12)
+        assert bool(rec["zmp_believed_valid"][k]) == valid
