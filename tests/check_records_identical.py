@@ -105,6 +105,9 @@ def compare(before: dict, after: dict, tol: float = 0.0, worst: dict | None = No
 
 
 def main(argv: list[str]) -> int:
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0 if argv else 2
     tol = 0.0
     if "--tol" in argv:
         i = argv.index("--tol")

@@ -14,8 +14,13 @@ from t2biped.records.run_files import load_run, record_differences
 from t2biped.sim import simulate
 
 #: Arrays the records gained after the base commit (new quantities, new names): the
-#: support interval the margin is taken against (issue 19). The rest stays bit for bit.
+#: support interval the margin is taken against (issue 19). The rest stays bit for bit
+#: but for ROUNDED_SINCE.
 ADDED_SINCE = ("support",)
+#: Arrays whose operation order changed after the base commit, to rounding: the believed ZMP's
+#: acceleration is one ``abaInParallel`` for the batch (issue 24), a few ulps from ``pin.aba``;
+#: recorded, never fed back. Within 1e-12 m.
+ROUNDED_SINCE = ("zmp_believed", "margin_believed")
 
 SAME_MACHINE = json.loads((ref.DATA / "reference_fingerprint.json").read_text())["fingerprint"] == ref.fingerprint()
 
@@ -36,8 +41,11 @@ def test_loop_record_equals_the_base_commit(estimator: str) -> None:
         assert set(added) <= set(ADDED_SINCE), added
         for name in added:  # no foot measures its support on the welded plant: the stance sole
             assert (now[name] == [now.meta["heel_x"], now.meta["toe_x"]]).all(), name
-        diffs = [d for d in record_differences(now, saved) if not d.startswith("array names differ")]
+        diffs = [d for d in record_differences(now, saved) if not d.startswith("array names differ")
+                 and not any(d.startswith(f"array {name!r}") for name in ROUNDED_SINCE)]
         assert diffs == [] and set(saved.names) <= set(now.names)
+        for name in ROUNDED_SINCE:
+            np.testing.assert_allclose(now[name], saved[name], rtol=0, atol=1e-12, err_msg=name)
     else:
         for name in ("x_true", "x_est", "tau", "zmp_true", "margin"):
             _assert_same(getattr(now, name), getattr(saved, name), name)

@@ -95,6 +95,8 @@ class RigidPlant(Plant):
                 self._groups.append((members, BipedProcess(m, dt=dt, substeps=substeps), m, m.createData()))
         else:
             self._groups.append((np.arange(self.n_runs), self.process, model, self.data))
+        # each group's gravity and static-body wrench (its own model's), made once: not per step
+        self._constants = [_wrench_constants(g[2]) for g in self._groups]
         self._impact_params = [self.params] * self.n_runs if run_params is None else list(run_params)
         self._x = np.zeros((self.n_runs, 12))
 
@@ -144,14 +146,13 @@ class RigidPlant(Plant):
         cop = np.full((B, 2), np.nan)
         fallen = np.zeros(B, dtype=bool)
         x_next = x.copy()
-        for members, process, model, data in self._groups:
+        for (members, process, model, data), constants in zip(self._groups, self._constants):
             run = members[active[members]]
             if not run.size:
                 continue
             acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
                                             tau[run])
             # the plant's own model and data, made together: checked once, not per run and sample
-            constants = _wrench_constants(model)
             for i in run:
                 force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
                 point = ground_point(force[i], moment)
