@@ -38,10 +38,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.joint import _computed_torque_unchecked, _triangles
+from ..control.trunk import TrunkCompensator
 from ..gaits.paper_step import set_trunk_pitch, trunk_reference
 from ..robot.model import _total_com_unchecked, check_data, total_com
 from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
-from ..trunk import TrunkCompensator
 from .estimators import EstimatorBank
 from .state import BatchState
 
@@ -153,10 +153,10 @@ class LookAhead:
 
 
 def _scalar_compensator(flc: Any) -> Callable[[float, float], float] | None:
-    """A :class:`~t2biped.trunk.TrunkCompensator`'s map on Python floats, bypassing its
+    """A :class:`~t2biped.control.trunk.TrunkCompensator`'s map on Python floats, bypassing its
     0-d array wrapping: the same three double additions around the FLC's own scalar path
     (bit for bit, ~5 us less a call); None for any other compensator (called as given)."""
-    from ..trunk import TrunkCompensator
+    from ..control.trunk import TrunkCompensator
 
     if type(flc) is not TrunkCompensator:
         return None
