@@ -334,7 +334,7 @@ def tracked_touchdown():
     """The true state at the first touch-down of a noise-free 3-step paper
     walk on the welded plant (computed torque): the tracking error leaves
     the landing foot about 1 mm through the floor, pitched about 1 deg."""
-    import t2biped.dynamics.touchdown as exchange_module
+    import t2biped.plants.rigid as exchange_module  # the welded plant's handle on touchdown_map
     from t2biped.gaits.paper_step import GaitParams
     from t2biped.sim import SimConfig, simulate
 

@@ -200,7 +200,7 @@ def test_compare_types_on_the_walk_end_to_end(tmp_path, fuzzy_walk_stand_in):
 def test_a_candidate_lean_out_of_reach_scores_as_a_fall_not_a_crash(monkeypatch):
     """A lean that needs the hip out of the legs' reach raises ReachError from the plan (a user's preset is
     refused with it); a tuner's candidate that does is an infeasible point: 0 steps, a fall, MZSM -half sole."""
-    import t2biped.sim as sim
+    import t2biped.tuning.walk_objective as walk_objective
     from t2biped.errors import ReachError
     from t2biped.gaits.preview import PreviewGaitParams, plan_preview_walk
     from t2biped.tuning.walk_objective import walk_outcomes
@@ -211,7 +211,7 @@ def test_a_candidate_lean_out_of_reach_scores_as_a_fall_not_a_crash(monkeypatch)
     def unplannable(config, seed):
         plan_preview_walk(PreviewGaitParams(steps=1), lean=lambda frames: np.full(len(frames["hip"]), 0.6))
 
-    monkeypatch.setattr(sim, "simulate", unplannable)
+    monkeypatch.setattr(walk_objective, "simulate", unplannable)
     config = SimConfig.from_dict(_ctc("srukf") | {"controller": "t2flc", "preset": "walk"})
     steps, fell, mzsm = walk_outcomes(config, [0, 1])
     assert steps.tolist() == [0, 0] and fell.tolist() == [True, True]

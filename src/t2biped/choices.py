@@ -8,6 +8,9 @@ plant, estimator and controller names come from the one table of names,
 
 from .loop.registry import CONTROLLER_KINDS, ESTIMATOR_KINDS, GAIT_KINDS, PLANT_KINDS
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 CONTROLLERS = tuple(CONTROLLER_KINDS)
 #: Controllers with fuzzy trunk compensation.
 FLC_CONTROLLERS = tuple(name for name, kind in CONTROLLER_KINDS.items() if kind.fuzzy)

@@ -21,6 +21,9 @@ from .choices import CONTROLLERS, ESTIMATORS, GAITS
 from .cliparser import Parser
 from .errors import SimulationError, T2BipedError
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 EXIT_USAGE = 2
 DESCRIPTION = """\
 The biped of Wang et al. (2013), type-2 fuzzy trunk control on SRUKF state

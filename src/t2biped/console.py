@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import sys
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 __all__ = ["main", "EXIT_INTERRUPTED"]
 
 #: Exit status after SIGINT (128 + 2), as t2biped.cli.

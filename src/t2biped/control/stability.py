@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.optimize import minimize
 
-from .joint import ComputedTorqueGains, PID
 from ..dynamics.process import BipedProcess
 from ..robot.model import mass_matrix
+from .joint import PID, ComputedTorqueGains
 
 
 def spectral_radius(matrix: np.ndarray) -> float:
@@ -72,7 +73,6 @@ def search_pid_gains(process: BipedProcess, plan, samples: tuple[int, ...] = (0,
     around the best point. Returns (radius, pid). Measured on the default
     robot and gait: 1.076, i.e. no stabilizing gains were found.
     """
-    from scipy.optimize import minimize
 
     dt = process.dt
     points = [(plan.q[k], plan.qd[k], plan.qdd[k]) for k in samples]

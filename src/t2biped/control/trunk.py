@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..fuzzy import load_preset
 
 #: Distance (m) from the paper's (read) input frame, the lift-off ankle, to
 #: the stance ankle: Table 2's y_trunk ~ y_hip - 0.1 m.
@@ -58,7 +59,6 @@ def paper_frame_map(hip_path: tuple[float, float], swing_path: tuple[float, floa
     """Frame map of the ``paper`` preset for a gait with the given hip and
     swing-ankle x ranges (m, stance-ankle frame): centre the paper's hip
     sets on our hip path, read the ankle in the lift-off frame."""
-    from ..fuzzy import load_preset
 
     preset = load_preset("paper") if preset is None else preset
     hip = set_centres(preset, "hip")

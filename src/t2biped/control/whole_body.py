@@ -40,7 +40,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ParameterError
+from ..robot.model import load_urdf, sagittal_base
 from ..robot.params import DEFAULT_PARAMS, BipedParams
+from ..robot.urdf import generate
 
 __all__ = ["WholeBodyGains", "WholeBodyController", "walker_model", "SOLES"]
 
@@ -92,8 +94,6 @@ class WholeBodyGains:
 def walker_model(params: BipedParams = DEFAULT_PARAMS) -> pin.Model:
     """Stance-rooted biped on the sagittal base (PX, PZ, RY) of its stance sole point (nq = nv = 9),
     with frames ``stance_sole`` and ``swing_sole`` at the sole points under the ankles."""
-    from ..robot.model import load_urdf, sagittal_base
-    from ..robot.urdf import generate
 
     model = load_urdf(generate(params, root="stance"), sagittal_base(), "base")
     model.gravity = pin.Motion(np.array([0.0, 0.0, -params.gravity]), np.zeros(3))

@@ -23,6 +23,11 @@ from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
+from scipy.integrate import solve_ivp
+
+from ..robot.model import stance_model
+from ..sim import SimConfig, simulate_many
+from .process import BipedProcess
 
 __all__ = ["IntegratorError", "sample_states", "measure", "choose", "PLANT_BAR", "FILTER_BAR",
            "run_benchmark", "format_report", "CANDIDATES"]
@@ -55,7 +60,6 @@ class IntegratorError:
 def sample_states(seeds: Sequence[int] = (0, 1), every: int = 4, sigma_points: bool = True
                   ) -> tuple[np.ndarray, np.ndarray]:
     """States and held torques (N, 12), (N, 6) from closed-loop runs (see module doc)."""
-    from ..sim import SimConfig, simulate_many
 
     X, U = [], []
     for reading in ("model", "state", "torque"):
@@ -76,7 +80,6 @@ def sample_states(seeds: Sequence[int] = (0, 1), every: int = 4, sigma_points: b
 
 
 def _reference(model: pin.Model, X: np.ndarray, U: np.ndarray, dt: float) -> np.ndarray:
-    from scipy.integrate import solve_ivp
 
     data = model.createData()
     out = np.empty_like(X)
@@ -91,8 +94,6 @@ def _reference(model: pin.Model, X: np.ndarray, U: np.ndarray, dt: float) -> np.
 def measure(X: np.ndarray | None = None, U: np.ndarray | None = None, dt: float = 0.025,
             candidates: Sequence[tuple[str, int]] = CANDIDATES) -> list[IntegratorError]:
     """Per-sample error of each candidate against DOP853 on the states X with torques U."""
-    from .process import BipedProcess
-    from ..robot.model import stance_model
 
     if X is None or U is None:
         X, U = sample_states()

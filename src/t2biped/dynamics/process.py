@@ -56,6 +56,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ParameterError, ShapeError
+from ..robot.model import stance_model
 
 __all__ = ["BipedProcess", "MeasurementModel", "TABLEAUS", "DEFAULT_DT", "DEFAULT_SUBSTEPS",
            "DEFAULT_INTEGRATOR", "RungeKuttaTableau", "ABA_BACKENDS"]
@@ -169,7 +170,6 @@ def _weighted_sum(x: np.ndarray, weights: np.ndarray, K: np.ndarray, acc: np.nda
 
 
 def _default_model() -> pin.Model:
-    from ..robot.model import stance_model
 
     return stance_model()
 

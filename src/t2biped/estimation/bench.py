@@ -31,16 +31,25 @@ is imported lazily (optional dependency); without it its entry is ``None``.
 
 from __future__ import annotations
 
+import os
 import platform
 import time
 from typing import Any, Callable
 
 import numpy as np
+import pinocchio
+import pinocchio as pin
+import scipy
+from scipy.linalg import expm
 
+from ..dynamics.process import BipedProcess, MeasurementModel
+from .batch import BatchSRUKF
 from .ekf import EKF
 from .pf import ParticleFilter
 from .srukf import SRUKF
 from .ukf import UKF
+
+# Imports inside functions are lazy on purpose: filterpy (the peer the benchmark compares with) is optional.
 
 __all__ = ["run_benchmark", "format_report", "linear12_model"]
 
@@ -55,7 +64,6 @@ def linear12_model(m: int = 6) -> dict[str, Any]:
     natural frequencies 1 ... 6 rad/s, damping ratio 0.05, exact ZOH
     discretization over T = 0.025 s; positions measured (``m = 6``) or the
     whole state, y = x + v like the biped (``m = 12``)."""
-    from scipy.linalg import expm
 
     if m not in (6, 12):
         raise ValueError(f"m must be 6 (positions) or 12 (the whole state), got {m!r}")
@@ -196,9 +204,7 @@ def _bench_linear(repeats: int, seed: int, rounds: int, m: int = 6) -> dict[str,
 
 
 def _bench_biped(repeats: int, seed: int, rounds: int) -> dict[str, Any]:
-    import pinocchio as pin
 
-    from ..dynamics.process import BipedProcess, MeasurementModel
 
     proc = BipedProcess()
     meas = MeasurementModel(dim_x=proc.nx)
@@ -250,7 +256,6 @@ def _bench_biped(repeats: int, seed: int, rounds: int) -> dict[str, Any]:
 def _biped_truth(proc: Any, x0: np.ndarray, q_ref: np.ndarray, Q: np.ndarray, R: np.ndarray, steps: int,
                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Torques and measurements y = x + v of a computed-torque loop around ``q_ref``."""
-    import pinocchio as pin
 
     model, data, nv, n = proc.model, proc.model.createData(), proc.nv, proc.nx
     kp, kd = 25.0, 10.0  # computed-torque gains of the truth's loop (1/s^2, 1/s)
@@ -278,7 +283,6 @@ def _bench_batched(repeats: int, seed: int, rounds: int, batch_sizes: tuple[int,
     round as the filter. Steps per pass: min(repeats, max(5, 2000 // B)).
     """
     from ..dynamics.process import BipedProcess
-    from .batch import BatchSRUKF
 
     proc = BipedProcess()
     n, nv = proc.nx, proc.nv
@@ -358,9 +362,7 @@ def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3,
     if int(rounds) != rounds or rounds < 1:
         raise ValueError(f"rounds must be a positive integer, got {rounds!r}")
     repeats, rounds = int(repeats), int(rounds)
-    import os
 
-    import scipy
 
     lin = _bench_linear(repeats, seed, rounds)
     lin12 = _bench_linear(repeats, seed, rounds, m=12)
@@ -396,7 +398,6 @@ def run_benchmark(repeats: int = 200, seed: int = 0, rounds: int = 3,
         fp_version = filterpy.__version__
     except ImportError:
         fp_version = None
-    import pinocchio
 
     meta = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
             "pinocchio": pinocchio.__version__, "filterpy": fp_version, "machine": platform.machine(),

@@ -51,6 +51,8 @@ from ..errors import ParameterError, ShapeError
 from ._linalg import solve_lower
 from .base import Estimator, MeasurementFunction, NumericalError, ProcessModel, psd_tolerance
 
+# Imports inside functions are lazy on purpose: threadpoolctl is optional.
+
 __all__ = ["ParticleFilter", "systematic_resample"]
 
 

@@ -82,7 +82,6 @@ from typing import Any, Callable, Literal
 import numpy as np
 
 from ._linalg import qr_upper, solve_lower, solve_upper, tril_sign_normalized
-from ..errors import ShapeError
 from .base import (Estimator, MeanFunction, MeasurementFunction, ProcessModel, Residual, _read_only,
                    as_covariance, as_sqrt)
 from .cholupdate import CholeskyUpdateError, cholupdate_or_refactor

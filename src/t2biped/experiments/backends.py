@@ -18,6 +18,8 @@ from typing import Any, Sequence
 from .runs import DEFAULT_RETRIES, MAX_CHUNK, RunResult, RunSpec, _lockstep_key, _worker_chunk, run_chunk
 from .watchdog import Watched, watch_parent
 
+# Imports inside functions are lazy on purpose: joblib, tqdm and Dask load only with the backend that uses them.
+
 __all__ = ["Backend"]
 
 @dataclass(frozen=True)

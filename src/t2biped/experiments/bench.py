@@ -18,9 +18,13 @@ import platform
 import time
 from typing import Any, Sequence
 
+from ..sim import SimConfig
+from ..tuning.objective import Objective
+from ..tuning.params import ParamSpace
 from .configs import PAPER_NOISE, table3_configs
 from .runner import Backend, RunSpec, run_grid
 from .table3 import table3_specs
+from .walk import walk_specs
 
 __all__ = ["run_scaling_benchmark", "run_benchmark", "format_report"]
 
@@ -83,10 +87,6 @@ def run_lockstep_benchmark(n_seeds: int = 10, *, readings: Sequence[str] = ("mod
     * one tuning evaluation (the objective of ``t2biped tune``: 4 seeds of
       T2FLC + SRUKF, paper noise).
     """
-    from ..sim import SimConfig
-    from ..tuning.objective import Objective
-    from ..tuning.params import ParamSpace
-    from .walk import walk_specs
 
     specs = table3_specs(table3_configs(), [0.0, PAPER_NOISE], range(n_seeds), readings=readings)
     serial = Backend(jobs=1)

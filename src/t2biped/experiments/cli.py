@@ -54,6 +54,9 @@ from .cli_args import (_common, _int_at_least, _list_of, _positive_int, _preset_
                        _steps, _variance, add_backend_arguments, add_physics_arguments, backend_from_args,
                        model_error_arg, store_from_args)
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 __all__ = ["add_parsers", "backend_from_args", "store_from_args", "resume_command", "cmd_table3",
            "cmd_filters", "cmd_sweep"]
 

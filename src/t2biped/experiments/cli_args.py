@@ -15,6 +15,9 @@ from ..argtypes import int_at_least, int_in_range, path_arg
 from ..choices import MAX_STEPS, NOISE_READINGS, PLANTS
 from .store import BUSY_TIMEOUT_S
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 __all__ = ["add_backend_arguments", "add_physics_arguments", "backend_from_args", "store_from_args",
            "model_error_arg"]
 

@@ -13,7 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Sequence
 
+from ..choices import CONTROLLERS, ESTIMATORS, PRESETS, is_preset_file
 from ..loop.registry import controller_kind, estimator_kind
+
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
 
 __all__ = [
     "ConfigSpec", "parse_config", "parse_config_list", "parse_noise_list", "table3_configs",
@@ -57,14 +61,12 @@ class ConfigSpec:
     preset: str = "paper"
 
     def __post_init__(self) -> None:
-        from ..choices import CONTROLLERS, ESTIMATORS, PRESETS
 
         if self.controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {self.controller!r}; choose from {', '.join(CONTROLLERS)}")
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {self.estimator!r}; choose from {', '.join(ESTIMATORS)}")
         if self.preset not in PRESETS:
-            from ..choices import is_preset_file
 
             if not is_preset_file(self.preset):
                 raise ValueError(f"unknown fuzzy preset {self.preset!r}; choose from {', '.join(PRESETS)} "

@@ -44,6 +44,7 @@ from .configs import (
     figure3_estimator,
 )
 from .output import atomic_write_text, ensure_dir, fmt, fmt_ci, markdown_table, write_csv
+from .plots import figure3, figure4, placeholder_figure
 from .result import ExperimentResult
 from .runner import _KINDS, Backend, GridResult, RunSpec, run_grid
 from .store import prepare_store
@@ -194,7 +195,6 @@ def run_filters(n_seeds: int = 100, *, first_seed: int = 0, estimators: Sequence
     ``store``, ``resume``, ``fresh``, ``partial``: as in
     :func:`~t2biped.experiments.table3.run_table3`.
     """
-    from .plots import figure3, figure4, placeholder_figure
 
     if n_seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {n_seeds}")

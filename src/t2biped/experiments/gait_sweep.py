@@ -21,7 +21,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..gaits.preview import PreviewGaitParams
+from ..walk.loop import walk_preview
 from .output import atomic_write_text, ensure_dir, markdown_table, save_figure, write_csv
+from .plots import _figure
 
 __all__ = ["GAIT_SWEEP_COLUMNS", "gait_sweep", "write_gait_sweep", "gait_sweep_figure"]
 
@@ -39,8 +42,6 @@ def gait_sweep(step_lengths: Sequence[float] = (0.04, 0.06, 0.08, 0.10, 0.12, 0.
                step_times: Sequence[float] = (0.8,), com_heights: Sequence[float] = (0.26,),
                plants: Sequence[str] = ("mujoco", "rigid"), steps: int = 10, progress=None) -> list[dict[str, Any]]:
     """One row per (plant, step time, CoM height, step length, double-support fraction)."""
-    from ..gaits.preview import PreviewGaitParams
-    from ..walk.loop import walk_preview
 
     rows = []
     T = PreviewGaitParams().sample_time
@@ -75,7 +76,6 @@ def gait_sweep(step_lengths: Sequence[float] = (0.04, 0.06, 0.08, 0.10, 0.12, 0.
 
 def gait_sweep_figure(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     """Heat maps of steps walked (colour) with the min single-support margin (mm) in each cell."""
-    from .plots import _figure
 
     panels = sorted({(r["plant"], r["step_time"], r["com_height"]) for r in rows})
     lengths = sorted({r["step_length"] for r in rows})

@@ -16,6 +16,8 @@ import numpy as np
 from .configs import FIGURE3_JOINTS, PAPER_FIG4_MSE, PAPER_FIG4_NOTE, PAPER_FIG4_TIME
 from .output import save_figure
 
+# Imports inside functions are lazy on purpose: matplotlib loads only when a figure is drawn.
+
 __all__ = ["figure3", "figure4", "sweep_figure", "placeholder_figure", "survival_figure", "SURVIVAL_OFFSET"]
 
 _OURS = "#1f77b4"

@@ -21,7 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from .. import sim
+from ..dynamics.process import BipedProcess
 from ..loop.registry import estimator_kind
+from ..records.run_files import RunRecord
+from ..robot.model import stance_model
+from ..sim import SimConfig, simulate
+from .summary import summary_from_record
 
 __all__ = ["replay_estimator", "run_replay"]
 
@@ -36,9 +42,6 @@ def replay_estimator(record: Any, config: Any,
     (seconds) and the estimator's ``n_recoveries`` count (as simulate
     records it).
     """
-    from .. import sim
-    from ..dynamics.process import BipedProcess
-    from ..robot.model import stance_model
 
     target = replace(config, estimator=estimator)
     filter_kwargs = {} if target.filter_substeps is None else {"substeps": target.filter_substeps}
@@ -106,9 +109,6 @@ def run_replay(spec: Any) -> tuple[dict[str, Any], dict[str, float], Any]:
     replaced by the replayed estimator's, so that ``summarize`` on it gives
     the summary back.
     """
-    from ..records.run_files import RunRecord
-    from ..sim import SimConfig, simulate
-    from .summary import summary_from_record
 
     target = spec.options.get("replay_estimator")
     config = SimConfig.from_dict(dict(spec.config))

@@ -72,6 +72,9 @@ import os
 import time
 from typing import TYPE_CHECKING, Iterable
 
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
+
 if TYPE_CHECKING:  # pragma: no cover
     from .store import ResultStore
 

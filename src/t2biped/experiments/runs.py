@@ -19,6 +19,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .summary import SUMMARY_KEYS, summary_from_record
 
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
+
 __all__ = ["RunSpec", "RunResult", "GridResult", "GridInterrupted", "run_spec", "run_chunk",
            "summary_from_record", "run_file_name", "MAX_CHUNK", "SUMMARY_KEYS", "DEFAULT_RETRIES"]
 

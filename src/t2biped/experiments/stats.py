@@ -15,6 +15,9 @@ from typing import Iterable
 
 import numpy as np
 
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
+
 __all__ = ["MeanCI", "mean_ci", "RateCI", "rate_ci"]
 
 

@@ -86,9 +86,24 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
-from .store_faults import (BUSY_TIMEOUT_S, DEFAULT_STORE_NAME, EXIT_TEMPFAIL, EXIT_USAGE,  # noqa: F401
-                           StoreError, StoreTarget, StoreUnavailable, _check_row, _rollback, _tampered,
-                           _unavailable, check_store_path)
+from .. import __version__
+from .store_faults import (  # noqa: F401
+    BUSY_TIMEOUT_S,
+    DEFAULT_STORE_NAME,
+    EXIT_TEMPFAIL,
+    EXIT_USAGE,
+    StoreError,
+    StoreTarget,
+    StoreUnavailable,
+    _check_row,
+    _rollback,
+    _tampered,
+    _unavailable,
+    check_store_path,
+)
+
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
 
 if TYPE_CHECKING:  # pragma: no cover
     from .runs import RunResult, RunSpec
@@ -162,7 +177,6 @@ def code_fingerprint() -> str:
 
 
 def _version() -> str:
-    from .. import __version__
 
     return __version__
 

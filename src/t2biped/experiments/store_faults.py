@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import T2BipedError
+from .summary import SUMMARY_KEYS
 
 __all__ = ["StoreError", "StoreUnavailable", "StoreTarget", "check_store_path", "DEFAULT_STORE_NAME",
            "BUSY_TIMEOUT_S", "EXIT_TEMPFAIL", "EXIT_USAGE"]
@@ -170,7 +171,6 @@ def _check_row(path: Path, where: str, kind: str, summary: Any, timing: Any, err
                error: Any, saved: Any, save_error: Any) -> None:
     """Refuse a stored row that this code could not have written (a
     tampered file): the types every reader of a result relies on."""
-    from .summary import SUMMARY_KEYS
 
     if not isinstance(timing, dict) or not all(_is_number(v) for v in timing.values()):
         raise _tampered(path, where, "its timing is not an object of numbers")

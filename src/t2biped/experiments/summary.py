@@ -5,6 +5,9 @@ from __future__ import annotations
 
 from typing import Any
 
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
+
 __all__ = ["SUMMARY_KEYS", "WALK_METRIC_KEYS", "summary_from_record"]
 
 #: The walk metrics a preview-gait run adds to its summary, under "walk" (from the record's

@@ -34,6 +34,9 @@ from .runner import Backend, GridResult, RunSpec, run_grid
 from .store import prepare_store
 from .table3 import RUN_COLUMNS, partial_header, run_line, runs_rows
 
+# Imports inside functions are lazy on purpose: the command line imports this module to build its parsers, and
+# the simulation (Pinocchio) and SciPy load on first use.
+
 __all__ = ["DEFAULT_SWEEP_CONFIGS", "variance_grid", "sweep_specs", "sweep_rows",
            "break_points", "run_sweep", "SweepResult", "SWEEP_COLUMNS"]
 

@@ -29,6 +29,8 @@ import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 
+import numpy as np
+
 __all__ = ["TimedEstimator", "TimedBatchEstimator", "RunShare", "TimerProbe", "estimator_timer"]
 
 
@@ -74,7 +76,6 @@ class TimedBatchEstimator:
     each call's time equally among the runs active in it (per-run arrays)."""
 
     def __init__(self, inner: Any) -> None:
-        import numpy as np
 
         B = int(inner.n_runs)
         for name, value in (("_inner", inner), ("predict_s", np.zeros(B)), ("update_s", np.zeros(B)),

@@ -26,7 +26,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .output import ensure_dir, fmt_ci, markdown_table, save_figure, write_csv, atomic_write_text
+from ..fuzzy import load_preset
+from ..sim import SimConfig
+from ..tuning.run import HOLDOUT_FIRST_SEED, held_out, held_out_named, tune
+from .output import atomic_write_text, ensure_dir, fmt_ci, markdown_table, save_figure, write_csv
+from .plots import _figure as new_figure
 
 __all__ = ["run_type_comparison", "TypeComparison", "COLUMNS"]
 
@@ -51,9 +55,6 @@ def run_type_comparison(out_dir: str | Path, *, readings: Sequence[str] = ("mode
                         noise: float = 1e-3, backend: Any = None, progress: bool | None = None,
                         log: Any = print) -> TypeComparison:
     """Tune and compare (module docstring); returns the rows and writes the files into ``out_dir``."""
-    from ..sim import SimConfig
-    from ..fuzzy import load_preset
-    from ..tuning.run import HOLDOUT_FIRST_SEED, held_out, held_out_named, tune
 
     out = ensure_dir(out_dir)
     presets_dir = ensure_dir(out / "presets")
@@ -109,7 +110,6 @@ def _markdown(rows, budget, train_seeds, holdout, estimator, noise) -> str:
 
 
 def _figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
-    from .plots import _figure as new_figure
 
     readings = list(dict.fromkeys(r["reading"] for r in rows))
     fig = new_figure(4.0 * len(readings), 6.0)

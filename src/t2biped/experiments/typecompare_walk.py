@@ -34,8 +34,16 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from scipy.stats import t
 
+from ..choices import PRESETS
+from ..errors import ParameterError
+from ..loop.config import SimConfig
+from ..tuning.run import HOLDOUT_FIRST_SEED
+from ..tuning.walk_objective import tune_walk, walk_stats
 from .output import atomic_write_text, ensure_dir, fmt_ci, markdown_table, write_csv
+from .runner import RunSpec, run_grid
+from .typecompare import TypeComparison
 from .walk_preview_grid import refusal, resolve_presets
 
 __all__ = ["run_walk_type_comparison", "welch_ci", "verdict", "WALK_COLUMNS"]
@@ -51,7 +59,6 @@ def welch_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> tup
     """mean(a) - mean(b) and its Welch ``level`` interval: d +/- t_{nu} sqrt(s_a^2/n_a + s_b^2/n_b), nu the
     Welch-Satterthwaite degrees of freedom. Both samples constant: a zero-width interval; fewer than two
     values in either: NaN bounds."""
-    from scipy.stats import t
 
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if x.size == 0 or y.size == 0:
@@ -82,7 +89,6 @@ def _held_out(configs: dict[str, dict[str, Any]], seeds: Sequence[int], half_sol
               progress: bool | None) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
     """Per controller name: (steps walked, fell, MZSM, failed runs) on the held-out seeds, through run_grid.
     A run that raised walked 0 steps, fell, and has MZSM -half_sole (as in the objective)."""
-    from .runner import RunSpec, run_grid
 
     specs = [RunSpec(config=config, seed=int(s), group=name) for name, config in configs.items() for s in seeds]
     grid = run_grid(specs, backend, progress=progress, desc="held out")
@@ -123,8 +129,6 @@ def _cell(out: Path, cell: dict[str, Any], base: dict[str, Any], *, template: st
           train_seeds: int, hold: list[int], seed: int, backend: Any, progress: bool | None,
           log: Any) -> list[dict[str, Any]]:
     """Tune T1 and T2 in one cell, walk the held-out seeds, return its rows."""
-    from ..loop.config import SimConfig
-    from ..tuning.walk_objective import tune_walk, walk_stats
 
     sim_config = SimConfig.from_dict({**base, "model_error": 0.0})
     files = {}
@@ -155,10 +159,6 @@ def run_walk_type_comparison(out_dir: str | Path, *, plants: Sequence[str] = ("r
                              estimator: str = "srukf", noise: float = 1e-3, template: str | None = None,
                              backend: Any = None, progress: bool | None = None, log: Any = print) -> Any:
     """Tune and compare on the walk (module docstring); returns the rows and writes the files."""
-    from ..choices import PRESETS
-    from ..errors import ParameterError
-    from ..tuning.run import HOLDOUT_FIRST_SEED
-    from .typecompare import TypeComparison
 
     (template,), note = resolve_presets([template] if template else None)
     if template not in PRESETS:

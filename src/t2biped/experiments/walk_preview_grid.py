@@ -40,6 +40,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, PRESETS
+from ..errors import ParameterError
+from ..loop.config import SimConfig
 from ..loop.registry import estimator_kind
 from .configs import ConfigSpec
 from .output import ensure_dir, fmt_ci, markdown_table
@@ -73,7 +76,6 @@ PREVIEW_WALK_COLUMNS = [
 
 def resolve_presets(presets: Sequence[str] | None) -> tuple[list[str], str]:
     """The fuzzy rows' presets and a note: 'walk' becomes 'calibrated' while it is not a preset yet."""
-    from ..choices import PRESETS
 
     wanted = list(presets) if presets else [DEFAULT_PRESET]
     if DEFAULT_PRESET in wanted and DEFAULT_PRESET not in PRESETS:
@@ -86,7 +88,6 @@ def resolve_presets(presets: Sequence[str] | None) -> tuple[list[str], str]:
 def preview_configs(controllers: Sequence[str], estimators: Sequence[str],
                     presets: Sequence[str]) -> list[ConfigSpec]:
     """controller x estimator, the fuzzy controllers once per preset (ValueError naming a bad name)."""
-    from ..choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS
 
     for name, values, allowed in (("--controllers", controllers, CONTROLLERS),
                                   ("--estimators", estimators, ESTIMATORS)):
@@ -100,8 +101,6 @@ def preview_configs(controllers: Sequence[str], estimators: Sequence[str],
 
 def refusal(config: dict[str, Any]) -> str | None:
     """None if ``SimConfig`` takes ``config``; else why not, as a skipped row says it."""
-    from ..errors import ParameterError
-    from ..loop.config import SimConfig
 
     try:
         SimConfig.from_dict(dict(config))

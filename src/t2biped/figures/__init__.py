@@ -48,6 +48,9 @@ from typing import Any, Callable, Sequence
 from ._progress import _Bar
 from .drawing import _reading_label, draw_stick, replay_screenshot, step_gif, stick_points, strip_figure, walk_gif  # noqa: F401
 
+# Imports inside functions are lazy on purpose: `t2biped figures --help` imports this package, and each image
+# step loads its own code (matplotlib, the experiments) when it draws.
+
 __all__ = ["IMAGES", "TODO", "STRIP_READINGS", "FiguresReport", "make_figures", "stick_points",
            "draw_stick", "strip_figure", "step_gif", "walk_gif", "walk_record", "replay_screenshot", "main_job_config",
            "strip_config"]

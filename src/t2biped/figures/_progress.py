@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import sys
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 
 class _Bar:
     """Progress on stderr: a tqdm bar on a terminal; without one (a log, CI), plain lines.

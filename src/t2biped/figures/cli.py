@@ -7,6 +7,9 @@ from typing import Any
 
 from . import FAILED_RUNS_NOTE, IMAGES, make_figures
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 
 def _cmd_figures(args: Any) -> int:
     only = None

@@ -11,6 +11,9 @@ from typing import Any
 
 import numpy as np
 
+# Imports inside functions are lazy on purpose: matplotlib, PIL and the models load only when a figure is drawn
+# (the command line imports this module).
+
 __all__ = ["stick_points", "draw_stick", "strip_figure", "step_gif", "walk_gif", "replay_screenshot"]
 
 _TRUE = "#1f5fbf"

@@ -38,6 +38,8 @@ from t2biped.fuzzy.t1flc import T1FLC
 from t2biped.fuzzy.t2flc import T2FLC
 from t2biped.fuzzy.type_reduction import km_cos
 
+# Imports inside functions are lazy on purpose: pyit2fls (the peer the benchmark compares with) is optional.
+
 __all__ = ["run_benchmark", "format_report", "TARGETS"]
 
 TARGETS: dict[str, float] = {

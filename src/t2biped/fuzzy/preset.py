@@ -60,9 +60,12 @@ from typing import Any, Mapping
 
 from t2biped.errors import ParameterError
 from t2biped.fuzzy._toml import _toml_key, _toml_value
-from t2biped.records.safe_files import check_input_file
-from t2biped.parselimits import nesting_depth
 from t2biped.fuzzy.sets import IT2GaussianUncertMean
+from t2biped.parselimits import nesting_depth
+from t2biped.records.safe_files import atomic_write, check_input_file, check_output_path
+
+# Imports inside functions are lazy on purpose: tomllib, or tomli before Python 3.11, only when a preset file is
+# read.
 
 __all__ = [
     "Variable",
@@ -372,7 +375,6 @@ def write_preset(preset: "FuzzyPreset | Mapping[str, Any]", path: str | os.PathL
     """Write ``preset`` as TOML at ``path`` (must end in .toml), atomically
     (temporary file, then rename); return the path. A bad path raises
     :class:`~t2biped.errors.PathError` naming it."""
-    from t2biped.records.safe_files import atomic_write, check_output_path
 
     target = check_output_path(path, "preset file")
     if target.suffix.lower() != ".toml":

@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ParameterError, ReachError
+from ..robot.model import _total_com_unchecked, stance_model
 from ..robot.params import BipedParams
 from .paper_step import joints_from_links, leg_ik, leg_ik_derivatives
 
@@ -18,7 +19,6 @@ __all__ = ["hip_for_com"]
 
 @lru_cache(maxsize=4)
 def _stance(params: BipedParams) -> tuple[pin.Model, pin.Data]:
-    from ..robot.model import stance_model
 
     model = stance_model(params)
     return model, model.createData()
@@ -45,7 +45,6 @@ def _joints(params: BipedParams, hip: np.ndarray, st_x: np.ndarray, sw: np.ndarr
 def _multibody_com(params: BipedParams, q: np.ndarray, st_x: np.ndarray) -> np.ndarray:
     # the fixed point calls this some 80,000 times a plan: the unchecked path (q comes from the
     # IK, finite and of the model's size; the model and data are this module's own)
-    from ..robot.model import _total_com_unchecked
 
     model, data = _stance(params)
     out = np.empty((q.shape[0], 2))

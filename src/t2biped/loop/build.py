@@ -10,12 +10,18 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from ..choices import is_preset_file
+from ..control.trunk import FrameMap, TrunkCompensator, paper_frame_map
+from ..dynamics.process import BipedProcess
+from ..estimation import EKF, SRUKF, UKF, ParticleFilter
+from ..estimation.batch import BatchEKF, BatchSRUKF, BatchUKF, jacobian_per_run
+from ..fuzzy import load_preset
 from ..gaits.paper_step import GaitParams
 from ..robot.model import mass_matrix
 from .config import SimConfig
@@ -59,7 +65,6 @@ def torque_noise(config: SimConfig, model: pin.Model, x0: np.ndarray,
         inertia = np.diag(mass_matrix(model, model.createData(), x0[:6]))
         sigma = math.sqrt(config.rate_noise) * inertia / config.gait.dt
     if process is None:
-        from ..dynamics.process import BipedProcess
 
         process = BipedProcess(model, dt=config.gait.dt)
     _, G = process.jacobian(x0, tau0)
@@ -111,28 +116,24 @@ def make_estimator(config: SimConfig, process, x0: np.ndarray, rng_seed: np.rand
 
 def srukf(config: SimConfig, process, Q, R, x0, P0, seed: int):
     """The SRUKF (:class:`t2biped.estimation.SRUKF`) on the full-state measurement."""
-    from ..estimation import SRUKF
 
     return SRUKF(process, _identity, Q, R, x0, P0)
 
 
 def ukf(config: SimConfig, process, Q, R, x0, P0, seed: int):
     """The UKF (:class:`t2biped.estimation.UKF`)."""
-    from ..estimation import UKF
 
     return UKF(process, _identity, Q, R, x0, P0)
 
 
 def ekf(config: SimConfig, process, Q, R, x0, P0, seed: int):
     """The EKF (:class:`t2biped.estimation.EKF`) with the process model's exact state Jacobian."""
-    from ..estimation import EKF
 
     return EKF(process, _identity, Q, R, x0, P0, F_jac=process.state_jacobian, H_jac=lambda x: np.eye(12))
 
 
 def particle_filter(config: SimConfig, process, Q, R, x0, P0, seed: int, **proposal):
     """The bootstrap particle filter (``config.n_particles``), drawing from ``seed``."""
-    from ..estimation import ParticleFilter
 
     return ParticleFilter(process, _identity, Q, R, x0, P0, n_particles=config.n_particles, seed=seed,
                           **proposal)
@@ -161,19 +162,16 @@ def make_batch_estimator(config: SimConfig, process, x0: np.ndarray, n_runs: int
 
 
 def batch_srukf(process, Q, R, x0, P0, n_runs: int):
-    from ..estimation.batch import BatchSRUKF
 
     return BatchSRUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
 
 
 def batch_ukf(process, Q, R, x0, P0, n_runs: int):
-    from ..estimation.batch import BatchUKF
 
     return BatchUKF(process, _identity, Q, R, x0, P0, n_runs=n_runs)
 
 
 def batch_ekf(process, Q, R, x0, P0, n_runs: int):
-    from ..estimation.batch import BatchEKF, jacobian_per_run
 
     return BatchEKF(process, _identity, Q, R, x0, P0, F_jac=jacobian_per_run(process.state_jacobian),
                     H_jac=_eye_jacobians, n_runs=n_runs)
@@ -186,7 +184,6 @@ def make_flc(config: SimConfig):
         return None
     stamp = None
     if is_preset_file(config.preset):
-        import os
 
         stamp = os.stat(config.preset).st_mtime_ns  # a rewritten preset file is read again
     return _cached_flc(config.controller, config.preset, config.gait, stamp)
@@ -199,8 +196,6 @@ def _cached_flc(controller: str, preset: str, gait: GaitParams, stamp: int | Non
 
 
 def _build_flc(config: SimConfig):
-    from ..control.trunk import FrameMap, TrunkCompensator, paper_frame_map
-    from ..fuzzy import load_preset
 
     flc = resolve(controller_kind(config.controller).flc).from_preset(config.preset)
     if config.preset == "paper":

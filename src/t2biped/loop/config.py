@@ -11,8 +11,9 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from ..choices import CONTROLLERS, ESTIMATORS, FLC_CONTROLLERS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
+from ..choices import CONTROLLERS, ESTIMATORS, GAITS, NOISE_READINGS, PLANTS, PRESETS, is_preset_file
 from ..control.joint import ComputedTorqueGains, PIDGains
+from ..dynamics.exchange import SUPPORTS
 from ..errors import ParameterError
 from ..gaits.paper_step import GaitParams
 from ..gaits.preview import PreviewGaitParams
@@ -150,7 +151,6 @@ class SimConfig:
     biped: BipedParams = field(default_factory=BipedParams)
 
     def __post_init__(self) -> None:
-        from ..dynamics.exchange import SUPPORTS
 
         if isinstance(self.preset, str) and self.preset.endswith(".toml") and not is_preset_file(self.preset):
             raise ParameterError(f"SimConfig.preset: no preset file {self.preset!r}")

@@ -26,6 +26,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..estimation.base import NumericalError
+from ..estimation.batch import BatchStepError
 from .state import BatchState
 
 __all__ = ["EstimatorBank", "BatchedBank", "PerRunBank", "batch_call", "NUMERICAL_FAILURES"]
@@ -43,7 +44,6 @@ def batch_call(call: Callable[[np.ndarray], None], mask: np.ndarray,
     names its runs: those fail (``fail(b, exc)``) and the step is repeated
     for the others. Any other numerical error is resolved one run at a time.
     """
-    from ..estimation.batch import BatchStepError
 
     sel = mask.copy()
     while sel.any():

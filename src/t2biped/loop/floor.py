@@ -40,8 +40,17 @@ from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
+from threadpoolctl import threadpool_limits
 
+from ..choices import NOISE_READINGS
+from ..control.joint import feedforward_torques
+from ..experiments.configs import PAPER_NOISE, table3_configs
+from ..experiments.runner import Backend, run_grid
+from ..experiments.runs import _deduplicate
+from ..experiments.table3 import table3_specs
+from .config import SimConfig
 from .floor_report import format_report
+from .lockstep import _setup, build_parts, build_stages, initial_state, run_stages, simulate_many
 
 __all__ = ["AbaCounter", "count_batch", "price_aba", "run_benchmark", "format_report", "TARGET_RUN",
            "TARGET_GRID"]
@@ -138,7 +147,6 @@ def count_batch(config: Any, seeds: Sequence[int]) -> dict[str, Any]:
     themselves: ``process_n_aba`` (the filter's and look-ahead's
     :class:`~t2biped.dynamics.process.BipedProcess`), ``plant_n_aba`` (the plant's).
     """
-    from .lockstep import build_parts, build_stages, initial_state, run_stages
 
     seeds = list(seeds)
     parts = build_parts(config, seeds)
@@ -179,23 +187,18 @@ def count_batch(config: Any, seeds: Sequence[int]) -> dict[str, Any]:
 
 
 def _grid_specs(n_seeds: int, configs: Sequence[Any] | None) -> list:
-    from ..choices import NOISE_READINGS
-    from ..experiments.configs import PAPER_NOISE, table3_configs
-    from ..experiments.table3 import table3_specs
 
     configs = table3_configs() if configs is None else list(configs)
     return table3_specs(configs, [0.0, PAPER_NOISE], range(n_seeds), readings=NOISE_READINGS)
 
 
 def _run_grid(specs: list) -> Any:
-    from ..experiments.runner import Backend, run_grid
 
     return run_grid(specs, Backend(jobs=1), progress=False)
 
 
 def count_grid(specs: list) -> dict[str, Any]:
     """Every ABA evaluation of Table 3's grid run serially (``run_grid``), counted."""
-    from ..experiments.runs import _deduplicate
 
     with AbaCounter() as counter:
         _run_grid(specs)
@@ -257,9 +260,6 @@ def price_aba(sizes: Sequence[int], rounds: int = 3) -> dict[str, Any]:
 
 
 def _pricer() -> _Pricer:
-    from ..control.joint import feedforward_torques
-    from .config import SimConfig
-    from .lockstep import _setup
 
     config = SimConfig()
     model, plan = _setup(config.biped, config.gait)
@@ -293,10 +293,7 @@ def run_benchmark(n_runs: int = 16, rounds: int = 5, grid_seeds: int = 10, grid_
                   grid_configs: Sequence[Any] | None = None, config: Any = None,
                   grid: bool = True) -> dict[str, Any]:
     """Count, price and time both workloads (module docstring); a dict for :func:`format_report`."""
-    from threadpoolctl import threadpool_limits
 
-    from .config import SimConfig
-    from .lockstep import simulate_many
 
     config = SimConfig() if config is None else config
     seeds = list(range(n_runs))

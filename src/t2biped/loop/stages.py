@@ -156,7 +156,6 @@ def _scalar_compensator(flc: Any) -> Callable[[float, float], float] | None:
     """A :class:`~t2biped.control.trunk.TrunkCompensator`'s map on Python floats, bypassing its
     0-d array wrapping: the same three double additions around the FLC's own scalar path
     (bit for bit, ~5 us less a call); None for any other compensator (called as given)."""
-    from ..control.trunk import TrunkCompensator
 
     if type(flc) is not TrunkCompensator:
         return None

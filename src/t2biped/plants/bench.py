@@ -33,6 +33,7 @@ from ..gaits.paper_step import GaitParams, GaitPlan, plan_step
 from ..loop.registry import PLANT_KINDS
 from ..robot.mjcf import ContactParams
 from ..robot.model import stance_model
+from ..sim import SimConfig, simulate_many
 from .mujoco import MujocoPlant
 from .plant import Plant
 from .rigid import RigidPlant
@@ -128,7 +129,6 @@ def bench_plants(batch_sizes: tuple[int, ...] = (1, 20), samples: int | None = N
 def bench_closed_loop(batch_sizes: tuple[int, ...] = (1, 10), repeats: int = 2) -> list[dict]:
     """Wall time per run of the whole Figure 2 loop (:func:`t2biped.sim.simulate_many`,
     T2FLC + SRUKF, calibrated preset, noise-free) on each plant: what a user waits for."""
-    from ..sim import SimConfig, simulate_many
 
     rows = []
     for batch in batch_sizes:

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..dynamics.exchange import mirror_q
 from ..errors import ParameterError, ShapeError
 from ..robot.mjcf import DEFAULT_CONTACT, ContactParams, generate_mjcf
 from ..robot.params import DEFAULT_PARAMS, BipedParams
@@ -218,7 +219,6 @@ class MujocoPlant(Plant):
         Both feet are the same box, so the old stance foot simply becomes the
         body called ``swing_foot``.
         """
-        from ..dynamics.exchange import mirror_q
 
         B = self.n_runs
         out = Exchange(stance_x=np.full(B, np.nan), energy_lost=np.full(B, np.nan),

@@ -34,9 +34,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..dynamics.exchange import SUPPORTS
 from ..dynamics.process import BipedProcess
+from ..dynamics.touchdown import touchdown_map
 from ..errors import ParameterError, ShapeError
+from ..robot.model import stance_model
 from ..robot.params import BipedParams
+from ..robot.uncertainty import plant_params_for_seed
 from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point
 from .plant import Exchange, Plant, PlantStep
 
@@ -56,7 +60,6 @@ class RigidPlant(Plant):
         draw each run's robot under model error (``config.model_error``, ``payload``)."""
         run_params = None
         if config.model_error or config.payload:
-            from ..robot.uncertainty import plant_params_for_seed
 
             seeds = range(n_runs) if seeds is None else seeds
             run_params = [plant_params_for_seed(config.biped, config.model_error, config.payload, int(s))
@@ -67,7 +70,6 @@ class RigidPlant(Plant):
     def __init__(self, model: pin.Model, dt: float, n_runs: int = 1, substeps: int = 10,
                  params: BipedParams | None = None, support: str = "auto",
                  run_params: "list[BipedParams] | None" = None) -> None:
-        from ..dynamics.exchange import SUPPORTS
 
         if support not in SUPPORTS:
             raise ParameterError(f"support must be one of {SUPPORTS}, got {support!r}")
@@ -84,7 +86,6 @@ class RigidPlant(Plant):
         # nominal geometry, which model error does not change.
         self._groups: list[tuple[np.ndarray, BipedProcess, pin.Model, pin.Data]] = []
         if run_params is not None:
-            from ..robot.model import stance_model
 
             if len(run_params) != self.n_runs:
                 raise ParameterError(f"run_params needs {self.n_runs} entries, got {len(run_params)}")
@@ -108,7 +109,6 @@ class RigidPlant(Plant):
         self.stance_x = np.zeros(self.n_runs)
 
     def exchange(self, mask: np.ndarray) -> Exchange:
-        from ..dynamics.touchdown import touchdown_map
 
         B = self.n_runs
         out = Exchange(stance_x=self.stance_x.copy(), energy_lost=np.full(B, np.nan),

@@ -47,7 +47,7 @@ import pinocchio as pin
 
 from ..control.whole_body import walker_model
 from ..dynamics.exchange import mirror_q
-from ..robot.model import stance_model
+from ..robot.model import stance_model, total_com
 from ..robot.params import BipedParams
 from ..robot.zmp import ground_wrench
 
@@ -109,7 +109,6 @@ class RigidWalkPlant:
         return (np.concatenate([[self.x_st, 0.0, 0.0], self.q]), np.concatenate([np.zeros(3), self.v]))
 
     def world_com(self, q: np.ndarray | None = None) -> np.ndarray:
-        from ..robot.model import total_com
 
         _, c = total_com(self.model, self.data, self.q if q is None else q)
         return c + np.array([self.x_st, 0.0, 0.0])
@@ -244,7 +243,7 @@ class RigidWalkPlant:
 
     def _feet(self, tau: np.ndarray) -> dict:
         """Forces and CoPs of both feet at the start of the hold."""
-        p, m, d = self.params, self.model, self.data
+        m, d = self.model, self.data
         a = self._acc(self.q, self.v, tau)
         sw_f = np.zeros(3)
         sw_m = np.zeros(3)
@@ -263,7 +262,7 @@ class RigidWalkPlant:
         return {"fz": fz, "fx": fx, "cop": cop, "a": a}
 
     def step(self, tau: np.ndarray, contacts: np.ndarray, share: float) -> dict:
-        p, m, d = self.params, self.model, self.data
+        m, d = self.model, self.data
         tau = np.asarray(tau, float)
         pin.framesForwardKinematics(m, d, self.q)
         fr = self._frames

@@ -20,6 +20,9 @@ from ..choices import NOISE_READING_TEXT
 from ..loop.registry import controller_kind, estimator_kind, plant_kind
 from .run_files import RunRecord
 
+# Imports inside functions are lazy on purpose: the walk's formatter (t2biped.walk.loop) loads only for a walk's
+# report.
+
 __all__ = ["run_report", "walk_report", "GLOSSARY", "WIDTH"]
 
 #: Line width of the report (characters).

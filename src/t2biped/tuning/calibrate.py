@@ -38,13 +38,14 @@ import numpy as np
 from scipy.optimize import brentq, lsq_linear
 
 from ..control.trunk import FrameMap, paper_frame_map, set_centres
-from ..fuzzy import load_preset
+from ..fuzzy import T2FLC, load_preset
 from ..fuzzy.preset import PRESET_DIR
 from ..gaits.paper_step import GaitParams, plan_step, set_trunk_pitch
 from ..records.safe_files import atomic_write, check_output_path
 from ..robot.model import landmarks, stance_model
 from ..robot.params import BipedParams
 from ..robot.zmp import zmp
+from ..sim import SimConfig, simulate
 
 #: Ridge weight of the prior c0 in the consequent fit (m^2 per m^2).
 RIDGE = 1e-2
@@ -151,8 +152,6 @@ def _preset(hip: dict, ankle: dict, paper, fm: FrameMap, centres: np.ndarray) ->
 def calibrated_preset_dict(gait: GaitParams | None = None, params: BipedParams | None = None,
                            ridge: float = RIDGE, refinements: int = REFINEMENTS) -> dict:
     """The calibrated preset as a dict in the fuzzy preset schema (our frames)."""
-    from ..fuzzy import T2FLC
-    from ..sim import SimConfig, simulate
 
     gait = GaitParams() if gait is None else gait
     params = BipedParams() if params is None else params

@@ -48,10 +48,12 @@ from ..control.trunk import paper_frame_map, set_centres
 from ..errors import ParameterError
 from ..fuzzy import load_preset, preset_from_dict
 from ..fuzzy.preset import PRESET_DIR
+from ..gaits.preview import PreviewGaitParams, plan_preview_walk
 from ..records.safe_files import atomic_write, check_output_path
 from ..robot.model import stance_model
 from ..robot.params import BipedParams
 from ..robot.zmp import zmp
+from ..walk.loop import walk_preview
 from ..walk.trunk import walk_paths
 from .calibrate import REFINEMENT_GAIN, RIDGE, TARGET_MARGIN, _preset, _shifted, fit_centres, rule_basis, to_toml
 
@@ -113,7 +115,6 @@ def _walk_dict(hip, ankle, paper, fm, centres) -> dict:
 
 def _score(gait, params: BipedParams, preset: dict, plant: str):
     """(steps walked, min margin, MZSM) of the noise-free T2FLC walk, and its arrays (None: no plan)."""
-    from ..walk.loop import walk_preview
 
     try:
         r = walk_preview(gait, plant, params, controller="t2flc", preset=preset_from_dict(preset))
@@ -126,7 +127,6 @@ def _score(gait, params: BipedParams, preset: dict, plant: str):
 def walk_preset_dict(gait=None, params: BipedParams | None = None, ridge: float = RIDGE,
                      refinements: int = WALK_REFINEMENTS, plant: str = WALK_PLANT) -> dict:
     """The ``walk`` preset as a dict in the fuzzy preset schema (our frames)."""
-    from ..gaits.preview import PreviewGaitParams, plan_preview_walk
 
     gait = PreviewGaitParams(steps=WALK_STEPS) if gait is None else gait
     params = BipedParams() if params is None else params

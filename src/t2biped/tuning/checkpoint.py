@@ -5,14 +5,17 @@ a resumed run draws exactly the numbers an uninterrupted one would (:mod:`t2bipe
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy
 
 from t2biped.errors import ParameterError
+from t2biped.records.safe_files import atomic_write, check_input_file
 
 __all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "load_checkpoint", "problem_hash"]
 
@@ -26,7 +29,6 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     the path is unusable, ParameterError naming the file and the field if
     it is not a checkpoint or a field has the wrong type or value. Checks
     against a particular run (shapes, settings, problem) are :func:`~t2biped.tuning.optimizer.optimize`'s."""
-    from t2biped.records.safe_files import check_input_file
 
     p = check_input_file(path, "checkpoint file")
     if p.stat().st_size > MAX_CHECKPOINT_BYTES:
@@ -115,7 +117,6 @@ def _check_fields(data: dict[str, Any], p: Path) -> None:
 
 def problem_hash(problem: Any) -> str:
     """Hex SHA-256 of ``problem`` as sorted-key JSON."""
-    import hashlib
 
     text = json.dumps(problem, sort_keys=True, separators=(",", ":"), default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -130,7 +131,6 @@ def _diff_keys(a: Any, b: Any) -> list[str]:
 
 def _write_checkpoint(path: Path, solver: Any, settings: dict, problem: dict, generation: int,
                       history: list[float]) -> None:
-    from t2biped.records.safe_files import atomic_write
 
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "settings": settings,
             "problem": problem, "problem_hash": problem_hash(problem),
@@ -148,7 +148,6 @@ def _write_checkpoint(path: Path, solver: Any, settings: dict, problem: dict, ge
 def _restore(solver: Any, data: dict, where: Path) -> None:
     for attr in ("_nfev", "_random_population_index", "population", "population_energies"):
         if not hasattr(solver, attr):
-            import scipy
 
             raise RuntimeError(f"scipy {scipy.__version__}'s DifferentialEvolutionSolver has no {attr!r}: "
                                f"resuming {where} is not supported with this scipy")

@@ -9,6 +9,9 @@ from typing import Any
 from ..argtypes import int_at_least, path_arg
 from ..choices import ESTIMATORS, NOISE_READINGS, PLANTS
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 __all__ = ["add_tune_parser"]
 
 

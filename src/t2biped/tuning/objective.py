@@ -52,6 +52,8 @@ import numpy as np
 
 from t2biped.control.trunk import FrameMap, TrunkCompensator
 from t2biped.errors import ParameterError, SimulationError
+from t2biped.fuzzy import T1FLC, T2FLC
+from t2biped.sim import SimConfig, simulate_many, summarize
 from t2biped.tuning.params import KINDS, ParamSpace
 
 __all__ = ["evaluate", "score", "Objective", "controller_for", "run_outcomes"]
@@ -59,7 +61,6 @@ __all__ = ["evaluate", "score", "Objective", "controller_for", "run_outcomes"]
 
 def controller_for(preset: Any, kind: str):
     """The in-memory controller of a preset: T2FLC for ``kind="t2"``, T1FLC for ``"t1"``."""
-    from t2biped.fuzzy import T1FLC, T2FLC
 
     if kind not in KINDS:
         raise ParameterError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -80,7 +81,6 @@ def _check_seeds(seeds: Sequence[int]) -> list[int]:
 
 
 def _config_for(sim_config: Any, kind: str, model_error: float | None, payload: float | None):
-    from t2biped.sim import SimConfig
 
     if not isinstance(sim_config, SimConfig):
         raise ParameterError(f"sim_config must be a t2biped.sim.SimConfig, got {type(sim_config).__name__}")
@@ -106,7 +106,6 @@ def _config_for(sim_config: Any, kind: str, model_error: float | None, payload: 
 def run_outcomes(results: Sequence[Any], half_sole: float) -> tuple[np.ndarray, np.ndarray]:
     """Per run (failed?, MZSM) from ``simulate_many(..., errors="return")``
     results: a SimulationError is a failed run with MZSM -half_sole."""
-    from t2biped.sim import summarize
 
     failed = np.empty(len(results), dtype=bool)
     mzsm = np.empty(len(results))
@@ -157,7 +156,6 @@ def evaluate(theta: Sequence[float] | np.ndarray, kind: str, sim_config: Any, se
         raise ParameterError(f"kind {kind!r} differs from the space's kind {space.kind!r}")
     seeds = _check_seeds(seeds)
     config = _config_for(sim_config, kind, model_error, payload)
-    from t2biped.sim import simulate_many
 
     compensator = TrunkCompensator(controller_for(space.decode(theta), kind), frame_map)
     results = simulate_many(config, seeds, compensator=compensator, errors="return")
@@ -230,7 +228,6 @@ class Objective:
         loop's :class:`~t2biped.loop.config.SimConfig` (nested ones dotted, e.g.
         ``gait.steps``). A tuning checkpoint carries it, so that a
         checkpoint of another problem is refused, naming the keys that differ."""
-        import dataclasses
 
         space = self.space
         out: dict[str, Any] = {

@@ -68,16 +68,28 @@ rather than continuing differently.
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
 from t2biped.errors import ParameterError
-from t2biped.tuning.checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, _diff_keys,  # noqa: F401
-                                      _restore, _write_checkpoint, load_checkpoint, problem_hash)
+from t2biped.records.safe_files import check_output_path
+from t2biped.tuning.checkpoint import (  # noqa: F401
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    _diff_keys,
+    _restore,
+    _write_checkpoint,
+    load_checkpoint,
+    problem_hash,
+)
+
+# Imports inside functions are lazy on purpose: tqdm and SciPy's private solver load when a run starts.
 
 __all__ = ["optimize", "plan_budget", "OptimizeResult", "Progress", "TqdmProgress", "load_checkpoint",
            "STRATEGIES", "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "problem_hash"]
@@ -146,7 +158,6 @@ class TqdmProgress:
     """Progress callback drawing a tqdm bar (stderr): evaluations done, best value."""
 
     def __init__(self, total: int, initial: int = 0, desc: str = "tuning", disable: bool | None = None) -> None:
-        import sys
 
         from tqdm.auto import tqdm
 
@@ -259,7 +270,6 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
     PathError
         An unusable checkpoint path (a directory, a missing folder, a FIFO).
     """
-    from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
     b, budget, seed, popsize, mutation, recombination, x0_arr, stop_after = _check_arguments(
         func, bounds, budget, seed, popsize, strategy, mutation, recombination, init, x0, workers, stop_after)
@@ -269,7 +279,6 @@ def optimize(func: Callable[[np.ndarray], float], bounds: Sequence[Sequence[floa
     problem = _check_problem(problem)
     ckpt = None
     if checkpoint is not None:
-        from t2biped.records.safe_files import check_output_path
 
         ckpt = check_output_path(checkpoint, "checkpoint file")
 

@@ -19,8 +19,15 @@ as :class:`~t2biped.tuning.objective.Objective`).
 
 from __future__ import annotations
 
+import os
 from contextlib import contextmanager
 from typing import Any, Callable, Iterable, Iterator
+
+from t2biped.errors import ParameterError
+from t2biped.experiments.runner import Backend, _DaskSession
+from t2biped.experiments.watchdog import Watched
+
+# Imports inside functions are lazy on purpose: joblib loads only for a parallel run.
 
 __all__ = ["JoblibMap", "DaskMap", "population_map"]
 
@@ -32,18 +39,15 @@ class JoblibMap:
 
     def __init__(self, n_jobs: int = 2, backend: str = "loky") -> None:
         if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
-            from t2biped.errors import ParameterError
 
             raise ParameterError(f"JoblibMap.n_jobs must be an integer >= 1, got {n_jobs!r}")
         self.n_jobs = n_jobs
         self.backend = backend
 
     def __call__(self, func: Callable[[Any], Any], iterable: Iterable[Any]) -> list:
-        import os
 
         from joblib import Parallel, delayed
 
-        from t2biped.experiments.watchdog import Watched
 
         task = Watched(func, os.getpid())  # the workers end themselves if this process dies
         return list(Parallel(n_jobs=self.n_jobs, backend=self.backend)(delayed(task)(x) for x in iterable))
@@ -73,11 +77,9 @@ def population_map(backend: Any = None) -> Iterator[MapCallable]:
     With a Dask backend the client (and the LocalCluster it starts, for
     ``dask_local``) lives for the ``with`` block.
     """
-    from t2biped.experiments.runner import Backend, _DaskSession
 
     backend = Backend(jobs=1) if backend is None else backend
     if not isinstance(backend, Backend):
-        from t2biped.errors import ParameterError
 
         raise ParameterError(f"backend must be a t2biped.experiments.runner.Backend, got {type(backend).__name__}")
     if backend.kind == "serial":

@@ -36,7 +36,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import scipy
 
+import t2biped
 from t2biped.errors import ParameterError
 from t2biped.fuzzy.preset import FuzzyPreset, write_preset
 from t2biped.tuning.objective import Objective
@@ -69,9 +71,7 @@ def provenance_record(objective: Objective, result: OptimizeResult,
     ``train``: ``objective.evaluate(result.x)`` if already known (else it is
     computed: one more evaluation).
     """
-    import scipy
 
-    import t2biped
 
     if not isinstance(objective, Objective):
         raise ParameterError(f"objective must be a t2biped.tuning.objective.Objective, "

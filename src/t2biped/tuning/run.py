@@ -11,9 +11,23 @@ ones; by default 1000 .. 1000 + n - 1).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
+
+import numpy as np
+
+from ..control.trunk import FrameMap, TrunkCompensator
+from ..errors import ParameterError
+from ..experiments.stats import mean_ci, rate_ci
+from ..records.safe_files import check_output_path
+from ..sim import SimConfig, simulate_many
+from .objective import Objective, controller_for, run_outcomes
+from .optimizer import optimize
+from .parallel import population_map
+from .params import ParamSpace
+from .provenance import provenance_record, write_tuned_preset
 
 __all__ = ["TuneResult", "tune", "held_out", "held_out_named", "HOLDOUT_FIRST_SEED"]
 
@@ -37,8 +51,6 @@ class TuneResult:
 
 def _stats(results: Sequence[Any], half_sole: float) -> dict[str, Any]:
     """Tip rate (Wilson 95%) and mean MZSM (95% t-interval) of ``simulate_many`` results."""
-    from ..experiments.stats import mean_ci, rate_ci
-    from .objective import run_outcomes
 
     failed, mzsm = run_outcomes(results, half_sole)
     tip, m = rate_ci(int(failed.sum()), len(results)), mean_ci(mzsm)
@@ -48,11 +60,7 @@ def _stats(results: Sequence[Any], half_sole: float) -> dict[str, Any]:
 
 def held_out(preset: Any, kind: str, sim_config: Any, seeds: Sequence[int]) -> dict[str, Any]:
     """Held-out statistics of an in-memory preset written in our frames (a tuned one)."""
-    import dataclasses
 
-    from ..control.trunk import FrameMap, TrunkCompensator
-    from ..sim import simulate_many
-    from .objective import controller_for
 
     config = dataclasses.replace(sim_config, controller=f"{kind}flc")
     flc = TrunkCompensator(controller_for(preset, kind), FrameMap())
@@ -63,9 +71,7 @@ def held_out(preset: Any, kind: str, sim_config: Any, seeds: Sequence[int]) -> d
 def held_out_named(preset: str, kind: str, sim_config: Any, seeds: Sequence[int]) -> dict[str, Any]:
     """Held-out statistics of a built-in preset through the loop's own controller,
     with the preset's own frame map (the ``paper`` preset's documented shift)."""
-    import dataclasses
 
-    from ..sim import simulate_many
 
     config = dataclasses.replace(sim_config, controller=f"{kind}flc", preset=preset)
     return _stats(simulate_many(config, list(seeds), errors="return"), config.biped.sole_length / 2)
@@ -77,18 +83,8 @@ def tune(out: str | Path, *, kind: str = "t2", sim_config: Any = None, train_see
          model_error: float = 0.0, backend: Any = None, resume: bool = True, progress: bool | None = None
          ) -> TuneResult:
     """Tune a T1FLC or T2FLC (``kind``), write ``out`` (a .toml preset), report held out."""
-    import dataclasses
 
-    import numpy as np
 
-    from ..errors import ParameterError
-    from ..records.safe_files import check_output_path
-    from ..sim import SimConfig
-    from .objective import Objective
-    from .optimizer import optimize
-    from .parallel import population_map
-    from .params import ParamSpace
-    from .provenance import provenance_record, write_tuned_preset
 
     out = Path(out)
     if out.suffix != ".toml":

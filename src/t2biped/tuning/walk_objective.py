@@ -40,8 +40,17 @@ from typing import Any, Sequence
 import numpy as np
 
 from t2biped.errors import ParameterError, ReachError, SimulationError
+from t2biped.experiments.stats import mean_ci, rate_ci
+from t2biped.fuzzy.preset import write_preset
 from t2biped.loop.registry import GAIT_KINDS, gait_kind
-from t2biped.tuning.objective import Objective
+from t2biped.records.safe_files import check_output_path
+from t2biped.sim import simulate
+from t2biped.tuning.objective import Objective, _config_for
+
+from .optimizer import optimize
+from .parallel import population_map
+from .params import ParamSpace
+from .provenance import provenance_record, write_tuned_preset
 
 __all__ = ["WalkObjective", "walk_score", "walk_outcomes", "walk_stats"]
 
@@ -76,8 +85,6 @@ def walk_outcomes(config: Any, seeds: Sequence[int], preset: Any = None) -> tupl
     A run that raises :class:`~t2biped.errors.SimulationError`, or a candidate whose trunk lean cannot
     be planned (:class:`~t2biped.errors.ReachError`: the hip out of the legs' reach), walked 0 steps,
     fell, and has MZSM -sole_length/2: an infeasible point of the search, not an error of the user's."""
-    from t2biped.fuzzy.preset import write_preset
-    from t2biped.sim import simulate
 
     half = 0.5 * config.biped.sole_length
     steps, fell, mzsm = (np.empty(len(seeds), dtype=int), np.empty(len(seeds), dtype=bool),
@@ -99,7 +106,6 @@ def walk_outcomes(config: Any, seeds: Sequence[int], preset: Any = None) -> tupl
 
 def walk_stats(steps: Sequence[int], fell: Sequence[bool], mzsm: Sequence[float], planned: int) -> dict[str, Any]:
     """Steps walked (mean, 95 % t-interval), walked all and fell (rates, Wilson 95 %), MZSM (mean, 95 % t)."""
-    from t2biped.experiments.stats import mean_ci, rate_ci
 
     s, m = mean_ci(steps), mean_ci(mzsm)
     done = rate_ci(int(sum(int(x) >= planned for x in steps)), len(steps))
@@ -129,7 +135,6 @@ class WalkObjective(Objective):
 
     def config(self) -> Any:
         """The loop's configuration with this objective's controller type and model error."""
-        from t2biped.tuning.objective import _config_for
 
         return _config_for(self.sim_config, self.kind, self.model_error, self.payload)
 
@@ -162,12 +167,7 @@ def tune_walk(out: str | Path, *, kind: str, sim_config: Any, train_seeds: Seque
     resumes) and provenance as :func:`t2biped.tuning.run.tune`, with
     :class:`WalkObjective`. Returns the preset's path and the training
     statistics (:func:`walk_stats`) of the tuned preset."""
-    from t2biped.records.safe_files import check_output_path
 
-    from .optimizer import optimize
-    from .parallel import population_map
-    from .params import ParamSpace
-    from .provenance import provenance_record, write_tuned_preset
 
     out = Path(out)
     if out.suffix != ".toml":

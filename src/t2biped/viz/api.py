@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import os
+import webbrowser
 from pathlib import Path
 from typing import Any, Sequence
 
-from . import _quiet  # noqa: F401  (first: silences meshcat's import warning)
 import meshcat
 
 from ..records.safe_files import atomic_write, check_output_path
+from . import _quiet  # noqa: F401  (first: silences meshcat's import warning)
 from .errors import ReplayError
+from .legend import legend_html
 from .offline import OfflineWindow
 from .record import RecordLike, prepare_runs
-from .legend import legend_html
 from .scene import build_scene
 from .server import start_visualizer
 
@@ -71,7 +72,6 @@ def replay(records: RecordLike | Sequence[RecordLike], *, vis: meshcat.Visualize
             vis.close()
         raise
     if open_browser:
-        import webbrowser
 
         url = vis.url()
         if url:

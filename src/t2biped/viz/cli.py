@@ -18,6 +18,9 @@ from typing import Any, Sequence
 from ..argtypes import path_arg
 from .errors import ReplayError
 
+# Imports inside functions are lazy on purpose: the command line starts without Pinocchio, SciPy or matplotlib
+# (`t2biped --help` loads numpy alone); each command loads what it runs.
+
 EXIT_USAGE = 2
 
 DESCRIPTION = ("Replay a saved run in Meshcat: the true robot (opaque blue) and the estimated "

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..records.run_files import RunRecord
 from ..robot.model import inverse_dynamics, landmarks, stance_model
-from ..robot.params import BipedParams, DEFAULT_PARAMS
+from ..robot.params import DEFAULT_PARAMS, BipedParams
 from ..robot.zmp import margin, zmp
 
 #: Pose and sway amplitude (rad) of the stance-rooted joints.
@@ -30,7 +31,6 @@ def demo_record(n_samples: int = 41, dt: float = 0.025, *, sway: float = 1.0, pe
     estimated joint angles; ``drift`` is the step std (rad) of the random
     walk added on top.
     """
-    from ..records.run_files import RunRecord
 
     p = DEFAULT_PARAMS if params is None else params
     model = stance_model(p)

@@ -32,6 +32,8 @@ from . import _quiet  # noqa: F401  (first: silences meshcat's import warning)
 import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
 
+# Imports inside functions are lazy on purpose: meshcat loads only when a scene is built.
+
 #: ``id`` of the ``<script type="application/json">`` holding the commands.
 COMMANDS_ELEMENT_ID = "t2biped-commands"
 

@@ -20,6 +20,7 @@ from typing import Any, Union
 
 import numpy as np
 
+from ..records.run_files import load_run
 from ..robot.model import stance_to_floating
 from ..robot.params import DEFAULT_PARAMS, BipedParams
 from .errors import ReplayError
@@ -104,7 +105,6 @@ def load_record(path: str | os.PathLike) -> Any:
     :class:`t2biped.records.run_files.RunFileError` (a ``ValueError``) naming the file and
     the problem; it is passed through unchanged.
     """
-    from ..records.run_files import load_run  # deferred: io is heavy only in what it validates
 
     return load_run(path)
 

@@ -28,6 +28,7 @@ from ..control.whole_body import WholeBodyController, WholeBodyGains
 from ..gaits.preview import PreviewGaitParams, PreviewPlan, plan_preview_walk
 from ..loop.registry import PLANT_KINDS, plant_kind, resolve
 from ..robot.params import BipedParams
+from .readings import plant_robot
 from .sensing import (
     N_CHANNELS,
     WalkSensing,
@@ -69,7 +70,6 @@ def check_walk_options(plant: str, feedforward: str, scuff_height: float) -> Non
 def make_plant(plant: str, params: BipedParams, sample_time: float, contact, model_error: float,
                payload: float, seed: int):
     """The plant's driver at the hold ``sample_time`` (s), built from the robot under model error."""
-    from .readings import plant_robot
 
     # resolved on use: MuJoCo and the welded plant are heavy, and a walk needs only one of them
     driver = resolve(plant_kind(plant).walk_factory)

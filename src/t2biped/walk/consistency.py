@@ -24,14 +24,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from ..errors import ParameterError
+from ..figures.drawing import _figure, _save_png
+from ..gaits.preview import PreviewGaitParams
 from ..loop.registry import estimator_kind
-from .loop import format_choice  # noqa: F401  (printed with the walk)
-from .sensing import N_CHANNELS, WalkSensing, nees_band
+from .loop import (
+    format_choice,  # noqa: F401  (printed with the walk)
+    walk_preview,
+)
+from .sensing import N_CHANNELS, JointKF, WalkSensing, WalkSensors, nees_band
 
 __all__ = ["DEFAULT_GRID", "AUTO_TRAIN_SEEDS", "choose_accel_std", "auto_walk_sensing", "format_choice", "plot_consistency", "walk_runs", "format_runs", "consistency_series"]
 
@@ -110,9 +116,6 @@ def auto_walk_sensing(gait=None, plant: str = "mujoco", estimator: str = "joint-
     its consistency recorded. The NEES rules use the true state: a simulation's choice, not one a
     robot could make; the NIS ones need no truth (but the NIS is not consistent with the NEES on the
     walk: docs/walking.md "Under noise")."""
-    from ..gaits.preview import PreviewGaitParams
-    from .loop import walk_preview
-    from .sensing import WalkSensors
 
     criterion = DEFAULT_CRITERION if criterion is None else criterion
     if criterion not in CRITERIA:
@@ -195,7 +198,6 @@ def channel_consistency(result, sensing: WalkSensing, R: np.ndarray) -> tuple[np
     covariances are replayed with :class:`~t2biped.walk.sensing.JointKF` on the walk's schedule of
     holds and exchanges: a linear filter's P does not depend on the data, so they are the covariances
     of the joint-kf, the SRUKF, UKF and EKF (to rounding); for a particle filter, the Kalman filter's."""
-    from .sensing import JointKF
 
     a, plan = result.arrays, result.plan
     n, m = len(a["nees"]), N_CHANNELS
@@ -244,9 +246,7 @@ def plot_consistency(results: Sequence[Any], path, *, title: str = "") -> Any:
     :class:`~t2biped.walk.loop.WalkResult` of one configuration, one per seed), against the
     Monte Carlo 95 % band chi^2(14 R)/R (shaded) and the single-run band chi^2_14 (dotted); the
     plan's double support in grey. Writes a PNG to ``path`` and returns its path."""
-    from pathlib import Path
 
-    from ..figures.drawing import _figure, _save_png
 
     if not results or any("nis" not in r.arrays for r in results):
         raise ParameterError("plot_consistency needs sensed walks (measurement noise and an estimator)")
@@ -283,8 +283,6 @@ def walk_runs(steps: int = 10, seeds: int = 20, plant: str = "mujoco", estimator
     """The walks of seeds ``first_seed ..``; ``filter_q`` a variance: the filters' Q is that
     variance times the identity on the 14 channels, angles and rates (:attr:`WalkSensing.filter_q`,
     the paper's Q = 1e-3 read per channel, outside the sigma_a family) instead of the sigma_a model."""
-    from ..gaits.preview import PreviewGaitParams
-    from .loop import walk_preview
 
     g = PreviewGaitParams(steps=steps)
     sn = WalkSensing() if sensing is None else sensing

@@ -36,10 +36,13 @@ import numpy as np
 
 from ..control.whole_body import WholeBodyGains
 from ..gaits.preview import PreviewGaitParams, PreviewPlan
+from ..records.metrics import run_metrics
+from ..records.run_files import RunRecord
 from ..robot.params import DEFAULT_PARAMS, BipedParams
 
 # FEEDFORWARDS stays importable from here, where walk_preview's docstring names the choices
 from ._steps import FEEDFORWARDS, WalkRun, check_walk_options, walk_summary  # noqa: F401
+from .readings import walk_run_options
 from .sensing import WalkSensing
 from .trunk import MAX_TRUNK_RATE
 
@@ -171,12 +174,9 @@ def preview_record(config, seed: int = 0, preset: Any = None):
     when given; the record then gains ``trunk_target``, ``lean_ref`` and
     ``flc_inputs``.
     """
-    from ..records.metrics import run_metrics
-    from ..records.run_files import RunRecord
 
     g = config.preview.replace(steps=int(config.gait.steps))
     sensed = config.preview_sensed
-    from .readings import walk_run_options  # (helper B: readings, model error, --filter-q VAR)
     r = walk_preview(g, config.plant, config.biped, measurement_noise=config.measurement_noise if sensed else None,
                      estimator=config.estimator, seed=seed, controller=config.controller,
                      preset=config.preset if preset is None else preset, **walk_run_options(config))

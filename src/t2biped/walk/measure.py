@@ -10,8 +10,10 @@ import numpy as np
 
 from ..gaits.preview import PreviewGaitParams
 from ..loop.registry import estimator_kind
-from .consistency import CRITERIA, auto_walk_sensing, format_choice
+from ..sim import SimConfig
+from .consistency import CRITERIA, auto_walk_sensing, format_choice, format_runs
 from .loop import PHASES, format_walk, walk_preview
+from .readings import walk_torque_variance
 from .sensing import N_CHANNELS, WalkSensing, nees_band
 
 __all__ = ["bench_walk", "measure_variants", "measure_noise", "measure_readings", "VARIANTS"]
@@ -117,9 +119,6 @@ def measure_readings(steps: int = 10, seeds: int = 10, plant: str = "mujoco", es
     """The walk under the ``torque`` reading (the paper loop's scale) and under model error, with the
     filters' sigma_a chosen by ``--filter-q auto`` (training seeds 1000-1004), over seeds 0 ..:
     ``python -m t2biped.walk.measure --readings STEPS SEEDS [PLANT] [ESTIMATOR] [MODEL_ERROR]``."""
-    from ..sim import SimConfig
-    from .consistency import format_runs
-    from .readings import walk_torque_variance
 
     g = PreviewGaitParams(steps=steps)
     sn, choice = auto_walk_sensing(g, plant, estimator)

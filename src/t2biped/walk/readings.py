@@ -16,11 +16,16 @@ moved without breaking its contacts.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
+from ..control.whole_body import walker_model
+from ..gaits.preview import plan_preview_walk
 from ..loop.registry import gait_kind
+from ..robot.uncertainty import plant_params_for_seed
 
 __all__ = ["WALK_READINGS", "plant_robot", "walk_torque_variance", "walk_run_options"]
 
@@ -35,7 +40,6 @@ def plant_robot(params, model_error: float = 0.0, payload: float = 0.0, seed: in
     factors in [1 - E, 1 + E]); the plan, controller and filters keep ``params``."""
     if not model_error and not payload:
         return params
-    from ..robot.uncertainty import plant_params_for_seed
     return plant_params_for_seed(params, float(model_error), float(payload), int(seed))
 
 
@@ -53,10 +57,7 @@ def walk_torque_variance(config):
         return np.full(6, float(config.process_noise_torque)) if config.process_noise_torque else None
     if not config.rate_noise:
         return None
-    import pinocchio as pin
 
-    from ..control.whole_body import walker_model
-    from ..gaits.preview import plan_preview_walk
 
     g = config.preview.replace(steps=1)
     plan = plan_preview_walk(g, config.biped)
@@ -71,7 +72,6 @@ def walk_run_options(config) -> dict[str, Any]:
     sets beyond the gait, plant, robot, noise and estimator: ``sensing`` (``walk_sensing``, with
     ``filter_q`` = ``filter_process_noise`` when that is given: Q = VAR I_14), ``torque_noise``
     (:func:`walk_torque_variance`), ``model_error`` and ``payload``."""
-    from dataclasses import replace
 
     sensing = config.walk_sensing
     if config.filter_process_noise is not None:

@@ -60,8 +60,13 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from scipy.stats import chi2
 
 from ..errors import ParameterError
+from ..estimation.ekf import EKF
+from ..estimation.pf import ParticleFilter
+from ..estimation.srukf import SRUKF
+from ..estimation.ukf import UKF
 from ..loop.registry import ESTIMATOR_KINDS, estimator_kind, resolve
 from ..robot.params import reject_unknown_fields
 
@@ -335,17 +340,14 @@ class JointKF(_ChannelNoise):
 
 
 def _build_srukf(f, h, Q, R, x0, P0, F, seed):
-    from ..estimation.srukf import SRUKF
     return SRUKF(f, h, Q, R, x0, P0=P0)
 
 
 def _build_ukf(f, h, Q, R, x0, P0, F, seed):
-    from ..estimation.ukf import UKF
     return UKF(f, h, Q, R, x0, P0=P0)
 
 
 def _build_ekf(f, h, Q, R, x0, P0, F, seed):
-    from ..estimation.ekf import EKF
     eye = np.eye(len(x0))
     # the model's exact Jacobians (it is linear), not finite differences
     return EKF(f, h, Q, R, x0, P0=P0, F_jac=lambda x, u: F, H_jac=lambda x: eye)
@@ -353,7 +355,6 @@ def _build_ekf(f, h, Q, R, x0, P0, F, seed):
 
 def _pf_builder(proposal: str):
     def build(f, h, Q, R, x0, P0, F, seed):
-        from ..estimation.pf import ParticleFilter
         # its own generator from the run's seed, apart from the measurement's: the noise drawn for
         # a seed is the same whichever estimator runs
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7066]))
@@ -477,7 +478,6 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> float:
 def nees_band(dim: int, runs: int = 1, level: float = 0.95) -> tuple[float, float]:
     """Two-sided ``level`` band of the NEES averaged over ``runs`` independent runs, for a consistent
     filter of dimension ``dim``: chi^2_{dim runs} quantiles / runs (Bar-Shalom, Li, Kirubarajan, ch. 5)."""
-    from scipy.stats import chi2
 
     lo, hi = chi2.ppf([(1 - level) / 2, (1 + level) / 2], dim * runs)
     return float(lo / runs), float(hi / runs)

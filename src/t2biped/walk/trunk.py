@@ -64,6 +64,9 @@ import pinocchio as pin
 from ..control.ik_box import DEFAULT_MAX_LEAN, set_trunk_pitch, trunk_reference
 from ..control.trunk import FrameMap, TrunkCompensator, paper_frame_map
 from ..errors import ParameterError
+from ..fuzzy import load_preset
+from ..fuzzy.preset import FuzzyPreset
+from ..gaits.preview import plan_preview_walk
 from ..loop.registry import CONTROLLER_KINDS, controller_kind, resolve
 from ..robot.params import DEFAULT_PARAMS, BipedParams
 
@@ -185,14 +188,11 @@ class WalkTrunkControl:
 
 @lru_cache(maxsize=8)
 def _upright_paths(gait, params: BipedParams):
-    from ..gaits.preview import plan_preview_walk
 
     return walk_paths(plan_preview_walk(gait, params))
 
 
 def _compensator(controller: str, preset, frame_map: FrameMap | None, gait, params: BipedParams):
-    from ..fuzzy import load_preset
-    from ..fuzzy.preset import FuzzyPreset
 
     if not isinstance(preset, FuzzyPreset):
         if not isinstance(preset, str):
