@@ -314,7 +314,7 @@ def test_from_config_is_the_configured_gait(kind):
 def test_the_paper_gait_is_the_plan_the_stage_loop_runs(planned):
     from t2biped.loop.lockstep import _setup
     _, plan = planned["paper"]
-    loop_plan = _setup(P, SHORT["paper"])[1]
+    loop_plan = _setup(P, "paper", SHORT["paper"])[1]  # the loop plans through the registry's Gait
     for f in dataclasses.fields(plan):
         a, b = getattr(plan, f.name), getattr(loop_plan, f.name)
         assert (np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b), f.name

@@ -262,7 +262,7 @@ def price_aba(sizes: Sequence[int], rounds: int = 3) -> dict[str, Any]:
 def _pricer() -> _Pricer:
 
     config = SimConfig()
-    model, plan = _setup(config.biped, config.gait)
+    model, plan = _setup(config.biped, config.gait_name, config.gait)
     rng = np.random.default_rng(0)
     states = np.concatenate([plan.q, plan.qd], axis=1)
     states = states + 0.03 * rng.standard_normal(states.shape)  # sigma-point-like spread about the gait

@@ -27,7 +27,6 @@ from ..dynamics.process import BipedProcess
 from ..dynamics.touchdown import touchdown_map
 from ..errors import ParameterError
 from ..gaits.paper_step import GaitParams, set_trunk_pitch, trunk_reference
-from ..gaits.paper_walk import plan_walk
 from ..records.run_files import RunRecord
 from ..robot.model import stance_model
 from ..robot.params import BipedParams
@@ -54,13 +53,15 @@ def check_seed(seed: Any) -> int:
 
 
 @functools.lru_cache(maxsize=16)
-def _setup(params: BipedParams, gait: GaitParams):
-    """The stance model and the walk plan, built once per process per (robot, gait).
+def _setup(params: BipedParams, gait_name: str, settings: GaitParams):
+    """The stance model and the plan of the registry's gait ``gait_name`` (its ``Gait`` class
+    on ``settings``), built once per process per (robot, gait).
 
     Shared read-only: the loop and its plants make their own ``Data``; the
     plan's arrays are only read.
     """
-    return stance_model(params), plan_walk(gait, params)
+    gait = resolve(gait_kind(gait_name).gait)(settings)
+    return stance_model(params), gait.plan(params)
 
 
 @dataclass
@@ -142,7 +143,7 @@ def build_parts(config: SimConfig, seeds: Sequence[int], compensator: Any = None
                 estimator_wrapper: EstimatorWrapper | None = None) -> Parts:
     """Plan, plant, estimators, fuzzy compensator and noise of a batch, from the configuration."""
     B, p = len(seeds), config.biped
-    model, plan = _setup(p, config.gait)
+    model, plan = _setup(p, config.gait_name, config.gait)
     data = model.createData()
     process = BipedProcess(model, dt=config.gait.dt, **({} if config.filter_substeps is None
                                                         else {"substeps": config.filter_substeps}))
