@@ -125,3 +125,38 @@ def test_bad_noise_and_seed():
 def test_config_round_trips_through_the_record(t2_srukf_noisy):
     config = SimConfig.from_dict(t2_srukf_noisy.config)
     assert config == SimConfig(controller="t2flc", estimator="srukf", preset="calibrated")
+
+
+def test_the_stage_loop_reads_the_plans_support_polygon_per_sample(monkeypatch):
+    """A plan whose support polygon changes from sample to sample runs through the stage loop
+    unchanged: the record's support, margin and believed margin are taken against each sample's
+    polygon (eq. 3 by hand), and on the welded plant a true ZMP off sample k's polygon is a tip
+    there, whatever the other samples' polygons."""
+    import dataclasses
+
+    import t2biped.loop.lockstep as lockstep
+    from t2biped.gaits.paper_step import GaitParams
+
+    config = SimConfig(controller="ctc", estimator="none", process_noise=0.0, measurement_noise=0.0,
+                       gait=GaitParams(steps=1), stop_at_tip=True)
+    base = simulate(config, 0)
+    k_tip = 20
+    assert (np.asarray(base["margin"])[:k_tip + 1] > 0).all()  # on its own, no tip up to k_tip
+    model, plan = lockstep._setup(config.biped, config.gait_name, config.gait)
+    zmp = np.asarray(base["zmp_true"])[:, 0]
+    support = np.array(plan.support, dtype=float)
+    support[::3, 0] -= 0.01                   # a wider heel every third sample: no tip from it
+    support[k_tip] = [zmp[k_tip] + 1e-3, zmp[k_tip] + 0.05]  # sample k_tip: the ZMP 1 mm behind the heel
+    narrowed = dataclasses.replace(plan, support=support)
+    monkeypatch.setattr(lockstep, "_setup", lambda params, name, settings: (model, narrowed))
+    rec = simulate(config, 0)
+    n = len(rec["t"])
+    assert n == k_tip + 1 and rec.meta["stopped_at_tip"] and summarize(rec)["first_tip_sample"] == k_tip
+    np.testing.assert_array_equal(rec["zmp_true"], np.asarray(base["zmp_true"])[:n])  # same motion until then
+    np.testing.assert_array_equal(rec["support"], support[:n])
+    by_hand = np.minimum(support[:n, 1] - zmp[:n], zmp[:n] - support[:n, 0])
+    np.testing.assert_allclose(rec["margin"], by_hand, rtol=0, atol=1e-15)
+    zb = np.asarray(rec["zmp_believed"])[:, 0]
+    np.testing.assert_allclose(rec["margin_believed"], np.minimum(support[:n, 1] - zb, zb - support[:n, 0]),
+                               rtol=0, atol=1e-15)
+    assert rec["margin"][k_tip] == pytest.approx(-1e-3, abs=1e-12)

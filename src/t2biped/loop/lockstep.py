@@ -126,8 +126,8 @@ class Parts:
     x0: np.ndarray
     tau_ff: np.ndarray
     tau_sigma: np.ndarray
-    heel: float
-    toe: float
+    support: np.ndarray
+    """(N, 2) the plan's support polygon [x_min, x_max] per sample, in the stance model's frame (m)."""
     exchanges: frozenset
 
     def impact(self, x: np.ndarray) -> np.ndarray:
@@ -158,14 +158,15 @@ def build_parts(config: SimConfig, seeds: Sequence[int], compensator: Any = None
                                       max_lean=config.gait.max_lean))
     x0 = np.concatenate([set_trunk_pitch(plan.q[0], lean0), plan.qd[0]])
     tau_ff = feedforward_torques(model, plan.q, plan.qd, plan.qdd)
-    heel, toe = plan.fixed_support()  # the plan's support polygon (the stance sole, stance frame)
+    # the plan's support polygon per sample, moved into the stance model's frame
+    support = np.asarray(plan.support, dtype=float) - np.asarray(plan.support_origin, dtype=float)[:, None]
     Q_process, tau_sigma = None, np.zeros(6)
     if config.process_noise_on == "torque":
         tau_sigma, Q_process = torque_noise(config, model, x0, tau_ff[0], process)
     noise = _draw_noise(config, seeds, plan.t.shape[0], tau_sigma)
     bank = _bank(config, process, x0, noise, Q_process, estimator_wrapper)
     return Parts(config, model, data, plan, plant, process, flc, bank, noise, x0, tau_ff, tau_sigma,
-                 heel=heel, toe=toe,
+                 support=support,
                  exchanges=frozenset(int(k) for k in plan.exchanges))  # samples that start a new step
 
 
@@ -178,7 +179,7 @@ def initial_state(parts: Parts, seeds: Sequence[int]) -> BatchState:
         for run in runs:
             run.pid = PID.from_model(parts.model, plan.q[0], config.gait.dt, config.pid)
     parts.plant.reset(np.repeat(x0[None], B, axis=0))
-    return BatchState(runs=runs, rec=allocate_rows(B, n_samples, parts.heel, parts.toe),
+    return BatchState(runs=runs, rec=allocate_rows(B, n_samples, parts.support),
                       lean=np.zeros((B, n_samples)),
                       trunk_target=np.repeat(plan.hip[None, :, 0], B, axis=0),  # upright: CoM over the hip
                       flc_inputs=np.repeat(np.stack([plan.hip[:, 0], plan.swing_ankle[:, 0]], axis=1)[None],
@@ -201,7 +202,7 @@ def build_stages(parts: Parts) -> tuple[list, list]:
         st.JointReference(plan),
         st.JointControl(model, data, plan, ComputedTorqueGains(config.kp, config.kv), parts.tau_ff,
                         config.pid.feedforward),
-        st.PlantStep(plant, model, data, parts.noise.tau_dist, plan.t, parts.heel, parts.toe,
+        st.PlantStep(plant, model, data, parts.noise.tau_dist, plan.t, parts.support,
                      stop_at_tip=config.stop_at_tip and plant_kind(config.plant).tip_is_fall),
     ]
     passage = [
@@ -255,7 +256,7 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     parts = build_parts(config, seeds, compensator, estimator_wrapper)
     state = initial_state(parts, seeds)
     run_stages(state, *build_stages(parts), parts.plan.t.shape[0])
-    return finish_records(state, plan=parts.plan, config=config, bank=parts.bank, heel=parts.heel, toe=parts.toe,
+    return finish_records(state, plan=parts.plan, config=config, bank=parts.bank, support=parts.support,
                           exchanges=parts.exchanges, w_state=parts.noise.w_state, tau_dist=parts.noise.tau_dist,
                           tau_sigma=parts.tau_sigma, errors=errors)
 

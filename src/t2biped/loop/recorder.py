@@ -26,23 +26,27 @@ def rows(B: int, n_samples: int, width: int | tuple[int, ...] = (), dtype: Any =
     return np.full(shape, fill, dtype=dtype)
 
 
-def allocate_rows(B: int, n_samples: int, heel: float, toe: float) -> dict[str, np.ndarray]:
-    """Empty rows of a batch: zeros, the stance sole as the support, every believed ZMP valid."""
+def allocate_rows(B: int, n_samples: int, support: np.ndarray) -> dict[str, np.ndarray]:
+    """Empty rows of a batch: zeros, the plan's support polygon ((N, 2), m) as each sample's
+    support (a contact plant overwrites it with what it measures), every believed ZMP valid."""
     rec = {name: rows(B, n_samples, width) for name, width in RECORD_ROWS}
-    rec["support"] = np.broadcast_to(np.array([heel, toe]), (B, n_samples, 2)).copy()
+    rec["support"] = np.broadcast_to(np.asarray(support, dtype=float)[None], (B, n_samples, 2)).copy()
     rec["heel_contact"] = rows(B, n_samples, dtype=bool, fill=False)
     rec["toe_contact"] = rows(B, n_samples, dtype=bool, fill=False)
     rec["zmp_believed_valid"] = rows(B, n_samples, dtype=bool, fill=True)
     return rec
 
 
-def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, heel: float, toe: float,
+def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, support: np.ndarray,
                    exchanges: frozenset, w_state: np.ndarray, tau_dist: np.ndarray, tau_sigma: np.ndarray,
                    errors: str) -> list:
     """One RunRecord per run (its rows up to its last sample), or its SimulationError.
 
-    ``errors="raise"`` raises the first run's error instead.
+    ``errors="raise"`` raises the first run's error instead. ``support`` (N, 2): the plan's
+    support polygon per sample (m), against which the believed margin is taken; the meta's
+    ``heel_x``/``toe_x`` are its first sample's (the stance sole of a single-support start).
     """
+    heel, toe = float(support[0, 0]), float(support[0, 1])
     out: list = []
     n_samples = plan.t.shape[0]
     config_dict = config.to_dict()  # once for the batch: each RunRecord keeps its own JSON copy of it
@@ -56,7 +60,7 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, heel
         arrays = {name: value[b, :n].copy() for name, value in state.rec.items()}
         arrays.update(t=plan.t[:n].copy(),
                       margin=margin(arrays["zmp_true"][:, 0], arrays["support"][:, 0], arrays["support"][:, 1]),
-                      margin_believed=margin(arrays["zmp_believed"][:, 0], heel, toe),
+                      margin_believed=margin(arrays["zmp_believed"][:, 0], support[:n, 0], support[:n, 1]),
                       trunk_target=state.trunk_target[b, :n].copy(), lean_ref=state.lean[b, :n].copy(),
                       flc_inputs=state.flc_inputs[b, :n].copy(), w_state=w_state[b, :n].copy(),
                       tau_disturbance=tau_dist[b, :n].copy(), foot_pitch=arrays["foot_pose"][:, 2].copy(),

@@ -303,8 +303,8 @@ class PlantStep:
     tau_dist: np.ndarray
     """(B, N, 6) the torque disturbance of the ``torque`` reading (zeros otherwise)."""
     t: np.ndarray
-    heel: float
-    toe: float
+    support: np.ndarray
+    """(N, 2) the plan's support polygon per sample (m, stance frame): a true ZMP off it is a tip."""
     stop_at_tip: bool
     _consts: tuple = field(init=False, repr=False)
     pool: Any = field(init=False, repr=False)
@@ -372,16 +372,17 @@ class PlantStep:
             run.fall_time = float(self.t[k] + step.fall_offset[b])
             run.fall_cause = str(step.fall_cause[b]) if step.fall_cause is not None else ""
             state.active[b] = False
-        elif self.stop_at_tip and self._tipped(rec["zmp_true"][b, k, 0]):
+        elif self.stop_at_tip and self._tipped(rec["zmp_true"][b, k, 0], k):
             run.tip_stop = True
             state.active[b] = False
 
-    def _tipped(self, x_zmp: float) -> bool:
-        """margin(x_zmp) < 0 (eq. 3), without :func:`~t2biped.robot.zmp.margin`'s checks for a finite ZMP;
-        a NaN or inf goes through it and raises as before."""
+    def _tipped(self, x_zmp: float, k: int) -> bool:
+        """margin(x_zmp) < 0 (eq. 3) in sample k's support, without :func:`~t2biped.robot.zmp.margin`'s
+        checks for a finite ZMP; a NaN or inf goes through it and raises as before."""
+        heel, toe = float(self.support[k, 0]), float(self.support[k, 1])
         if not math.isfinite(x_zmp):
-            return bool(margin(x_zmp, self.heel, self.toe) < 0)
-        return min(self.toe - x_zmp, x_zmp - self.heel) < 0
+            return bool(margin(x_zmp, heel, toe) < 0)
+        return min(toe - x_zmp, x_zmp - heel) < 0
 
 
 @dataclass
