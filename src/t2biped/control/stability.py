@@ -26,6 +26,8 @@ from ..dynamics.process import BipedProcess
 from ..robot.model import mass_matrix
 from .joint import PID, ComputedTorqueGains
 
+__all__ = ["spectral_radius", "linearize", "computed_torque_radius", "pid_radius", "search_pid_gains"]
+
 
 def spectral_radius(matrix: np.ndarray) -> float:
     """Largest eigenvalue modulus."""

@@ -47,6 +47,9 @@ from ..robot.params import BipedParams
 from ..robot.zmp import zmp
 from ..sim import SimConfig, simulate
 
+__all__ = ["RIDGE", "TARGET_MARGIN", "REFINEMENTS", "REFINEMENT_GAIN", "trunk_targets", "rule_basis", "fit_centres",
+           "calibrated_preset_dict", "to_toml", "write_calibrated"]
+
 #: Ridge weight of the prior c0 in the consequent fit (m^2 per m^2).
 RIDGE = 1e-2
 #: Margin d (m) the calibration asks the nominal gait's ZMP to keep.

@@ -17,6 +17,8 @@ from ..robot.model import inverse_dynamics, landmarks, stance_model
 from ..robot.params import DEFAULT_PARAMS, BipedParams
 from ..robot.zmp import margin, zmp
 
+__all__ = ["POSE", "SWAY", "demo_record"]
+
 #: Pose and sway amplitude (rad) of the stance-rooted joints.
 POSE = np.array([0.05, -0.3, 0.25, -0.3, 0.6, -0.3])
 SWAY = np.array([0.1, 0.0, 0.0, 0.3, 0.2, 0.0])
