@@ -160,6 +160,27 @@ def strip_figure(record: Any, path: str | Path, *, title: str, every: int = 4,
     return _save_png(fig, Path(path))
 
 
+def _sample_time(t: np.ndarray) -> float:
+    """The record's sample time (s), the paper's 0.025 s for a one-sample record."""
+    return float(t[1] - t[0]) if len(t) > 1 else 0.025
+
+
+def _gif_frames(n_samples: int, frame_step: int, size: tuple[float, float], rect: tuple, images: list):
+    """(k, fig, ax) for every ``frame_step``-th sample: a figure of ``size`` inches with axes at
+    ``rect`` and the floor line drawn; once the caller has drawn the frame, it is rendered and
+    appended to ``images`` as an RGB Pillow image."""
+    from PIL import Image
+
+    for k in range(0, n_samples, max(1, int(frame_step))):
+        fig = _figure(*size)
+        ax = fig.add_axes(rect)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        yield k, fig, ax
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3].copy()))
+
+
 def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[float, float] = (4.0, 3.2),
              dpi: int = 80, speed: float = 0.5, title: str = "") -> Path:
     """Animated GIF of one step: true and estimated stick figures, the sole, the ZMP.
@@ -181,12 +202,8 @@ def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[
     off = np.asarray(record["margin"]) < 0
     model = stance_model()
     data = model.createData()
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.025
-    images = []
-    for k in range(0, len(t), max(1, int(frame_step))):
-        fig = _figure(*size)
-        ax = fig.add_axes((0.02, 0.02, 0.96, 0.86))
-        ax.axhline(0.0, color="0.6", lw=0.8)
+    images: list = []
+    for k, fig, ax in _gif_frames(len(t), frame_step, size, (0.02, 0.02, 0.96, 0.86), images):
         ax.plot([heel, toe], [0, 0], "-", color="0.25", lw=5, solid_capstyle="butt")
         draw_stick(ax, stick_points(x_est[k], model, data), color=_EST, alpha=0.75, lw=1.6, ls="--")
         draw_stick(ax, stick_points(x_true[k], model, data), color=_TRUE, lw=2.2, zorder=4)
@@ -204,9 +221,7 @@ def step_gif(record: Any, path: str | Path, *, frame_step: int = 1, size: tuple[
             fig.text(0.03, 0.9, title, fontsize=6.5, va="top", color="0.3")
         fig.text(0.97, 0.86, "true robot (blue), estimate (orange)\nZMP: true ^, believed v",
                  fontsize=6, ha="right", va="top", color="0.3")
-        fig.canvas.draw()
-        rgba = np.asarray(fig.canvas.buffer_rgba())
-        images.append(Image.fromarray(rgba[..., :3].copy()))
+    dt = _sample_time(t)
     # One palette for every frame, from all of them (a red cross that shows
     # only late in the step keeps its colour).
     w, h = images[0].size
@@ -250,7 +265,6 @@ def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[
     the phase. The view follows the robot, ``window`` m wide; one frame every
     ``frame_step`` samples at ``speed`` times real time.
     """
-    from PIL import Image
 
     from ..experiments.output import atomic_write_bytes
     from ..robot.model import stance_model
@@ -267,14 +281,10 @@ def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[
     n_exchanged = np.concatenate([[0], np.cumsum(np.diff(x_st) != 0)])
     model = stance_model()
     data = model.createData()
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.025
-    images = []
-    for k in range(0, len(t), max(1, int(frame_step))):
-        fig = _figure(*size)
-        ax = fig.add_axes((0.01, 0.01, 0.98, 0.80))
+    images: list = []
+    for k, fig, ax in _gif_frames(len(t), frame_step, size, (0.01, 0.01, 0.98, 0.80), images):
         pts = stick_points(x_true[k], model, data)
         hip = pts["leg"][2, 0] + x_st[k]
-        ax.axhline(0.0, color="0.6", lw=0.8)
         for m in np.arange(np.floor(hip - window), hip + window, 0.1):  # floor ticks every 0.1 m
             ax.plot([m, m], [-0.012, 0.0], color="0.75", lw=0.8)
         ax.fill_between(support[k], [-0.008, -0.008], [0.0, 0.0], color=_ZMP, alpha=0.35, lw=0)
@@ -300,9 +310,7 @@ def walk_gif(record: Any, path: str | Path, *, frame_step: int = 4, size: tuple[
                  va="top", ha="right", color="0.3")
         if title:
             fig.text(0.02, 0.89, title, fontsize=6.5, va="top", color="0.3")
-        fig.canvas.draw()
-        rgba = np.asarray(fig.canvas.buffer_rgba())
-        images.append(Image.fromarray(rgba[..., :3].copy()))
+    dt = _sample_time(t)
     duration = max(20, int(round(1000.0 * dt * max(1, int(frame_step)) / speed)))
     return atomic_write_bytes(Path(path), _gif_bytes(images, duration, colors=32))
 
