@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from scipy.stats import t
 
 from ..choices import PRESETS
 from ..errors import ParameterError
@@ -71,6 +70,8 @@ def welch_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> tup
     if se == 0.0:
         return d, d, d
     nu = (va + vb) ** 2 / (va ** 2 / (x.size - 1) + vb ** 2 / (y.size - 1))
+    from scipy.stats import t  # lazy: scipy.stats costs 0.75 s at import
+
     half = float(t.ppf(0.5 + level / 2.0, nu)) * se
     return d, d - half, d + half
 

@@ -60,7 +60,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy.stats import chi2
 
 from ..errors import ParameterError
 from ..estimation.ekf import EKF
@@ -478,6 +477,8 @@ def nis(innovation: np.ndarray, S: np.ndarray) -> float:
 def nees_band(dim: int, runs: int = 1, level: float = 0.95) -> tuple[float, float]:
     """Two-sided ``level`` band of the NEES averaged over ``runs`` independent runs, for a consistent
     filter of dimension ``dim``: chi^2_{dim runs} quantiles / runs (Bar-Shalom, Li, Kirubarajan, ch. 5)."""
+
+    from scipy.stats import chi2  # lazy: scipy.stats costs 0.75 s at import, and most walks never ask
 
     lo, hi = chi2.ppf([(1 - level) / 2, (1 + level) / 2], dim * runs)
     return float(lo / runs), float(hi / runs)
