@@ -159,8 +159,15 @@ def fuzzy_walk_stand_in(monkeypatch):
         return SimpleNamespace(meta={"walk": walk}, seed=seed)
 
     monkeypatch.setattr(SimConfig, "__post_init__", lenient)
-    monkeypatch.setattr(sim, "simulate", lambda config, seed, **kw: walk(config, seed))
-    monkeypatch.setattr(sim, "simulate_many", lambda config, seeds, **kw: [walk(config, s) for s in seeds])
+    # every module that holds the loop's names (imported at its top) sees the stand-in
+    import t2biped.tuning.objective as objective
+    import t2biped.tuning.run as tuning_run
+    import t2biped.tuning.walk_objective as walk_objective
+
+    for module in (sim, walk_objective):
+        monkeypatch.setattr(module, "simulate", lambda config, seed, **kw: walk(config, seed))
+    for module in (sim, objective, tuning_run):
+        monkeypatch.setattr(module, "simulate_many", lambda config, seeds, **kw: [walk(config, s) for s in seeds])
     monkeypatch.setattr(runs, "summary_from_record", lambda r: {"steps_walked": r.meta["walk"]["steps_walked"],
                                                                 "walk": r.meta["walk"]})
     return walk
