@@ -318,7 +318,6 @@ def test_the_paper_gait_is_the_plan_the_stage_loop_runs(planned):
     for f in dataclasses.fields(plan):
         a, b = getattr(plan, f.name), getattr(loop_plan, f.name)
         assert (np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b), f.name
-    assert plan.fixed_support() == (-P.heel_length, P.toe_length)
 
 
 def test_the_paper_step_zmp_as_its_docstring_says():
@@ -345,8 +344,6 @@ def test_the_paper_plan_carries_single_support_and_instantaneous_exchanges(plann
 def test_the_preview_plan_support_is_in_the_world_frame(planned):
     _, plan = planned["preview"]
     np.testing.assert_array_equal(plan.support_origin, plan.base[:, 0])
-    with pytest.raises(ParameterError, match="support polygon changes at sample"):
-        plan.fixed_support()
 
 
 # --- the checks can fail ----------------------------------------------------------

@@ -138,21 +138,6 @@ class Plan:
         (second-order differences); 0.0 where q, qd, qdd are analytic."""
         return 0.0
 
-    def fixed_support(self) -> tuple[float, float]:
-        """(x_min, x_max) (m) of ``support`` where it is the same at every sample (a consumer
-        that reads one polygon per run: the stage loop's tip test and believed margin).
-
-        Raises ParameterError naming the first sample where it differs from sample 0's.
-        """
-        support = np.asarray(self.support, float)
-        differs = np.flatnonzero((support != support[0]).any(axis=1))
-        if differs.size:
-            k = int(differs[0])
-            raise ParameterError(f"the plan's support polygon changes at sample {k} (t = {self.t[k]:g} s: "
-                                 f"{support[k].tolist()} after {support[0].tolist()}); this consumer reads "
-                                 "one support polygon per run")
-        return float(support[0, 0]), float(support[0, 1])
-
     def phases(self) -> list[Phase]:
         """The plan's phases, tiling [t[0], t[N - 1]] (:func:`phases_of`)."""
         return phases_of(self.t, self.phase, self.contacts, self.exchange)
