@@ -1,7 +1,8 @@
 """Mean and confidence interval over Monte Carlo runs.
 
 ``mean +/- t_{(1+level)/2, n-1} s / sqrt(n)`` with ``s`` the sample standard
-deviation (``ddof=1``) and ``t`` Student's quantile (``scipy.stats.t``).
+deviation (``ddof=1``) and ``t`` Student's quantile (``scipy.special.stdtrit``, what
+``scipy.stats.t.ppf`` evaluates; ``scipy.stats`` itself costs 0.6 s to import).
 With one value there is no interval (NaN bounds); with none, everything is
 NaN. Identical values (a noise-free, deterministic configuration) give an
 interval of zero width.
@@ -47,10 +48,10 @@ def mean_ci(values: Iterable[float], level: float = 0.95) -> MeanCI:
     mean = float(x.mean())
     if n == 1:
         return MeanCI(1, mean, math.nan, math.nan, math.nan, level)
-    from scipy.stats import t
+    from scipy.special import stdtrit  # scipy.stats.t.ppf's own kernel: the same numbers
 
     std = float(x.std(ddof=1))
-    half = float(t.ppf(0.5 + level / 2.0, n - 1)) * std / math.sqrt(n)
+    half = float(stdtrit(n - 1, 0.5 + level / 2.0)) * std / math.sqrt(n)
     return MeanCI(n, mean, std, mean - half, mean + half, level)
 
 
@@ -79,9 +80,9 @@ def rate_ci(k: int, n: int, level: float = 0.95) -> RateCI:
         raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
     if n == 0:
         return RateCI(0, 0, math.nan, math.nan, math.nan, level)
-    from scipy.stats import norm
+    from scipy.special import ndtri  # scipy.stats.norm.ppf's own kernel: the same numbers
 
-    z = float(norm.ppf(0.5 + level / 2.0))
+    z = float(ndtri(0.5 + level / 2.0))
     centre = (k + z * z / 2.0) / (n + z * z)
     half = z * math.sqrt(k * (n - k) / n + z * z / 4.0) / (n + z * z)
     return RateCI(k, n, k / n, max(0.0, centre - half), min(1.0, centre + half), level)
