@@ -152,6 +152,27 @@ def test_mean_ci_against_hand_values():
     assert math.isnan(mean_ci([]).mean)
 
 
+
+@pytest.mark.parametrize("level", [0.8, 0.9, 0.95, 0.99])
+def test_intervals_equal_scipy_stats_quantiles(level):
+    # the quantiles come from scipy.special; scipy.stats' t and normal must give the same numbers
+    from scipy.stats import norm, t
+
+    from t2biped.experiments.stats import rate_ci
+
+    for n in (2, 3, 10, 101):
+        x = [float(v) for v in range(n)]
+        mean, std = float(np.mean(x)), float(np.std(x, ddof=1))
+        half = float(t.ppf(0.5 + level / 2, n - 1)) * std / math.sqrt(n)
+        ci = mean_ci(x, level)
+        assert (ci.low, ci.high) == (mean - half, mean + half)  # the same operations: equal
+    z = float(norm.ppf(0.5 + level / 2))
+    for k, n in ((0, 20), (7, 20), (20, 20)):
+        centre = (k + z * z / 2) / (n + z * z)
+        half = z * math.sqrt(k * (n - k) / n + z * z / 4) / (n + z * z)
+        ci = rate_ci(k, n, level)
+        assert (ci.low, ci.high) == (max(0.0, centre - half), min(1.0, centre + half))
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"jobs": 0}, "--jobs"),
     ({"dask_local": 0}, "--dask-local"),
