@@ -21,7 +21,7 @@ def _specs(group_sizes, kinds=None):
     for g, n in enumerate(group_sizes):
         kind = "simulate" if kinds is None else kinds[g]
         options = {} if kind == "simulate" else {"replay_estimator": "ukf"}
-        specs += [RunSpec(config={"process_noise": 0.001 * (g + 1)}, seed=s, kind=kind, options=options)
+        specs += [RunSpec(config={"kp": 100.0 + g}, seed=s, kind=kind, options=options)
                   for s in range(n)]
     return list(enumerate(specs))
 
@@ -64,17 +64,43 @@ def test_chunks_of_other_kinds_are_packed_one_spec_at_a_time():
 
 
 def test_table3_grid_runs_one_batch_per_configuration():
-    """The serial 10-seed Table 3 grid: each noisy configuration's 10 seeds in one chunk."""
+    """The serial 10-seed Table 3 grid: each configuration's runs (its seeds, both noise levels and
+    the three readings, after deduplication) in one lockstep batch."""
     from t2biped.loop.floor import _grid_specs
     from t2biped.experiments.runs import _deduplicate
 
     specs = _grid_specs(10, None)
     to_run = _deduplicate(specs)[0]
     chunks = _chunks([(i, specs[i]) for i in to_run], 1, None)
-    lengths = sorted(len(p) for c in chunks for p in _pieces(c))
-    n_noisy = sum(1 for i in to_run if specs[i].seed == 9)
-    assert lengths.count(10) == n_noisy and set(lengths) <= {1, 10}
-    assert np.sum(lengths) == len(to_run)
+    pieces = [p for c in chunks for p in _pieces(c)]
+    configurations = {(s.config["controller"], s.config["estimator"], s.config["preset"]) for s in specs}
+    assert len(pieces) == len(configurations) == 10
+    for piece in pieces:
+        assert len({(s.config["controller"], s.config["estimator"], s.config["preset"]) for _, s in piece}) == 1
+    assert sorted(i for p in pieces for i, _ in p) == sorted(to_run)
+
+
+def test_interleaved_readings_gather_into_one_batch():
+    """Specs listed reading-major (as table3_specs lists them): one configuration's readings and noise
+    levels gathered into one piece, in the order its key first appears; other kinds stay in place."""
+    def spec(controller, reading, noise, seed):
+        return RunSpec(config={"controller": controller, "process_noise": noise, "measurement_noise": noise,
+                               "process_noise_on": reading}, seed=seed)
+
+    specs = [spec(c, r, n, s) for r in ("model", "state") for c in ("pid", "ctc") for n in (0.0, 1e-3)
+             for s in (0, 1)]
+    specs.insert(3, RunSpec(config={}, seed=0, kind="replay", options={"replay_estimator": "ukf"}))
+    chunks = _chunks(list(enumerate(specs)), 1, 64)
+    pieces = [p for c in chunks for p in _pieces(c)]
+    assert [[s.config.get("controller") for _, s in p] for p in pieces] == [["pid"] * 8, [None], ["ctc"] * 8]
+    assert sorted(i for p in pieces for i, _ in p) == list(range(len(specs)))
+
+
+def test_lockstep_key_ignores_exactly_the_run_noise_fields():
+    from t2biped.experiments.runs import _RUN_NOISE_FIELDS
+    from t2biped.loop.lockstep import RUN_NOISE_FIELDS
+
+    assert _RUN_NOISE_FIELDS == set(RUN_NOISE_FIELDS)
 
 
 @pytest.mark.parametrize("controller,estimator", [("t2flc", "srukf"), ("pid", "none"), ("ctc", "ukf")])

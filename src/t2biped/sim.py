@@ -58,10 +58,10 @@ from __future__ import annotations
 from .loop.build import make_batch_estimator, make_estimator, make_flc, torque_noise
 from .loop.config import NOISE_LEVELS, SimConfig, parse_noise
 from .loop.estimators import batch_call as _batch_call  # noqa: F401  (the tests' handle on it)
-from .loop.lockstep import simulate, simulate_many
+from .loop.lockstep import simulate, simulate_many, simulate_runs
 from .loop.stages import believed_zmp, flat_foot_zmp
 from .records.metrics import run_metrics, summarize
 
-__all__ = ["SimConfig", "simulate", "simulate_many", "summarize", "run_metrics", "parse_noise",
+__all__ = ["SimConfig", "simulate", "simulate_many", "simulate_runs", "summarize", "run_metrics", "parse_noise",
            "torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "believed_zmp", "flat_foot_zmp",
            "NOISE_LEVELS"]

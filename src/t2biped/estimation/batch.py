@@ -195,7 +195,7 @@ class BatchSRUKF(_BatchSigmaPoints):
         Xf = self._eval_f(X, self._inputs(U, idx, X.shape[1]))      # one call for every run and point
         x_new = _batch_mean(Xf, self.weights.Wm)
         try:
-            S_new, rec = self._sqrt_cov(Xf - x_new[:, None, :], self._sqrtQ.T)
+            S_new, rec = self._sqrt_cov(Xf - x_new[:, None, :], _T(self._noise(self._sqrtQ, idx)))
         except BatchCholeskyUpdateError as exc:
             self._raise_from(exc, idx, "predict", Xf, "f(X, u)")
         self._check_rows("predict", idx, x_new, S_new, Xf, "f(X, u)")
@@ -223,7 +223,7 @@ class BatchSRUKF(_BatchSigmaPoints):
                 A = np.zeros((len(x), rows + m, m + self._n))
                 np.multiply(Yh - y_hat[:, None, :], self._qr_scale, out=A[:, :rows, :m])
                 np.multiply(Dx, self._qr_scale, out=A[:, :rows, m:])
-                A[:, rows:, :m] = self._sqrtR.T
+                A[:, rows:, :m] = _T(self._noise(self._sqrtR, idx))
                 Rt = qr_r_batch(A)
                 Sy_t, Kb_t = Rt[:, :m, :m], Rt[:, :m, m:]
                 z = solve_lower_batch(_T(Sy_t), e[:, :, None])          # Sy^-1 (y - y^); Sy^T = Sy_t
@@ -233,7 +233,7 @@ class BatchSRUKF(_BatchSigmaPoints):
                 K = None
             else:
                 Dy = Yh - y_hat[:, None, :]
-                Sy, rec_y = self._sqrt_cov(Dy, self._sqrtR.T)
+                Sy, rec_y = self._sqrt_cov(Dy, _T(self._noise(self._sqrtR, idx)))
                 Z = self._M_xy @ Dy                                     # Pxy = S Z
                 Vt = solve_lower_batch(Sy, _T(Z))                       # V^T = Sy^-1 Z^T
                 Ut = Vt @ _T(S)                                         # U^T = Sy^-1 Pxy^T
@@ -302,7 +302,7 @@ class BatchUKF(_BatchSigmaPoints):
         Xf = self._eval_f(X, self._inputs(U, idx, X.shape[1]))
         x_new = _batch_mean(Xf, self.weights.Wm)
         D = Xf - x_new[:, None, :]
-        P_new = _T(D) @ (self._Wc_col * D) + self._Q
+        P_new = _T(D) @ (self._Wc_col * D) + self._noise(self._Q, idx)
         P_new = 0.5 * (P_new + _T(P_new))
         self._check_rows("predict", idx, x_new, P_new, Xf, "f(X, u)")
         self._commit_prior(idx, x_new, P_new, rec)
@@ -324,7 +324,7 @@ class BatchUKF(_BatchSigmaPoints):
         y_hat = _batch_mean(Yh, self.weights.Wm)
         Dy = Yh - y_hat[:, None, :]
         WDy = self._Wc_col * Dy
-        Pyy = _T(Dy) @ WDy + self._R
+        Pyy = _T(Dy) @ WDy + self._noise(self._R, idx)
         Pxy = S @ (self._E.T @ WDy)                                   # X_i - x = (E S^T)_i exactly
         Ly, rec_y = self._sqrt(Pyy)
         Ut = solve_lower_batch(Ly, _T(Pxy))                           # Ly^-1 Pxy^T
@@ -433,7 +433,7 @@ class BatchEKF(BatchEstimator):
         Uf = self._inputs(U, idx, reps)                               # U for the one model call
         jac = None if self.F_jac is None else (lambda X: self.F_jac(X, Uf))
         x_new, F = self._value_and_jac(x, lambda X: self._eval_f(X, Uf), jac, self._n, "F_jac(X, U)")
-        P_new = F @ P @ _T(F) + self._Q
+        P_new = F @ P @ _T(F) + self._noise(self._Q, idx)
         P_new = 0.5 * (P_new + _T(P_new))
         self._check_rows("predict", idx, x_new, P_new)
         self._commit_prior(idx, x_new, P_new, np.zeros(len(x), dtype=np.int64))
@@ -451,7 +451,7 @@ class BatchEKF(BatchEstimator):
         x, P = self._take(self._x, idx), self._take(self._cov, idx)
         y_hat, H = self._value_and_jac(x, self._eval_h, self.H_jac, self._m, "H_jac(X)")
         PHt = P @ _T(H)
-        Pyy = H @ PHt + self._R
+        Pyy = H @ PHt + self._noise(self._R, idx)
         Ly, ok = chol_lower_batch(Pyy)
         rec = np.zeros(len(x), dtype=np.int64)
         if not ok.all():
@@ -463,7 +463,7 @@ class BatchEKF(BatchEstimator):
         K = _T(Kt)
         x_new = x + ((Ya - y_hat)[:, None, :] @ Kt)[:, 0, :]
         A = self._I - K @ H
-        KSr = K @ self._sqrtR
+        KSr = K @ self._noise(self._sqrtR, idx)
         P_new = A @ P @ _T(A) + KSr @ _T(KSr)                               # Joseph form
         P_new = 0.5 * (P_new + _T(P_new))
         self._check_rows("update", idx, x_new, P_new)

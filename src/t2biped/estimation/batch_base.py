@@ -39,6 +39,20 @@ def _batch_mean(Y: np.ndarray, Wm: np.ndarray) -> np.ndarray:
     return Y0 + Wm[1:] @ (Y[:, 1:, :] - Y0[:, None, :])
 
 
+
+def _run_covariances(M: Any, n: int | None, B: int, name: str, *,
+                     definite: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`as_covariance` of one matrix shared by the runs, or of a (B, d, d) stack, one per
+    run (each checked alone, so a bad one is named by its run); returns (matrices, lower roots)."""
+    arr = np.asarray(M, dtype=float) if isinstance(M, np.ndarray) else None
+    if arr is None or arr.ndim != 3:
+        return as_covariance(M, n, name, definite=definite)
+    if arr.shape[0] != B:
+        raise ShapeError(f"per-run {name} must have shape ({B}, d, d), one per run; got {arr.shape}")
+    pairs = [as_covariance(arr[b], n, f"{name}[{b}]", definite=definite) for b in range(B)]
+    return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+
+
 class BatchEstimator:
     """Common part of the batched filters: checks, masking, commits, read-outs.
 
@@ -47,8 +61,10 @@ class BatchEstimator:
     f, h : callables
         Batched models as for the single filters: ``f(X (N, n), u) -> (N, n)``,
         ``h(X (N, n)) -> (N, m)``.
-    Q, R : (n, n), (m, m) arrays
-        Noise covariances, shared by all runs.
+    Q, R : (n, n), (m, m) arrays, or (B, n, n), (B, m, m) stacks
+        Noise covariances, shared by all runs or one per run (a lockstep batch
+        whose runs differ in their noise levels or reading); a run's numbers
+        are the same either way.
     x0 : (B, n) or (n,) array
         Initial means; a 1-D ``x0`` is used for every run and needs ``n_runs``.
     P0, S0 : (n, n) or (B, n, n) arrays
@@ -73,11 +89,11 @@ class BatchEstimator:
         self.f, self.h, self.nonfinite_measurement = f, h, nonfinite_measurement
         x0 = self._as_states(x0, n_runs)
         self._B, self._n = B, n = x0.shape
-        self._Q, self._sqrtQ = as_covariance(Q, n, "Q")
-        self._R, self._sqrtR = as_covariance(R, None, "R", definite=True)
-        for a in (self._Q, self._sqrtQ, self._R, self._sqrtR):   # shared, fixed: read-only
+        self._Q, self._sqrtQ = _run_covariances(Q, n, B, "Q")
+        self._R, self._sqrtR = _run_covariances(R, None, B, "R", definite=True)
+        for a in (self._Q, self._sqrtQ, self._R, self._sqrtR):   # fixed: read-only
             a.flags.writeable = False
-        self._m = self._R.shape[0]
+        self._m = self._R.shape[-1]
         if (P0 is None) == (S0 is None):
             raise ParameterError(f"{self.name}: give exactly one of P0 (covariance) and S0 (its square root)")
         P0, S0 = self._as_initial_cov(P0, S0)
@@ -160,12 +176,12 @@ class BatchEstimator:
 
     @property
     def Q(self) -> np.ndarray:
-        """Process noise covariance (n, n), shared by the runs."""
+        """Process noise covariance: (n, n) shared by the runs, or (B, n, n) one per run."""
         return self._Q
 
     @property
     def R(self) -> np.ndarray:
-        """Measurement noise covariance (m, m), shared by the runs."""
+        """Measurement noise covariance: (m, m) shared by the runs, or (B, m, m) one per run."""
         return self._R
 
     @property
@@ -222,6 +238,12 @@ class BatchEstimator:
     @staticmethod
     def _take(a: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
         return a if idx is None else a[idx]
+
+    @staticmethod
+    def _noise(a: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
+        """A noise matrix (Q, R or a root) for the gathered runs: the shared (d, d) one as is,
+        a per-run (B, d, d) stack gathered (it broadcasts against the runs' stacks either way)."""
+        return a if a.ndim == 2 or idx is None else a[idx]
 
     def _runs(self, idx: np.ndarray | None, local: np.ndarray) -> np.ndarray:
         """Global run indices of the gathered rows ``local``."""

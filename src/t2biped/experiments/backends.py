@@ -90,13 +90,15 @@ def _chunks(indexed: Sequence[tuple[int, RunSpec]], n_workers: int,
     """``(index, spec)`` pairs cut into the tasks sent to workers, at most ``size`` runs each
     (``chunk_size``, else about four chunks per worker and at most :data:`MAX_CHUNK`).
 
-    Cut where the lockstep batches of :func:`~.runs.run_chunk` end: the consecutive seeds of
-    one configuration (:func:`~.runs._lockstep_key`) are split only when there are more of
-    them than ``size``, then into nearly equal pieces (20 at size 16: 10 + 10, not 16 + 4),
-    and pieces are packed in order into chunks of at most ``size``. A cut through a
-    configuration would step its seeds in two smaller batches, each paying the per-sample
+    Cut where the lockstep batches of :func:`~.runs.run_chunk` end: the runs of one
+    configuration (its seeds, noise levels and readings: :func:`~.runs._lockstep_key`),
+    gathered in the order the configurations first appear, are split only when there are
+    more of them than ``size``, then into nearly equal pieces (20 at size 16: 10 + 10, not
+    16 + 4), and pieces are packed in order into chunks of at most ``size``. A cut through a
+    configuration would step its runs in two smaller batches, each paying the per-sample
     overhead of a whole batch (measured: table3's 10-seed grid in 77 lockstep batches
-    instead of 30). Results are the same either way (a run is the same in any batch).
+    instead of 30; gathering its readings and noise levels makes that 10). Results are the
+    same either way (a run is the same in any batch).
     """
     if chunk_size is None:
         chunk_size = max(1, min(MAX_CHUNK, math.ceil(len(indexed) / (4 * max(1, n_workers)))))
@@ -115,16 +117,20 @@ def _chunks(indexed: Sequence[tuple[int, RunSpec]], n_workers: int,
 
 
 def _key_groups(indexed: list, key) -> list[list]:
-    """Maximal runs of consecutive items with the same ``key(spec)`` (None: each item alone)."""
+    """Items with the same ``key(spec)`` gathered, in the order their key first appears (None: each
+    item alone, in its place): a grid lists its readings outermost, and one configuration's
+    readings, noise levels and seeds step in one lockstep batch."""
     groups: list[list] = []
-    last: Any = None
+    where: dict[Any, list] = {}
     for item in indexed:
         k = key(item[1])
-        if groups and k is not None and k == last:
-            groups[-1].append(item)
-        else:
+        if k is None:
             groups.append([item])
-        last = k
+        elif k in where:
+            where[k].append(item)
+        else:
+            where[k] = [item]
+            groups.append(where[k])
     return groups
 
 

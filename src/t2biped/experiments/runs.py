@@ -306,14 +306,24 @@ def _save(result: RunResult, record: Any) -> None:
 
 
 def _lockstep_key(spec: RunSpec) -> str | None:
-    """Specs with the same key run together in one ``simulate_many`` batch."""
+    """Specs with the same key run together in one lockstep batch (:func:`~t2biped.loop.lockstep.simulate_runs`):
+    the same configuration but for its noise levels and reading
+    (:data:`~t2biped.loop.lockstep.RUN_NOISE_FIELDS`), and the same options."""
     if spec.kind != "simulate":
         return None
-    return json.dumps([spec.config, spec.options], sort_keys=True, default=str)
+    shared = {name: value for name, value in spec.config.items() if name not in _RUN_NOISE_FIELDS}
+    return json.dumps([shared, spec.options], sort_keys=True, default=str)
+
+
+#: :data:`t2biped.loop.lockstep.RUN_NOISE_FIELDS`, here without importing the loop (the command line
+#: imports this module to build its parsers); ``tests/test_experiments_chunks.py`` checks they agree.
+_RUN_NOISE_FIELDS = frozenset(("process_noise", "process_noise_rates", "process_noise_torque", "measurement_noise",
+                               "process_noise_on"))
 
 
 def _run_lockstep(items: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
-    """Seeds of one configuration stepped together (:func:`t2biped.sim.simulate_many`).
+    """Seeds, noise levels and readings of one configuration stepped together
+    (:func:`t2biped.sim.simulate_runs`).
 
     Same numbers as one ``run_spec`` per seed (the loop is the same code
     at another batch size); a failure of the whole batch (not of a run)
@@ -321,15 +331,21 @@ def _run_lockstep(items: Sequence[tuple[int, RunSpec]]) -> list[RunResult]:
     result or error.
     """
     from ..errors import SimulationError
-    from ..sim import SimConfig, simulate_many
+    from ..sim import SimConfig, simulate_runs
     from .timing import estimator_timer
 
     seeds = [spec.seed for _, spec in items]
     try:
-        config = SimConfig.from_dict(dict(items[0][1].config))
+        parsed: dict[str, Any] = {}  # a grid repeats each configuration over its seeds: parse it once
+        configs = []
+        for _, spec in items:
+            text = json.dumps(spec.config, sort_keys=True, default=str)
+            if text not in parsed:
+                parsed[text] = SimConfig.from_dict(dict(spec.config))
+            configs.append(parsed[text])
         with estimator_timer() as probe:
             t0 = time.perf_counter()
-            outcomes = simulate_many(config, seeds, errors="return", estimator_wrapper=probe.wrap)
+            outcomes = simulate_runs(configs, seeds, errors="return", estimator_wrapper=probe.wrap)
             total = time.perf_counter() - t0
     except (KeyboardInterrupt, SystemExit):
         raise

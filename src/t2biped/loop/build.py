@@ -27,7 +27,7 @@ from ..robot.model import mass_matrix
 from .config import SimConfig
 from .registry import ESTIMATOR_KINDS, controller_kind, estimator_kind, plant_kind, resolve
 
-__all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_flc", "make_plant",
+__all__ = ["torque_noise", "make_estimator", "make_batch_estimator", "make_run_batch_estimator", "make_flc", "make_plant",
            "BATCHED_ESTIMATORS", "srukf", "ukf", "ekf", "particle_filter", "optimal_particle_filter",
            "batch_srukf", "batch_ukf", "batch_ekf"]
 
@@ -154,11 +154,22 @@ def make_batch_estimator(config: SimConfig, process, x0: np.ndarray, n_runs: int
     from the same ``x0``, or None if the configured estimator is not batched
     (``EstimatorKind.batch_factory``). Same Q, R, P0 as :func:`make_estimator`; run b's
     numbers are bit for bit those of the same filter at ``n_runs = 1``."""
-    kind = estimator_kind(config.estimator)
+    return make_run_batch_estimator([config] * int(n_runs), process, x0, [Q_process] * int(n_runs))
+
+
+def make_run_batch_estimator(configs: Sequence[SimConfig], process, x0: np.ndarray,
+                             Q_process: Sequence[np.ndarray | None]):
+    """:func:`make_batch_estimator` for runs with a configuration each (the estimator the first's;
+    they differ in their noise only, :func:`t2biped.loop.lockstep.shared_config`): each run's
+    filter assumes its own Q and R, one (B, n, n) stack where they differ."""
+    kind = estimator_kind(configs[0].estimator)
     if kind.batch_factory is None:
         return None
-    Q, R, P0 = _filter_covariances(config, Q_process)
-    return resolve(kind.batch_factory)(process, Q, R, np.asarray(x0, dtype=float), P0, n_runs)
+    covariances = [_filter_covariances(c, q) for c, q in zip(configs, Q_process)]
+    Q, R, P0 = covariances[0]
+    if any(not (np.array_equal(q, Q) and np.array_equal(r, R)) for q, r, _ in covariances[1:]):
+        Q, R = np.stack([c[0] for c in covariances]), np.stack([c[1] for c in covariances])
+    return resolve(kind.batch_factory)(process, Q, R, np.asarray(x0, dtype=float), P0, len(configs))
 
 
 def batch_srukf(process, Q, R, x0, P0, n_runs: int):

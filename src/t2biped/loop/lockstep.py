@@ -15,6 +15,7 @@ readings of the noise.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -31,15 +32,15 @@ from ..records.run_files import RunRecord
 from ..robot.model import stance_model
 from ..robot.params import BipedParams
 from . import stages as st
-from .build import _noise_covariances, make_batch_estimator, make_estimator, make_flc, make_plant, torque_noise
+from .build import _noise_covariances, make_estimator, make_flc, make_plant, make_run_batch_estimator, torque_noise
 from .config import SimConfig
 from .estimators import BatchedBank, EstimatorBank, PerRunBank
 from .recorder import allocate_rows, finish_records
 from .registry import controller_kind, estimator_kind, gait_kind, plant_kind, resolve
 from .state import BatchState, RunState
 
-__all__ = ["simulate_many", "simulate", "EstimatorWrapper", "Parts", "build_parts", "initial_state",
-           "build_stages", "run_stages"]
+__all__ = ["simulate_many", "simulate_runs", "simulate", "EstimatorWrapper", "Parts", "build_parts", "initial_state",
+           "build_stages", "run_stages", "RUN_NOISE_FIELDS", "shared_config"]
 
 #: ``wrap(estimator, batched)`` -> the estimator the loop uses (a timer, say);
 #: called once per estimator built.
@@ -64,6 +65,32 @@ def _setup(params: BipedParams, gait_name: str, settings: GaitParams):
     return stance_model(params), gait.plan(params)
 
 
+#: The :class:`SimConfig` fields in which the runs of one lockstep batch may differ
+#: (:func:`simulate_runs`): the noise levels and where the process noise enters. The plan,
+#: plant, filter, controller and robot are the batch's.
+RUN_NOISE_FIELDS = ("process_noise", "process_noise_rates", "process_noise_torque", "measurement_noise",
+                    "process_noise_on")
+
+
+def shared_config(configs: Sequence[SimConfig]) -> SimConfig:
+    """The configuration the runs of a batch share (the first), after checking that every other one
+    differs from it in :data:`RUN_NOISE_FIELDS` only; a :class:`ParameterError` names the field."""
+    first = configs[0]
+    noise = {name: getattr(first, name) for name in RUN_NOISE_FIELDS}
+    for b, config in enumerate(configs):
+        if config is first or config == first or dataclasses.replace(config, **noise) == first:
+            continue
+        fields = [f.name for f in dataclasses.fields(first)
+                  if f.name not in RUN_NOISE_FIELDS and getattr(config, f.name) != getattr(first, f.name)]
+        raise ParameterError(f"the runs of one lockstep batch may differ only in {', '.join(RUN_NOISE_FIELDS)}; "
+                             f"run {b} differs from run 0 in {', '.join(fields)}")
+    return first
+
+
+def _noise_key(config: SimConfig) -> tuple:
+    return tuple(getattr(config, name) for name in RUN_NOISE_FIELDS)
+
+
 @dataclass
 class _Noise:
     """Every run's noise, drawn up front from its seed (common random numbers)."""
@@ -77,36 +104,42 @@ class _Noise:
     filter_seqs: list
 
 
-def _draw_noise(config: SimConfig, seeds: Sequence[int], n_samples: int, tau_sigma: np.ndarray) -> _Noise:
-    q_diag, r_diag = _noise_covariances(config)
+def _draw_noise(configs: Sequence[SimConfig], seeds: Sequence[int], n_samples: int,
+                tau_sigma: np.ndarray) -> _Noise:
+    """Each run's draws from its seed, scaled by its own configuration's noise and reading;
+    ``tau_sigma`` (B, 6) the torque reading's scale per run."""
     B = len(seeds)
-    W = np.zeros((B, n_samples, 12))
     V = np.zeros((B, n_samples, 12))
+    w_state = np.zeros((B, n_samples, 12))
+    tau_dist = np.zeros((B, n_samples, 6))
     filter_seqs = []
-    for b, seed in enumerate(seeds):
+    for b, (config, seed) in enumerate(zip(configs, seeds)):
+        q_diag, r_diag = _noise_covariances(config)
         noise_seq, filter_seq = np.random.SeedSequence(seed).spawn(2)
         noise_rng = np.random.default_rng(noise_seq)
         # Same draws under every reading: the state reading scales them by
         # sqrt(Q), the torque reading drives the disturbance with the rate half.
-        W[b] = noise_rng.standard_normal((n_samples, 12))
+        W = noise_rng.standard_normal((n_samples, 12))
         V[b] = noise_rng.standard_normal((n_samples, 12)) * np.sqrt(r_diag)
+        if config.process_noise_on == "state":
+            w_state[b] = W * np.sqrt(q_diag)
+        elif config.process_noise_on == "torque":
+            tau_dist[b] = W[:, 6:] * tau_sigma[b]
         filter_seqs.append(filter_seq)
-    reading = config.process_noise_on
-    w_state = W * np.sqrt(q_diag) if reading == "state" else np.zeros_like(W)
-    tau_dist = W[:, :, 6:] * tau_sigma if reading == "torque" else np.zeros((B, n_samples, 6))
     return _Noise(V, w_state, tau_dist, filter_seqs)
 
 
-def _bank(config: SimConfig, process: Any, x0: np.ndarray, noise: _Noise, Q_process: Any,
+def _bank(configs: Sequence[SimConfig], process: Any, x0: np.ndarray, noise: _Noise, Q_process: list,
           wrap: EstimatorWrapper | None) -> EstimatorBank:
     B = len(noise.filter_seqs)
-    if estimator_kind(config.estimator).batched:
-        filter_ = make_batch_estimator(config, process, x0.copy(), B, Q_process)
+    if estimator_kind(configs[0].estimator).batched:
+        filter_ = make_run_batch_estimator(configs, process, x0.copy(), Q_process)
         return BatchedBank(wrap(filter_, True) if wrap else filter_)
     filters = []
-    for seq in noise.filter_seqs:
-        est = make_estimator(config, process, x0.copy(), seq, Q_process)
+    for config, seq, Q in zip(configs, noise.filter_seqs, Q_process):
+        est = make_estimator(config, process, x0.copy(), seq, Q)
         filters.append(wrap(est, False) if (wrap and est is not None) else est)
+    assert len(filters) == B
     return PerRunBank(filters)
 
 
@@ -115,6 +148,8 @@ class Parts:
     """The loop's parts, turned from the configuration once (read-only while the loop runs)."""
 
     config: SimConfig
+    """The batch's configuration (:func:`shared_config`); each run's own is in ``run_configs``."""
+    run_configs: list
     model: Any
     data: Any
     plan: Any
@@ -126,6 +161,7 @@ class Parts:
     x0: np.ndarray
     tau_ff: np.ndarray
     tau_sigma: np.ndarray
+    """(B, 6) each run's torque-disturbance std (N m; zeros but under the ``torque`` reading)."""
     support: np.ndarray
     """(N, 2) the plan's support polygon [x_min, x_max] per sample, in the stance model's frame (m)."""
     exchanges: frozenset
@@ -140,9 +176,12 @@ class Parts:
 
 
 def build_parts(config: SimConfig, seeds: Sequence[int], compensator: Any = None,
-                estimator_wrapper: EstimatorWrapper | None = None) -> Parts:
-    """Plan, plant, estimators, fuzzy compensator and noise of a batch, from the configuration."""
+                estimator_wrapper: EstimatorWrapper | None = None,
+                run_configs: Sequence[SimConfig] | None = None) -> Parts:
+    """Plan, plant, estimators, fuzzy compensator and noise of a batch, from the configuration
+    (``run_configs``: one per run, differing from ``config`` in :data:`RUN_NOISE_FIELDS` only)."""
     B, p = len(seeds), config.biped
+    run_configs = [config] * B if run_configs is None else list(run_configs)
     model, plan = _setup(p, config.gait_name, config.gait)
     data = model.createData()
     process = BipedProcess(model, dt=config.gait.dt, **({} if config.filter_substeps is None
@@ -160,12 +199,17 @@ def build_parts(config: SimConfig, seeds: Sequence[int], compensator: Any = None
     tau_ff = feedforward_torques(model, plan.q, plan.qd, plan.qdd)
     # the plan's support polygon per sample, moved into the stance model's frame
     support = np.asarray(plan.support, dtype=float) - np.asarray(plan.support_origin, dtype=float)[:, None]
-    Q_process, tau_sigma = None, np.zeros(6)
-    if config.process_noise_on == "torque":
-        tau_sigma, Q_process = torque_noise(config, model, x0, tau_ff[0], process)
-    noise = _draw_noise(config, seeds, plan.t.shape[0], tau_sigma)
-    bank = _bank(config, process, x0, noise, Q_process, estimator_wrapper)
-    return Parts(config, model, data, plan, plant, process, flc, bank, noise, x0, tau_ff, tau_sigma,
+    tau_sigma, Q_process = np.zeros((B, 6)), [None] * B
+    torque: dict[tuple, tuple] = {}  # the torque reading's (sigma, Q) per noise setting, made once
+    for b, run_config in enumerate(run_configs):
+        if run_config.process_noise_on == "torque":
+            key = _noise_key(run_config)
+            if key not in torque:
+                torque[key] = torque_noise(run_config, model, x0, tau_ff[0], process)
+            tau_sigma[b], Q_process[b] = torque[key]
+    noise = _draw_noise(run_configs, seeds, plan.t.shape[0], tau_sigma)
+    bank = _bank(run_configs, process, x0, noise, Q_process, estimator_wrapper)
+    return Parts(config, run_configs, model, data, plan, plant, process, flc, bank, noise, x0, tau_ff, tau_sigma,
                  support=support,
                  exchanges=frozenset(int(k) for k in plan.exchanges))  # samples that start a new step
 
@@ -207,7 +251,8 @@ def build_stages(parts: Parts) -> tuple[list, list]:
     ]
     passage = [
         st.Predict(parts.bank if uses_estimator else None),
-        *([st.Disturb(plant, parts.noise.w_state)] if config.process_noise_on == "state" else []),
+        *([st.Disturb(plant, parts.noise.w_state)]
+          if any(c.process_noise_on == "state" for c in parts.run_configs) else []),
         st.Exchange(plant, parts.bank, parts.exchanges, parts.impact, parts.jacobian),
         st.CheckPlant(plant),
     ]
@@ -242,23 +287,38 @@ def simulate_many(config: SimConfig | None = None, seeds: Sequence[int] = (0,), 
     every estimator built (a timer: :func:`t2biped.experiments.timing.estimator_timer`).
     """
     config = SimConfig() if config is None else config
+    return simulate_runs([config] * len(seeds), seeds, compensator=compensator, errors=errors,
+                         estimator_wrapper=estimator_wrapper)
+
+
+def simulate_runs(configs: Sequence[SimConfig], seeds: Sequence[int], *, compensator=None,
+                  errors: str = "raise", estimator_wrapper: EstimatorWrapper | None = None) -> list:
+    """:func:`simulate_many` for runs with a configuration each, one lockstep batch: the configurations
+    may differ in :data:`RUN_NOISE_FIELDS` only (the noise levels and reading), so a grid's seeds,
+    noise levels and readings of one controller and estimator step together. Run b's record is
+    ``simulate(configs[b], seeds[b])``'s, bit for bit: every per-run quantity is its own (noise,
+    filter Q and R), and the batched parts compute each run apart from the others.
+    """
+    if len(configs) != len(seeds):
+        raise ParameterError(f"simulate_runs needs one configuration per seed, got {len(configs)} and {len(seeds)}")
+    if not seeds:
+        raise ParameterError("simulate_many needs at least one seed")
+    config = shared_config(configs)
     runner = gait_kind(config.gait_name).runner
     if runner is not None:  # a gait with its own walk (noise-free, deterministic): one per seed
-        return [resolve(runner)(config, check_seed(s)) for s in seeds]
+        return [resolve(runner)(c, check_seed(s)) for c, s in zip(configs, seeds)]
     if errors not in ("raise", "return"):
         raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
     seeds = [check_seed(s) for s in seeds]
-    if not seeds:
-        raise ParameterError("simulate_many needs at least one seed")
     if compensator is not None and not config.uses_flc:
         raise ParameterError(f"a compensator needs a fuzzy controller configuration (t1flc/t2flc), "
                              f"got controller={config.controller!r}")
-    parts = build_parts(config, seeds, compensator, estimator_wrapper)
+    parts = build_parts(config, seeds, compensator, estimator_wrapper, run_configs=configs)
     state = initial_state(parts, seeds)
     run_stages(state, *build_stages(parts), parts.plan.t.shape[0])
-    return finish_records(state, plan=parts.plan, config=config, bank=parts.bank, support=parts.support,
-                          exchanges=parts.exchanges, w_state=parts.noise.w_state, tau_dist=parts.noise.tau_dist,
-                          tau_sigma=parts.tau_sigma, errors=errors)
+    return finish_records(state, plan=parts.plan, configs=parts.run_configs, bank=parts.bank,
+                          support=parts.support, exchanges=parts.exchanges, w_state=parts.noise.w_state,
+                          tau_dist=parts.noise.tau_dist, tau_sigma=parts.tau_sigma, errors=errors)
 
 
 def simulate(config: SimConfig | None = None, seed: int = 0, *, compensator=None,

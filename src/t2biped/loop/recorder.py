@@ -37,11 +37,12 @@ def allocate_rows(B: int, n_samples: int, support: np.ndarray) -> dict[str, np.n
     return rec
 
 
-def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, support: np.ndarray,
+def finish_records(state: BatchState, *, plan: Any, configs: Any, bank: Any, support: np.ndarray,
                    exchanges: frozenset, w_state: np.ndarray, tau_dist: np.ndarray, tau_sigma: np.ndarray,
                    errors: str) -> list:
     """One RunRecord per run (its rows up to its last sample), or its SimulationError.
 
+    ``configs``: each run's configuration; ``tau_sigma`` (B, 6): each run's torque-disturbance std.
     ``errors="raise"`` raises the first run's error instead. ``support`` (N, 2): the plan's
     support polygon per sample (m), against which the believed margin is taken; the meta's
     ``heel_x``/``toe_x`` are its first sample's (the stance sole of a single-support start).
@@ -49,8 +50,12 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, supp
     heel, toe = float(support[0, 0]), float(support[0, 1])
     out: list = []
     n_samples = plan.t.shape[0]
-    config_dict = config.to_dict()  # once for the batch: each RunRecord keeps its own JSON copy of it
+    dicts: dict[int, dict] = {}  # once per configuration object: each RunRecord keeps its own JSON copy of it
     for b, run in enumerate(state.runs):
+        config = configs[b]
+        if id(config) not in dicts:
+            dicts[id(config)] = config.to_dict()
+        config_dict = dicts[id(config)]
         if run.error is not None:
             if errors == "raise":
                 raise run.error
@@ -75,7 +80,7 @@ def finish_records(state: BatchState, *, plan: Any, config: Any, bank: Any, supp
                 "impact_energy_loss": run.energy_lost, "impact_velocity_jump": run.qd_jump,
                 "touchdown_landing": run.landing,
                 **({"touchdown_pull_impulse": run.pull_impulse} if run.pull_impulse else {}),
-                "planned_samples": int(n_samples), "torque_noise_std": tau_sigma.tolist()}
+                "planned_samples": int(n_samples), "torque_noise_std": tau_sigma[b].tolist()}
         meta.update(run_metrics(arrays, heel, toe, meta))
         out.append(RunRecord(arrays=arrays, config=config_dict, seed=run.seed, meta=meta))
     return out
