@@ -62,14 +62,14 @@ def finish_records(state: BatchState, *, plan: Any, configs: Any, bank: Any, sup
             out.append(run.error)
             continue
         n = run.n_samples
-        arrays = {name: value[b, :n].copy() for name, value in state.rec.items()}
-        arrays.update(t=plan.t[:n].copy(),
+        arrays = {name: value[b, :n] for name, value in state.rec.items()}  # RunRecord copies them
+        arrays.update(t=plan.t[:n],
                       margin=margin(arrays["zmp_true"][:, 0], arrays["support"][:, 0], arrays["support"][:, 1]),
                       margin_believed=margin(arrays["zmp_believed"][:, 0], support[:n, 0], support[:n, 1]),
-                      trunk_target=state.trunk_target[b, :n].copy(), lean_ref=state.lean[b, :n].copy(),
-                      flc_inputs=state.flc_inputs[b, :n].copy(), w_state=w_state[b, :n].copy(),
-                      tau_disturbance=tau_dist[b, :n].copy(), foot_pitch=arrays["foot_pose"][:, 2].copy(),
-                      step_index=plan.step_index[:n].copy())
+                      trunk_target=state.trunk_target[b, :n], lean_ref=state.lean[b, :n],
+                      flc_inputs=state.flc_inputs[b, :n], w_state=w_state[b, :n],
+                      tau_disturbance=tau_dist[b, :n], foot_pitch=arrays["foot_pose"][:, 2],
+                      step_index=plan.step_index[:n])
         meta = {"heel_x": float(heel), "toe_x": float(toe), "dt": config.gait.dt,
                 "estimator_recoveries": bank.n_recoveries(b),
                 "plant": config.plant, "process_noise_on": config.process_noise_on,

@@ -61,7 +61,7 @@ class RunFileError(RunRecordError):
 # validation helpers
 # --------------------------------------------------------------------------
 
-def _json_value(obj: Any, where: str) -> Any:
+def _json_value(obj: Any, where: Any) -> Any:
     """Return a JSON-native copy of ``obj`` (dicts, lists, str, int, float,
     bool, None), or raise naming the offending entry.
 
@@ -71,8 +71,28 @@ def _json_value(obj: Any, where: str) -> Any:
     Non-finite floats and non-string keys are refused rather than silently
     rewritten (JSON has no NaN, and ``json`` would turn ``{1: x}`` into
     ``{"1": x}``).
+
+    ``where`` names ``obj`` in a message: a string, or the (parent, key) pair the
+    recursion passes, spelt out only when a message needs it (a record's config
+    and meta hold about a hundred entries; formatting each name cost more than
+    checking it).
     """
-    if obj is None or isinstance(obj, (bool, str)):
+    kind = type(obj)
+    # the JSON-native types themselves first (exact types: numpy's scalars subclass
+    # float and int but must become Python numbers)
+    if kind is str or kind is bool or obj is None:
+        return obj
+    if kind is float:
+        if not math.isfinite(obj):
+            raise RunRecordError(f"{_where(where)} is {obj!r}; JSON holds only finite numbers")
+        return obj
+    if kind is int:
+        return obj
+    if kind is dict:
+        return _json_mapping(obj, where)
+    if kind is list or kind is tuple:
+        return [_json_value(item, (where, i)) for i, item in enumerate(obj)]
+    if isinstance(obj, (bool, str)):
         return obj
     if isinstance(obj, np.bool_):
         return bool(obj)
@@ -81,23 +101,36 @@ def _json_value(obj: Any, where: str) -> Any:
     if isinstance(obj, (float, np.floating)):
         value = float(obj)
         if not math.isfinite(value):
-            raise RunRecordError(f"{where} is {value!r}; JSON holds only finite numbers")
+            raise RunRecordError(f"{_where(where)} is {value!r}; JSON holds only finite numbers")
         return value
     if isinstance(obj, np.ndarray):
         if obj.dtype.hasobject:
-            raise RunRecordError(f"{where} is an object array, which JSON cannot hold")
+            raise RunRecordError(f"{_where(where)} is an object array, which JSON cannot hold")
         obj = obj.tolist()
     if isinstance(obj, (list, tuple)):
-        return [_json_value(item, f"{where}[{i}]") for i, item in enumerate(obj)]
+        return [_json_value(item, (where, i)) for i, item in enumerate(obj)]
     if isinstance(obj, Mapping):
-        out: dict[str, Any] = {}
-        for key, value in obj.items():
-            if not isinstance(key, str):
-                raise RunRecordError(
-                    f"{where} has key {key!r} of type {type(key).__name__}; JSON keys must be str")
-            out[key] = _json_value(value, f"{where}[{key!r}]")
-        return out
-    raise RunRecordError(f"{where} is a {type(obj).__name__} ({obj!r:.60}), which JSON cannot hold")
+        return _json_mapping(obj, where)
+    raise RunRecordError(f"{_where(where)} is a {type(obj).__name__} ({obj!r:.60}), which JSON cannot hold")
+
+
+def _json_mapping(obj: Mapping, where: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in obj.items():
+        if type(key) is not str and not isinstance(key, str):
+            raise RunRecordError(
+                f"{_where(where)} has key {key!r} of type {type(key).__name__}; JSON keys must be str")
+        out[key] = _json_value(value, (where, key))
+    return out
+
+
+def _where(where: Any) -> str:
+    """``config['gait']['dt']`` from the (parent, key) pairs of :func:`_json_value`."""
+    keys = []
+    while isinstance(where, tuple):
+        where, key = where
+        keys.append(f"[{key}]" if isinstance(key, int) else f"[{key!r}]")
+    return str(where) + "".join(reversed(keys))
 
 
 def _json_object(obj: Any, what: str) -> dict[str, Any]:
