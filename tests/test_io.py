@@ -490,3 +490,23 @@ def test_errors_are_catchable_as_project_and_value_errors(tmp_path):
     with pytest.raises(ValueError):
         load_run(tmp_path / "none.npz")
     assert issubclass(RunFileError, RunRecordError)
+
+
+@pytest.mark.parametrize("config, message", [
+    ({"a": {"b": [1.0, float("nan")]}}, r"config\['a'\]\['b'\]\[1\] is nan"),
+    ({"a": [{"c": {1: 2}}]}, r"config\['a'\]\[0\]\['c'\] has key 1 of type int"),
+    ({"x": [object()]}, r"config\['x'\]\[0\] is a object"),
+])
+def test_a_bad_config_entry_is_named_by_its_path(config, message):
+    from t2biped.records.record import RunRecordError, _json_value
+
+    with pytest.raises(RunRecordError, match=message):
+        _json_value(config, "config")
+
+
+def test_json_normalization_turns_numpy_scalars_and_tuples_into_python():
+    from t2biped.records.record import _json_value
+
+    out = _json_value({"a": (np.float64(1.5), np.int64(2), np.bool_(True)), "b": np.arange(3)}, "meta")
+    assert out == {"a": [1.5, 2, True], "b": [0, 1, 2]}
+    assert [type(v) for v in out["a"]] == [float, int, bool]
