@@ -40,6 +40,7 @@ import pinocchio as pin
 from ..control.joint import _computed_torque_unchecked, _triangles
 from ..control.trunk import TrunkCompensator
 from ..gaits.paper_step import set_trunk_pitch, trunk_reference
+from ..robot.ground_batch import GroundWrenchBatch
 from ..robot.model import _total_com_unchecked, check_data, total_com
 from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
 from .estimators import EstimatorBank
@@ -310,10 +311,13 @@ class PlantStep:
     pool: Any = field(init=False, repr=False)
     """The ``pin.ModelPool`` of the believed ZMP's batched ABA (None: ``pin.aba`` per run)."""
 
+    _wrench: Any = field(init=False, repr=False)
+
     def __post_init__(self) -> None:
         self._consts = (_checked_once(self.model, self.data),
                         self.model.getFrameId("swing_heel"), self.model.getFrameId("swing_toe"))
         self.pool = pin.ModelPool(self.model, 1) if hasattr(pin, "abaInParallel") else None
+        self._wrench = GroundWrenchBatch(self.model) if GroundWrenchBatch.available else None
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx, rec = state.idx, state.rec
@@ -324,10 +328,26 @@ class PlantStep:
             rec[name][idx, k] = value[idx]
         support_ok = None if step.support is None else np.isfinite(step.support).all(axis=1)
         zmp_ok = None if step.zmp is None else np.isfinite(step.zmp).all(axis=1)
-        a_believed = self._believed_acceleration(state, idx)
+        believed = self._believed_zmp(state, idx, self._believed_acceleration(state, idx))
         for i, b in enumerate(idx):
-            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok, a_believed[i])
+            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok, believed[0][i], believed[1][i])
         state.refresh()
+
+    def _believed_zmp(self, state: BatchState, idx: np.ndarray,
+                      a_believed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The believed ZMP of the active runs (len(idx), 2) and whether it exists (len(idx),):
+        :func:`believed_zmp` for the batch, the ground wrench in one RNEA call where Pinocchio has
+        it (equal to the centroidal one to rounding, 1e-15 relative; recorded, never fed back)."""
+        belief = state.belief[idx]
+        if self._wrench is None:
+            pairs = [_flat_foot_zmp_unchecked(self.model, self.data, belief[i], a_believed[i], self._consts[0])
+                     for i in range(idx.size)]
+            return (np.array([p for p, _ in pairs]).reshape(-1, 2), np.array([ok for _, ok in pairs], dtype=bool))
+        _, point, valid = self._wrench.points(np.ascontiguousarray(belief[:, :6]),
+                                              np.ascontiguousarray(belief[:, 6:]), a_believed)
+        for i in np.flatnonzero(~valid):  # no ground contact implied: the believed CoM's ground projection
+            point[i] = _total_com_unchecked(self.model, self.data, belief[i, :6])[1][:2]
+        return point, valid
 
     def _believed_acceleration(self, state: BatchState, idx: np.ndarray) -> np.ndarray:
         """ABA at the beliefs with tau(k), (len(idx), nv): one ``pin.abaInParallel`` for the batch
@@ -348,7 +368,8 @@ class PlantStep:
         return out
 
     def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any,
-                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None, a_believed: np.ndarray) -> None:
+                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None, zmp_believed: np.ndarray,
+                 believed_valid: bool) -> None:
         rec, run = state.rec, state.runs[b]
         model, data = self.model, self.data
         constants, swing_heel, swing_toe = self._consts
@@ -364,8 +385,7 @@ class PlantStep:
         else:  # computed here; where the foot is pulled off the ground, the CoM projection
             rec["zmp_true"][b, k] = _flat_foot_zmp_unchecked(self.model, self.data, x, step.acceleration[b],
                                                              constants)[0]
-        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = _flat_foot_zmp_unchecked(
-            self.model, self.data, state.belief[b], a_believed, constants)
+        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = zmp_believed, believed_valid
         run.n_samples = k + 1
         if step.fallen[b]:
             run.physical_fall = True

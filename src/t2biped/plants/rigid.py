@@ -25,7 +25,8 @@ per run; the record's ``touchdown_landing`` keeps the foot's height and
 pitch before it was put flat.
 
 The centre of pressure reported is the welded model's ZMP where it exists
-(:math:`F_z > 0`); the foot pose is flat at the current stance ankle,
+(:math:`F_z > 0`), from the ground wrench of the whole batch in one RNEA call
+(:class:`~t2biped.robot.ground_batch.GroundWrenchBatch`); the foot pose is flat at the current stance ankle,
 (stance_x, 0, 0) in the world, both edges in contact.
 """
 
@@ -38,6 +39,7 @@ from ..dynamics.exchange import SUPPORTS
 from ..dynamics.process import BipedProcess
 from ..dynamics.touchdown import touchdown_map
 from ..errors import ParameterError, ShapeError
+from ..robot.ground_batch import GroundWrenchBatch
 from ..robot.model import stance_model
 from ..robot.params import BipedParams
 from ..robot.uncertainty import plant_params_for_seed
@@ -96,8 +98,10 @@ class RigidPlant(Plant):
                 self._groups.append((members, BipedProcess(m, dt=dt, substeps=substeps), m, m.createData()))
         else:
             self._groups.append((np.arange(self.n_runs), self.process, model, self.data))
-        # each group's gravity and static-body wrench (its own model's), made once: not per step
+        # each group's gravity and static-body wrench (its own model's), made once: not per step;
+        # and its batched ground wrench (one RNEA call for the group's runs), where Pinocchio has it
         self._constants = [_wrench_constants(g[2]) for g in self._groups]
+        self._wrenches = [GroundWrenchBatch(g[2]) if GroundWrenchBatch.available else None for g in self._groups]
         self._impact_params = [self.params] * self.n_runs if run_params is None else list(run_params)
         self._x = np.zeros((self.n_runs, 12))
 
@@ -146,20 +150,25 @@ class RigidPlant(Plant):
         cop = np.full((B, 2), np.nan)
         fallen = np.zeros(B, dtype=bool)
         x_next = x.copy()
-        for (members, process, model, data), constants in zip(self._groups, self._constants):
+        for (members, process, model, data), constants, wrench in zip(self._groups, self._constants,
+                                                                      self._wrenches):
             run = members[active[members]]
             if not run.size:
                 continue
-            acc[run] = process.acceleration(np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:]),
-                                            tau[run])
-            # the plant's own model and data, made together: checked once, not per run and sample
-            for i in run:
-                force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
-                point = ground_point(force[i], moment)
-                if point is None:
-                    fallen[i] = True
-                else:
-                    cop[i] = point
+            q, v = np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:])
+            acc[run] = process.acceleration(q, v, tau[run])
+            if wrench is not None:  # every batch size takes this path: a run is the same in any batch
+                force[run], cop[run], pressed = wrench.points(q, v, acc[run])
+                fallen[run] = ~pressed
+                cop[run[~pressed]] = np.nan
+            else:  # the plant's own model and data, made together: checked once, not per run and sample
+                for i in run:
+                    force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
+                    point = ground_point(force[i], moment)
+                    if point is None:
+                        fallen[i] = True
+                    else:
+                        cop[i] = point
             moving = run[~fallen[run]]
             if moving.size:
                 x_next[moving] = process(x[moving], tau[moving])
