@@ -17,10 +17,13 @@ from t2biped.sim import simulate
 #: support interval the margin is taken against (issue 19). The rest stays bit for bit
 #: but for ROUNDED_SINCE.
 ADDED_SINCE = ("support",)
-#: Arrays whose operation order changed after the base commit, to rounding: the believed ZMP's
-#: acceleration is one ``abaInParallel`` for the batch (issue 24), a few ulps from ``pin.aba``;
-#: recorded, never fed back. Within 1e-12 m.
-ROUNDED_SINCE = ("zmp_believed", "margin_believed")
+#: Arrays whose operation order changed after the base commit, to rounding, all recorded and never
+#: fed back (issue 24): the believed ZMP's acceleration is one ``abaInParallel`` for the batch, a few
+#: ulps from ``pin.aba``; the believed ZMP's and the rigid plant's ground wrench (its CoP, the true
+#: ZMP, the margin) come from one RNEA on the model put on a free base (robot.ground_batch), not
+#: from the centroidal momentum rate. Within 1e-12 (m; N for the force, 1e-12 relative).
+ROUNDED_SINCE = ("zmp_believed", "margin_believed", "zmp_true", "margin", "cop")
+RELATIVE_SINCE = ("ground_force",)
 
 SAME_MACHINE = json.loads((ref.DATA / "reference_fingerprint.json").read_text())["fingerprint"] == ref.fingerprint()
 
@@ -42,10 +45,12 @@ def test_loop_record_equals_the_base_commit(estimator: str) -> None:
         for name in added:  # no foot measures its support on the welded plant: the stance sole
             assert (now[name] == [now.meta["heel_x"], now.meta["toe_x"]]).all(), name
         diffs = [d for d in record_differences(now, saved) if not d.startswith("array names differ")
-                 and not any(d.startswith(f"array {name!r}") for name in ROUNDED_SINCE)]
+                 and not any(d.startswith(f"array {name!r}") for name in ROUNDED_SINCE + RELATIVE_SINCE)]
         assert diffs == [] and set(saved.names) <= set(now.names)
         for name in ROUNDED_SINCE:
             np.testing.assert_allclose(now[name], saved[name], rtol=0, atol=1e-12, err_msg=name)
+        for name in RELATIVE_SINCE:
+            np.testing.assert_allclose(now[name], saved[name], rtol=1e-12, atol=0, err_msg=name)
     else:
         for name in ("x_true", "x_est", "tau", "zmp_true", "margin"):
             _assert_same(getattr(now, name), getattr(saved, name), name)

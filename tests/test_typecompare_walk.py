@@ -168,6 +168,7 @@ def fuzzy_walk_stand_in(monkeypatch):
         monkeypatch.setattr(module, "simulate", lambda config, seed, **kw: walk(config, seed))
     for module in (sim, objective, tuning_run):
         monkeypatch.setattr(module, "simulate_many", lambda config, seeds, **kw: [walk(config, s) for s in seeds])
+    monkeypatch.setattr(sim, "simulate_runs", lambda configs, seeds, **kw: [walk(c, s) for c, s in zip(configs, seeds)])
     monkeypatch.setattr(runs, "summary_from_record", lambda r: {"steps_walked": r.meta["walk"]["steps_walked"],
                                                                 "walk": r.meta["walk"]})
     return walk
