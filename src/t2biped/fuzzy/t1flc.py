@@ -42,6 +42,7 @@ class T1FLC(_TwoInputFLC):
         self._kh = float(self._h[3])
         self._ka = float(self._a[3])
         self._get = _group_getters(members, self.n_rules)
+        self._groups = members  # rule indices per consequent group (t2biped.fuzzy.exact_batch)
 
     def __call__(self, y_hip: ArrayLike, y_ankle: ArrayLike) -> np.ndarray | float:
         """Crisp trunk position, the firing-weighted average of the consequent centroids."""

@@ -92,6 +92,7 @@ class T2FLC(_TwoInputFLC):
         self._ka = float(ka)
         pad = self.n_rules
         self._get_l = _group_getters([members[i] for i in ordl], pad)
+        self._groups_l = [members[i] for i in ordl]  # the same groups as index lists (fuzzy.exact_batch)
         self._cl_list = gcl[ordl].tolist()
         # Right end point: groups in descending c_r, expressed as positions
         # in the left-ordered group list (so one set of group sums serves both).

@@ -39,6 +39,7 @@ import pinocchio as pin
 
 from ..control.joint import _computed_torque_unchecked, _triangles
 from ..control.trunk import TrunkCompensator
+from ..fuzzy import exact_batch
 from ..gaits.paper_step import set_trunk_pitch, trunk_reference
 from ..robot.ground_batch import GroundWrenchBatch
 from ..robot.model import _total_com_unchecked, check_data, total_com
@@ -165,6 +166,17 @@ def _scalar_compensator(flc: Any) -> Callable[[float, float], float] | None:
     return lambda x_hip, x_ankle: inner(float(x_hip) + hip, float(x_ankle) + ankle) + trunk
 
 
+def _batch_compensator(flc: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+    """:func:`_scalar_compensator`'s map for the whole batch at once, the same numbers run by run
+    (:mod:`t2biped.fuzzy.exact_batch`); None where that module does not reproduce the FLC's
+    scalar path (another type reduction, another compensator): those are called run by run."""
+    if type(flc) is not TrunkCompensator or not exact_batch.supports(flc.flc):
+        return None
+    inner, fm = flc.flc, flc.frame_map
+    hip, ankle, trunk = float(fm.hip_shift), float(fm.ankle_shift), float(fm.trunk_shift)
+    return lambda x_hip, x_ankle: exact_batch.many(inner, x_hip + hip, x_ankle + ankle) + trunk
+
+
 @dataclass
 class TrunkTarget:
     """Fuzzy trunk control: FK of the look-ahead -> (hip x, swing-ankle x) -> trunk target -> lean.
@@ -184,11 +196,13 @@ class TrunkTarget:
 
     _ids: tuple = field(init=False, repr=False)
     _scalar: Any = field(init=False, repr=False)
+    _batch: Any = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
         self._ids = (self.model.getJointId("stance_hip"), self.model.getFrameId("swing_ankle"))
         self._scalar = _scalar_compensator(self.flc)
+        self._batch = _batch_compensator(self.flc)
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx = state.idx
@@ -196,20 +210,25 @@ class TrunkTarget:
             return
         model, data = self.model, self.data
         hip, ankle = self._ids
-        flc = self._scalar or self.flc
-        for b in idx:
+        inputs = np.empty((idx.size, 2))
+        for i, b in enumerate(idx):
             # the two landmarks the FLC reads (t2biped.robot.model.landmarks "hip" and "swing_ankle"):
             # the joint placements and the one frame, the same numbers as all frames' FK
             pin.forwardKinematics(model, data, state.source[b, :6])
             pin.updateFramePlacement(model, data, ankle)
-            x_hip, x_ankle = data.oMi[hip].translation[0], data.oMf[ankle].translation[0]
-            state.flc_inputs[b, k] = (x_hip, x_ankle)
-            # One scalar inference per run (~12 us), not one batched call: the
-            # batched path's matrix products round differently with the batch
-            # size (1e-17), and the closed loop would carry that into a run's
-            # numbers (the particle filter's resampling turns 1e-17 into 1e-8);
-            # this way a run is the same alone and in any batch.
-            state.trunk_target[b, k] = float(flc(x_hip, x_ankle))
+            inputs[i] = data.oMi[hip].translation[0], data.oMf[ankle].translation[0]
+        state.flc_inputs[idx, k] = inputs
+        # The scalar inference's own operations, for the batch at once (fuzzy.exact_batch), or one
+        # scalar call per run; not the FLC's batched path: its matrix products round differently
+        # with the batch size (1e-17), and the closed loop would carry that into a run's numbers
+        # (the particle filter's resampling turns 1e-17 into 1e-8). Either way a run is the same
+        # alone and in any batch.
+        if self._batch is not None:
+            state.trunk_target[idx, k] = self._batch(inputs[:, 0], inputs[:, 1])
+        else:
+            flc = self._scalar or self.flc
+            for i, b in enumerate(idx):
+                state.trunk_target[b, k] = float(flc(inputs[i, 0], inputs[i, 1]))
         state.lean[idx, k] = trunk_reference(state.trunk_target[idx, k], self.plan.hip[state.target_sample, 0],
                                              self.params, max_lean=self.max_lean)
 
