@@ -44,14 +44,35 @@ def supports(flc: Any) -> bool:
 
 def many(flc: Any, y_hip: np.ndarray, y_ankle: np.ndarray) -> np.ndarray:
     """``flc(y_hip[b], y_ankle[b])`` for every b, (B,) finite float arrays -> (B,) (the scalar path's numbers)."""
-    from .t1flc import T1FLC
-
+    c = _constants(flc)
     xh = _clip(np.asarray(y_hip, dtype=float), flc._clip_h)
     xa = _clip(np.asarray(y_ankle, dtype=float), flc._clip_a)
-    if type(flc) is T1FLC:
-        return _t1(flc, xh, xa)
-    yl, yr = _t2_interval(flc, xh, xa)
+    if c["type1"]:
+        return _t1(c, xh, xa)
+    yl, yr = _t2_interval(c, xh, xa)
     return 0.5 * (yl + yr)
+
+
+def _constants(flc: Any) -> dict[str, Any]:
+    """The controller's scalar-path tables as arrays, made once per controller (it holds no state)."""
+    cached = flc.__dict__.get("_exact_batch")
+    if cached is not None:
+        return cached
+    from .t1flc import T1FLC
+
+    type1 = type(flc) is T1FLC
+    groups = flc._groups if type1 else flc._groups_l
+    width = max(len(g) for g in groups)
+    c: dict[str, Any] = {"type1": type1, "kh": flc._kh, "ka": flc._ka,
+                         "index": np.array([g + [flc.n_rules] * (width - len(g)) for g in groups])}
+    if type1:
+        c.update(mh=np.array(flc._sh)[None, :], ma=np.array(flc._sa)[None, :], gc=np.array(flc._gc_list)[None, :])
+    else:
+        c.update(sh=[np.array(col)[None, :] for col in zip(*flc._sh)], sa=[np.array(col)[None, :] for col in zip(*flc._sa)],
+                 cl=np.array(flc._cl_list), cr_by_left=np.array(flc._cr_by_left),
+                 r_desc=np.array(flc._r_desc), cr_desc=np.array(flc._cr_desc))
+    flc.__dict__["_exact_batch"] = c
+    return c
 
 
 def _clip(x: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:
@@ -64,77 +85,79 @@ def _exp(a: np.ndarray) -> np.ndarray:
     return np.fromiter(map(math.exp, a.ravel().tolist()), dtype=float, count=a.size).reshape(a.shape)
 
 
-def _seq_sum(terms: np.ndarray) -> np.ndarray:
-    """Left-to-right sums over the last axis, from zero: Python's ``sum`` and ``acc += t`` loops."""
-    zero = np.zeros(terms.shape[:-1] + (1,))
-    return np.cumsum(np.concatenate([zero, terms], axis=-1), axis=-1)[..., -1]
+def _seq_sums(start: np.ndarray | float, terms: np.ndarray) -> np.ndarray:
+    """(B, T + 1) running sums ``start, start + t_0, (start + t_0) + t_1, ...``: the scalar path's
+    ``acc += t`` loops and Python's ``sum`` (start 0), left to right (``np.cumsum`` is sequential)."""
+    out = np.empty(terms.shape[:-1] + (terms.shape[-1] + 1,))
+    out[..., 0] = start
+    out[..., 1:] = terms
+    return np.cumsum(out, axis=-1, out=out)
 
 
-def _group_sums(f: np.ndarray, groups: list[list[int]]) -> np.ndarray:
+def _group_sums(f: np.ndarray, index: np.ndarray) -> np.ndarray:
     """(B, G): each group's firings summed in the group's order (zeros padded at its end)."""
-    B, pad = f.shape[0], f.shape[1]
-    width = max(len(g) for g in groups)
-    index = np.array([g + [pad] * (width - len(g)) for g in groups])
-    padded = np.concatenate([f, np.zeros((B, 1))], axis=1)
-    return _seq_sum(padded[:, index])
+    padded = np.zeros((f.shape[0], f.shape[1] + 1))
+    padded[:, :-1] = f
+    return _seq_sums(0.0, padded[:, index])[..., -1]
 
 
-def _t1(flc: Any, xh: np.ndarray, xa: np.ndarray) -> np.ndarray:
-    def grades(x: np.ndarray, means: tuple, k: float) -> np.ndarray:
-        d = x[:, None] - np.asarray(means)[None, :]
+def _t1(c: dict, xh: np.ndarray, xa: np.ndarray) -> np.ndarray:
+    def grades(x: np.ndarray, means: np.ndarray, k: float) -> np.ndarray:
+        d = x[:, None] - means
         log = (-k * d) * d
         return _exp(log - log.max(axis=1, keepdims=True))
 
-    gh, ga = grades(xh, flc._sh, flc._kh), grades(xa, flc._sa, flc._ka)
-    f = (ga[:, :, None] * gh[:, None, :]).reshape(xh.size, -1)
-    F = _group_sums(f, flc._groups)
-    num = _seq_sum(F * np.asarray(flc._gc_list)[None, :])
-    return num / _seq_sum(F)
+    gh, ga = grades(xh, c["mh"], c["kh"]), grades(xa, c["ma"], c["ka"])
+    F = _group_sums((ga[:, :, None] * gh[:, None, :]).reshape(xh.size, -1), c["index"])
+    return _seq_sums(0.0, F * c["gc"])[:, -1] / _seq_sums(0.0, F)[:, -1]
 
 
-def _log_it2(x: np.ndarray, sets: tuple, k: float) -> tuple[np.ndarray, np.ndarray]:
+def _log_it2(x: np.ndarray, sets: list, k: float) -> tuple[np.ndarray, np.ndarray]:
     """``_log_it2_scalar`` elementwise: (B, n_sets) log upper and lower grades."""
-    m1, m2, mid = (np.asarray(col)[None, :] for col in zip(*sets))
+    m1, m2, mid = sets
     xc = x[:, None]
     d1, d2 = xc - m1, xc - m2
-    below, above = xc < m1, xc > m2
+    below = xc < m1
     d = np.where(below, d1, d2)
-    upper = np.where(below | above, (-k * d) * d, 0.0)
+    upper = np.where(below | (xc > m2), (-k * d) * d, 0.0)
     dl = np.where(xc <= mid, d2, d1)
     return upper, (-k * dl) * dl
 
 
-def _t2_interval(flc: Any, xh: np.ndarray, xa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _t2_interval(c: dict, xh: np.ndarray, xa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     B = xh.size
-    luh, llh = _log_it2(xh, flc._sh, flc._kh)
-    lua, lla = _log_it2(xa, flc._sa, flc._ka)
+    luh, llh = _log_it2(xh, c["sh"], c["kh"])
+    lua, lla = _log_it2(xa, c["sa"], c["ka"])
     sh, sa = luh.max(axis=1, keepdims=True), lua.max(axis=1, keepdims=True)
-    uh, lh, ua, la = _exp(luh - sh), _exp(llh - sh), _exp(lua - sa), _exp(lla - sa)
-    FU = _group_sums((ua[:, :, None] * uh[:, None, :]).reshape(B, -1), flc._groups_l)
-    FL = _group_sums((la[:, :, None] * lh[:, None, :]).reshape(B, -1), flc._groups_l)
-    cl = np.asarray(flc._cl_list)
-    den = _seq_sum(FL)
-    num_l = _seq_sum(FL * cl[None, :])
-    num_r = _seq_sum(FL * np.asarray(flc._cr_by_left)[None, :])
+    nh = luh.shape[1]
+    grades = _exp(np.concatenate([luh - sh, llh - sh, lua - sa, lla - sa], axis=1))  # one pass of math.exp
+    uh, lh, ua, la = grades[:, :nh], grades[:, nh:2 * nh], grades[:, 2 * nh:-lua.shape[1]], grades[:, -lua.shape[1]:]
+    FU = _group_sums((ua[:, :, None] * uh[:, None, :]).reshape(B, -1), c["index"])
+    FL = _group_sums((la[:, :, None] * lh[:, None, :]).reshape(B, -1), c["index"])
+    delta = FU - FL
+    den = _seq_sums(0.0, FL)[:, -1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        yl = _sweep(np.where(den > 0.0, num_l / den, math.inf), num_l, den, FU - FL, range(cl.size), cl, True)
-        yr = _sweep(np.where(den > 0.0, num_r / den, -math.inf), num_r, den, FU - FL, flc._r_desc,
-                    flc._cr_desc, False)
+        yl = _sweep(_seq_sums(0.0, FL * c["cl"])[:, -1], den, delta, c["cl"], math.inf, True)
+        yr = _sweep(_seq_sums(0.0, FL * c["cr_by_left"])[:, -1], den, delta[:, c["r_desc"]], c["cr_desc"],
+                    -math.inf, False)
     return yl, yr
 
 
-def _sweep(y: np.ndarray, num: np.ndarray, den: np.ndarray, delta: np.ndarray, order: Any, centroids: Any,
+def _sweep(num: np.ndarray, den: np.ndarray, delta: np.ndarray, centroids: np.ndarray, empty: float,
            left: bool) -> np.ndarray:
-    """One end point's switch sweep: groups in ``order`` take their upper firing while that moves the
-    ratio (c < y for the left end, c > y for the right), each input stopping at its own break."""
-    going = np.ones(y.shape, dtype=bool)
-    for i, c in zip(order, centroids):
-        going &= ~((c >= y) if left else (c <= y))
-        if not going.any():
-            break
-        d = delta[:, i]
-        num = np.where(going, num + d * c, num)
-        den = np.where(going, den + d, den)
-        moved = going & (den > 0.0)
-        y = np.where(moved, num / den, y)
-    return y
+    """One end point's switch sweep, all steps at once. The scalar loop gives group i its upper
+    firing (num += d_i c_i, den += d_i, y = num / den where den > 0) while c_i < y (left end;
+    c_i > y for the right), and stops at the first group where that fails. Here: the running
+    sums after every step (the same sequential additions), y after every step (carried where
+    den is not positive), and the value at the first stop."""
+    nums = _seq_sums(num, delta * centroids)            # (B, G + 1): after 0, 1, ..., G steps
+    dens = _seq_sums(den, delta)
+    rows = np.arange(num.size)[:, None]
+    ratio = np.where(dens > 0.0, nums / dens, np.nan)
+    ratio[:, 0] = np.where(den > 0.0, num / den, empty)
+    steps = np.arange(nums.shape[1])
+    last = np.maximum.accumulate(np.where(dens > 0.0, steps, 0), axis=1)  # the step whose ratio y holds
+    y = ratio[rows, last]
+    stop = (centroids >= y[:, :-1]) if left else (centroids <= y[:, :-1])   # checked before step i + 1
+    first = np.where(stop.any(axis=1), stop.argmax(axis=1), centroids.size)
+    return y[np.arange(num.size), first]

@@ -166,6 +166,12 @@ def _scalar_compensator(flc: Any) -> Callable[[float, float], float] | None:
     return lambda x_hip, x_ankle: inner(float(x_hip) + hip, float(x_ankle) + ankle) + trunk
 
 
+#: Fewest runs for which the batch inference pays, measured on the loop's own inputs: at 8 / 16 / 31
+#: runs a T2FLC batch call took 469 / 520 / 627 us against 268 / 528 / 1023 us of scalar calls, a
+#: T1FLC 133 / 155 / 198 against 133 / 250 / 460. The two give the same numbers.
+_BATCH_FLC_MIN = 16
+
+
 def _batch_compensator(flc: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
     """:func:`_scalar_compensator`'s map for the whole batch at once, the same numbers run by run
     (:mod:`t2biped.fuzzy.exact_batch`); None where that module does not reproduce the FLC's
@@ -223,7 +229,7 @@ class TrunkTarget:
         # with the batch size (1e-17), and the closed loop would carry that into a run's numbers
         # (the particle filter's resampling turns 1e-17 into 1e-8). Either way a run is the same
         # alone and in any batch.
-        if self._batch is not None:
+        if self._batch is not None and idx.size >= _BATCH_FLC_MIN:
             state.trunk_target[idx, k] = self._batch(inputs[:, 0], inputs[:, 1])
         else:
             flc = self._scalar or self.flc
@@ -345,12 +351,56 @@ class PlantStep:
                             ("ground_force", step.ground_force), ("foot_pose", step.foot_pose),
                             ("heel_contact", step.heel_contact), ("toe_contact", step.toe_contact)):
             rec[name][idx, k] = value[idx]
-        support_ok = None if step.support is None else np.isfinite(step.support).all(axis=1)
-        zmp_ok = None if step.zmp is None else np.isfinite(step.zmp).all(axis=1)
-        believed = self._believed_zmp(state, idx, self._believed_acceleration(state, idx))
-        for i, b in enumerate(idx):
-            self._one_run(k, state, b, state.X[b], step, support_ok, zmp_ok, believed[0][i], believed[1][i])
+        rec["swing_clearance"][idx, k] = self._clearance(state.X[idx])
+        if step.support is not None:  # measured by the plant (a contact plant)
+            measured = idx[np.isfinite(step.support[idx]).all(axis=1)]
+            rec["support"][measured, k] = step.support[measured]
+        rec["zmp_true"][idx, k] = self._true_zmp(state.X, step, idx)
+        rec["zmp_believed"][idx, k], rec["zmp_believed_valid"][idx, k] = self._believed_zmp(
+            state, idx, self._believed_acceleration(state, idx))
+        for b in idx:
+            state.runs[b].n_samples = k + 1
+        self._ends(k, state, step, idx)
         state.refresh()
+
+    def _clearance(self, X: np.ndarray) -> np.ndarray:
+        """The swing sole's lower landmark height per run (m): FK of the swing sole's two frames
+        (t2biped.robot.model.landmarks), the same numbers as all frames' FK."""
+        model, data = self.model, self.data
+        _, heel, toe = self._consts
+        out = np.empty(X.shape[0])
+        for i in range(X.shape[0]):
+            pin.forwardKinematics(model, data, X[i, :6])
+            pin.updateFramePlacement(model, data, heel)
+            pin.updateFramePlacement(model, data, toe)
+            out[i] = min(data.oMf[heel].translation[2], data.oMf[toe].translation[2])
+        return out
+
+    def _true_zmp(self, X: np.ndarray, step: Any, idx: np.ndarray) -> np.ndarray:
+        """The plant's own ZMP where it has one (the true model under model error); else the welded
+        model's from the true state, and where the foot is pulled off the ground, the CoM projection."""
+        zmp = np.empty((idx.size, 2))
+        own = np.zeros(idx.size, dtype=bool) if step.zmp is None else np.isfinite(step.zmp[idx]).all(axis=1)
+        if own.any():
+            zmp[own] = step.zmp[idx[own]]
+        for i in np.flatnonzero(~own):
+            b = idx[i]
+            zmp[i] = _flat_foot_zmp_unchecked(self.model, self.data, X[b], step.acceleration[b], self._consts[0])[0]
+        return zmp
+
+    def _ends(self, k: int, state: BatchState, step: Any, idx: np.ndarray) -> None:
+        """A physical fall stops its run; with ``stop_at_tip``, so does a true ZMP off the sole."""
+        for b in idx[step.fallen[idx]]:
+            run = state.runs[b]
+            run.physical_fall = True
+            run.fall_time = float(self.t[k] + step.fall_offset[b])
+            run.fall_cause = str(step.fall_cause[b]) if step.fall_cause is not None else ""
+            state.active[b] = False
+        if self.stop_at_tip:
+            standing = idx[~step.fallen[idx]]
+            for b in standing[self._tipped(state.rec["zmp_true"][standing, k, 0], k)]:
+                state.runs[b].tip_stop = True
+                state.active[b] = False
 
     def _believed_zmp(self, state: BatchState, idx: np.ndarray,
                       a_believed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -386,42 +436,14 @@ class PlantStep:
                 out[i] = pin.aba(self.model, self.data, belief[i, :nv], belief[i, nv:], tau[i])
         return out
 
-    def _one_run(self, k: int, state: BatchState, b: int, x: np.ndarray, step: Any,
-                 support_ok: np.ndarray | None, zmp_ok: np.ndarray | None, zmp_believed: np.ndarray,
-                 believed_valid: bool) -> None:
-        rec, run = state.rec, state.runs[b]
-        model, data = self.model, self.data
-        constants, swing_heel, swing_toe = self._consts
-        # the swing sole's two landmarks (t2biped.robot.model.landmarks): the same numbers as all frames' FK
-        pin.forwardKinematics(model, data, x[:6])
-        pin.updateFramePlacement(model, data, swing_heel)
-        pin.updateFramePlacement(model, data, swing_toe)
-        rec["swing_clearance"][b, k] = min(data.oMf[swing_heel].translation[2], data.oMf[swing_toe].translation[2])
-        if support_ok is not None and support_ok[b]:
-            rec["support"][b, k] = step.support[b]  # measured by the plant (a contact plant)
-        if zmp_ok is not None and zmp_ok[b]:
-            rec["zmp_true"][b, k] = step.zmp[b]  # the plant's own model (the true one under model error)
-        else:  # computed here; where the foot is pulled off the ground, the CoM projection
-            rec["zmp_true"][b, k] = _flat_foot_zmp_unchecked(self.model, self.data, x, step.acceleration[b],
-                                                             constants)[0]
-        rec["zmp_believed"][b, k], rec["zmp_believed_valid"][b, k] = zmp_believed, believed_valid
-        run.n_samples = k + 1
-        if step.fallen[b]:
-            run.physical_fall = True
-            run.fall_time = float(self.t[k] + step.fall_offset[b])
-            run.fall_cause = str(step.fall_cause[b]) if step.fall_cause is not None else ""
-            state.active[b] = False
-        elif self.stop_at_tip and self._tipped(rec["zmp_true"][b, k, 0], k):
-            run.tip_stop = True
-            state.active[b] = False
-
-    def _tipped(self, x_zmp: float, k: int) -> bool:
-        """margin(x_zmp) < 0 (eq. 3) in sample k's support, without :func:`~t2biped.robot.zmp.margin`'s
-        checks for a finite ZMP; a NaN or inf goes through it and raises as before."""
+    def _tipped(self, x_zmp: np.ndarray, k: int) -> np.ndarray:
+        """margin(x_zmp) < 0 (eq. 3) in sample k's support, for the runs' true ZMPs at once, without
+        :func:`~t2biped.robot.zmp.margin`'s checks for a finite ZMP; a NaN or inf goes through it and
+        raises as before."""
         heel, toe = float(self.support[k, 0]), float(self.support[k, 1])
-        if not math.isfinite(x_zmp):
-            return bool(margin(x_zmp, heel, toe) < 0)
-        return min(toe - x_zmp, x_zmp - heel) < 0
+        if not np.isfinite(x_zmp).all():
+            margin(x_zmp, heel, toe)  # raises, naming the non-finite ZMP
+        return np.minimum(toe - x_zmp, x_zmp - heel) < 0
 
 
 @dataclass
