@@ -21,8 +21,9 @@ ADDED_SINCE = ("support",)
 #: fed back (issue 24): the believed ZMP's acceleration is one ``abaInParallel`` for the batch, a few
 #: ulps from ``pin.aba``; the believed ZMP's and the rigid plant's ground wrench (its CoP, the true
 #: ZMP, the margin) come from one RNEA on the model put on a free base (robot.ground_batch), not
-#: from the centroidal momentum rate. Within 1e-12 (m; N for the force, 1e-12 relative).
-ROUNDED_SINCE = ("zmp_believed", "margin_believed", "zmp_true", "margin", "cop")
+#: from the centroidal momentum rate; the swing sole's clearance from NumPy forward kinematics over
+#: the batch (robot.frames_batch). Within 1e-12 (m; N for the force, 1e-12 relative).
+ROUNDED_SINCE = ("zmp_believed", "margin_believed", "zmp_true", "margin", "cop", "swing_clearance")
 RELATIVE_SINCE = ("ground_force",)
 
 SAME_MACHINE = json.loads((ref.DATA / "reference_fingerprint.json").read_text())["fingerprint"] == ref.fingerprint()

@@ -41,6 +41,8 @@ from ..control.joint import _computed_torque_unchecked, _triangles
 from ..control.trunk import TrunkCompensator
 from ..fuzzy import exact_batch
 from ..gaits.paper_step import set_trunk_pitch, trunk_reference
+from ..errors import ParameterError
+from ..robot.frames_batch import FramePositions
 from ..robot.ground_batch import GroundWrenchBatch
 from ..robot.model import _total_com_unchecked, check_data, total_com
 from ..robot.zmp import _ground_wrench_unchecked, _wrench_constants, ground_point, ground_wrench, margin
@@ -264,11 +266,13 @@ class JointControl:
     pid_feedforward: bool
     _consts: tuple = field(init=False, repr=False)
     _pool: Any = field(init=False, repr=False)
+    _lower: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
         self._consts = (float(self.gains.kp), float(self.gains.kv), _triangles(self.model.nv),
                         np.zeros(self.model.nv))
+        self._lower = np.tril_indices(self.model.nv, -1)
         self._pool = pin.ModelPool(self.model, 1) if hasattr(pin, "rneaInParallel") else None
 
     def __call__(self, k: int, state: BatchState) -> None:
@@ -299,16 +303,16 @@ class JointControl:
         the commanded accelerations elementwise over the batch, h = RNEA(q, qd, 0) by one
         ``pin.rneaInParallel`` (equal to ``pin.rnea`` per state, bit for bit), M by CRBA and
         M a_cmd per run (a matrix product's rounding may depend on the batch shape)."""
-        kp, kv, triangles, _ = self._consts
+        kp, kv, _, _ = self._consts
         q, v = np.ascontiguousarray(belief[runs, :6]), np.ascontiguousarray(belief[runs, 6:])
         a_cmd = qdd_k + kv * (qd_k - v) + kp * (q_ref[runs] - q)
         h = np.empty((runs.size, 6))
         pin.rneaInParallel(1, self._pool, q.T, v.T, np.zeros((6, runs.size)), h.T)
-        upper, strict = triangles
+        lower = self._lower
         model, data = self.model, self.data
         for i, b in enumerate(runs):
-            M = pin.crba(model, data, q[i])
-            M = np.where(upper, M, 0.0) + np.where(strict, M, 0.0).T
+            M = pin.crba(model, data, q[i])  # its upper triangle; the lower one copied from it (the
+            M[lower] = M.T[lower]            # values np.triu's symmetrization gives, at half its cost)
             tau[b] = M @ a_cmd[i] + h[i]
 
 
@@ -337,12 +341,17 @@ class PlantStep:
     """The ``pin.ModelPool`` of the believed ZMP's batched ABA (None: ``pin.aba`` per run)."""
 
     _wrench: Any = field(init=False, repr=False)
+    _sole: Any = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._consts = (_checked_once(self.model, self.data),
                         self.model.getFrameId("swing_heel"), self.model.getFrameId("swing_toe"))
         self.pool = pin.ModelPool(self.model, 1) if hasattr(pin, "abaInParallel") else None
         self._wrench = GroundWrenchBatch(self.model) if GroundWrenchBatch.available else None
+        try:
+            self._sole = FramePositions(self.model, ["swing_heel", "swing_toe"])
+        except ParameterError:  # another kind of joint on the way: Pinocchio's FK per run
+            self._sole = None
 
     def __call__(self, k: int, state: BatchState) -> None:
         idx, rec = state.idx, state.rec
@@ -365,7 +374,11 @@ class PlantStep:
 
     def _clearance(self, X: np.ndarray) -> np.ndarray:
         """The swing sole's lower landmark height per run (m): FK of the swing sole's two frames
-        (t2biped.robot.model.landmarks), the same numbers as all frames' FK."""
+        (t2biped.robot.model.landmarks), for the batch at once where the chain allows
+        (:class:`~t2biped.robot.frames_batch.FramePositions`, equal to Pinocchio's FK to 1e-16 m;
+        recorded, never fed back), else Pinocchio's per run."""
+        if self._sole is not None:
+            return self._sole.positions(X[:, :6])[:, :, 2].min(axis=1)
         model, data = self.model, self.data
         _, heel, toe = self._consts
         out = np.empty(X.shape[0])

@@ -1,4 +1,6 @@
-"""The batched ground wrench (:mod:`t2biped.robot.ground_batch`) against the centroidal one.
+"""The robot's batch computations against Pinocchio's per-state ones: the ground wrench
+(:mod:`t2biped.robot.ground_batch`) against the centroidal one, the frame positions
+(:mod:`t2biped.robot.frames_batch`) against forward kinematics.
 
 RNEA on the model put on a free base and the centroidal momentum rate are two algorithms for
 one wrench: they agree to rounding. Checked on the biped (nominal and under model error) and
@@ -59,3 +61,30 @@ def test_free_base_model_keeps_joints_bodies_and_mass():
     assert ext.njoints == model.njoints + 1 and ext.nv == model.nv + 6
     assert [ext.names[j + 1] for j in range(1, model.njoints)] == list(model.names)[1:]
     assert sum(i.mass for i in ext.inertias) == pytest.approx(sum(i.mass for i in model.inertias), rel=1e-15)
+
+
+@pytest.mark.parametrize("model", [stance_model(), pin.buildSampleModelManipulator()], ids=["biped", "manipulator"])
+def test_frame_positions_equal_pinocchios_forward_kinematics(model):
+    from t2biped.robot.frames_batch import FramePositions
+
+    names = [model.frames[i].name for i in range(model.nframes) if model.frames[i].parentJoint > 0]
+    rng = np.random.default_rng(6)
+    q = rng.uniform(-2.0, 2.0, (25, model.nq))
+    positions = FramePositions(model, names).positions(q)
+    data = model.createData()
+    for i in range(25):
+        pin.forwardKinematics(model, data, q[i])
+        pin.updateFramePlacements(model, data)
+        for n, name in enumerate(names):
+            assert np.abs(positions[i, n] - data.oMf[model.getFrameId(name)].translation).max() <= 1e-14
+
+
+def test_frame_positions_name_what_they_cannot_do():
+    from t2biped.errors import ParameterError
+    from t2biped.robot.frames_batch import FramePositions
+
+    with pytest.raises(ParameterError, match="no frame 'nose'"):
+        FramePositions(stance_model(), ["nose"])
+    free = pin.buildSampleModelHumanoid()  # a free-flyer root
+    with pytest.raises(ParameterError, match="JointModelFreeFlyer"):
+        FramePositions(free, [free.frames[free.nframes - 1].name])
