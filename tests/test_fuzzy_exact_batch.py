@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from t2biped.fuzzy import T1FLC, T2FLC
-from t2biped.fuzzy import exact_batch
+from t2biped.fuzzy import T1FLC, T2FLC, exact_batch
 
 
 def _inputs(flc, n: int = 3000) -> tuple[np.ndarray, np.ndarray]:

@@ -37,11 +37,12 @@ from typing import Any, Callable
 import numpy as np
 import pinocchio as pin
 
+from ..control.ik_box import trunk_com_height
 from ..control.joint import _computed_torque_unchecked, _triangles
 from ..control.trunk import TrunkCompensator
+from ..errors import ParameterError
 from ..fuzzy import exact_batch
 from ..gaits.paper_step import set_trunk_pitch, trunk_reference
-from ..errors import ParameterError
 from ..robot.frames_batch import FramePositions
 from ..robot.ground_batch import GroundWrenchBatch
 from ..robot.model import _total_com_unchecked, check_data, total_com
@@ -205,9 +206,12 @@ class TrunkTarget:
     _ids: tuple = field(init=False, repr=False)
     _scalar: Any = field(init=False, repr=False)
     _batch: Any = field(init=False, repr=False)
+    _lean_box: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _checked_once(self.model, self.data)
+        trunk_reference(0.0, 0.0, self.params, max_lean=self.max_lean)  # its checks of the settings, once
+        self._lean_box = (trunk_com_height(self.params), math.sin(self.max_lean))
         self._ids = (self.model.getJointId("stance_hip"), self.model.getFrameId("swing_ankle"))
         self._scalar = _scalar_compensator(self.flc)
         self._batch = _batch_compensator(self.flc)
@@ -237,8 +241,10 @@ class TrunkTarget:
             flc = self._scalar or self.flc
             for i, b in enumerate(idx):
                 state.trunk_target[b, k] = float(flc(inputs[i, 0], inputs[i, 1]))
-        state.lean[idx, k] = trunk_reference(state.trunk_target[idx, k], self.plan.hip[state.target_sample, 0],
-                                             self.params, max_lean=self.max_lean)
+        # trunk_reference's arithmetic (its checks made once, in __post_init__): the same numbers
+        l_c, limit = self._lean_box
+        x_tc, x_h = state.trunk_target[idx, k], self.plan.hip[state.target_sample, 0]
+        state.lean[idx, k] = np.arcsin(np.clip((x_tc - x_h) / l_c, -limit, limit))
 
 
 @dataclass
