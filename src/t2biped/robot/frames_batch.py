@@ -52,8 +52,15 @@ class FramePositions:
                                 np.array(placement.rotation), np.array(placement.translation)))
         self._frames = [(model.frames[f].parentJoint, np.array(model.frames[f].placement.translation))
                         for f in ids]
+        # A planar chain (one axis, placements unrotated): R_j is the rotation by the summed angles,
+        # so each joint costs a cosine and a sine over the batch instead of two 3 x 3 products.
+        axes = {axis for _, _, _, axis, _, _ in self._chain}
+        self._planar = len(axes) <= 1 and all(np.array_equal(Rp, np.eye(3)) for *_, Rp, _ in self._chain)
+        self._axis = axes.pop() if axes else 1
 
     def positions(self, q: np.ndarray) -> np.ndarray:
+        if self._planar:
+            return self._planar_positions(q)
         N = q.shape[0]
         R = {0: np.broadcast_to(np.eye(3), (N, 3, 3))}
         p = {0: np.zeros((N, 3))}
@@ -72,4 +79,32 @@ class FramePositions:
         out = np.empty((N, len(self._frames), 3))
         for n, (j, pf) in enumerate(self._frames):
             out[:, n] = p[j] + R[j] @ pf
+        return out
+
+    def _planar_positions(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`positions` of a planar chain: angle sums, and each offset turned in the plane
+        about the common axis (for y: x' = c x + s z, z' = -s x + c z)."""
+        N = q.shape[0]
+        axis = self._axis
+        a, b = [k for k in range(3) if k != axis]
+        sign = 1.0 if axis == 1 else -1.0  # Rot_y turns z toward x; Rot_x, Rot_z turn a toward b
+        angle = {0: np.zeros(N)}
+        trig = {0: (np.ones(N), np.zeros(N))}
+        p = {0: np.zeros((N, 3))}
+
+        def turned(joint: int, offset: np.ndarray) -> np.ndarray:
+            c, s = trig[joint]
+            out = np.empty((N, 3))
+            out[:, axis] = offset[axis]
+            out[:, a] = c * offset[a] + (sign * offset[b]) * s
+            out[:, b] = c * offset[b] - (sign * offset[a]) * s
+            return out
+
+        for j, parent, iq, _, _, pp in self._chain:
+            p[j] = p[parent] + turned(parent, pp)
+            angle[j] = angle[parent] + q[:, iq]
+            trig[j] = (np.cos(angle[j]), np.sin(angle[j]))
+        out = np.empty((N, len(self._frames), 3))
+        for n, (j, pf) in enumerate(self._frames):
+            out[:, n] = p[j] + turned(j, pf)
         return out
