@@ -21,7 +21,17 @@ model) at every batch size the counted pass used, and ``pin.aba`` single;
 the floor is the sum over the counted calls of their size's price per
 state. Prices and loop times are measured in interleaved rounds with
 ``time.process_time`` (CPU time of this process: the other users of a
-shared machine do not enter it) and one BLAS thread; medians are reported.
+shared machine do not enter it) and one BLAS thread. Each timed round is
+priced on either side of it (the prices measured just before and just
+after), and the ratio reported is the median of the rounds' ratios, with
+their range: a shared machine's speed drifts over seconds, and a ratio of
+medians taken minutes apart moved by 30 % between two runs of one commit.
+A second measure beside it, from an extra pass per round: the pass's CPU
+time over the CPU time it spent inside ABA (:class:`AbaTimer`), both from
+that one pass, so the machine's speed cancels. It prices the evaluations
+as they ran, cold caches included (3 % dearer than the pricer's over the
+grid, 12 % on the plant's 31-state calls), so it reads lower than the
+priced ratio; the targets are judged on the priced one.
 
 Two workloads: a T2FLC + SRUKF lockstep batch of ``B`` = 16 runs (the
 default :class:`~t2biped.loop.config.SimConfig`, paper noise) and Table 3's grid
@@ -52,7 +62,7 @@ from .config import SimConfig
 from .floor_report import format_report
 from .lockstep import _setup, build_parts, build_stages, initial_state, run_stages, simulate_many
 
-__all__ = ["AbaCounter", "count_batch", "price_aba", "run_benchmark", "format_report", "TARGET_RUN",
+__all__ = ["AbaCounter", "AbaTimer", "count_batch", "price_aba", "run_benchmark", "format_report", "TARGET_RUN",
            "TARGET_GRID"]
 
 #: The issue's targets: a T2FLC + SRUKF run at <= 1.3x its ABA floor, the grid at <= 1.5x.
@@ -118,6 +128,46 @@ class AbaCounter:
     def total(self) -> int:
         """Every ABA evaluation counted (states of batched calls, single calls, derivative calls)."""
         return sum(size * n for size, n in self.sizes.items()) + self.single + self.derivatives
+
+
+class AbaTimer:
+    """Context manager adding up the CPU time spent inside ``pin.abaInParallel``, ``pin.aba`` and
+    ``pin.computeABADerivatives`` while it is entered (``seconds``): the ABA evaluations a pass
+    makes, priced in that very pass (its states, its caches, the machine's speed of that moment)."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._saved: dict[str, Any] = {}
+
+    def __enter__(self) -> "AbaTimer":
+        self._saved = {name: getattr(pin, name) for name in ("abaInParallel", "aba", "computeABADerivatives")}
+        clock = time.process_time
+
+        def timed(fn):
+            def call(*args, **kwargs):
+                t0 = clock()
+                try:
+                    return fn(*args, **kwargs)
+                finally:
+                    self.seconds += clock() - t0
+            return call
+
+        for name, fn in self._saved.items():
+            setattr(pin, name, timed(fn))
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for name, fn in self._saved.items():
+            setattr(pin, name, fn)
+
+
+def _in_pass_ratio(run: Any) -> float:
+    """CPU time of ``run()`` over the CPU time it spent in ABA (both measured in one pass)."""
+    with AbaTimer() as timer:
+        t0 = time.process_time()
+        run()
+        total = time.process_time() - t0
+    return total / timer.seconds
 
 
 class _Tagged:
@@ -307,6 +357,12 @@ def run_benchmark(n_runs: int = 16, rounds: int = 5, grid_seeds: int = 10, grid_
         samples: dict[Any, list[float]] = {}
         loop_s: list[float] = []
         grid_s: list[float] = []
+        loop_ratios: list[float] = []
+        grid_ratios: list[float] = []
+        loop_in_pass: list[float] = []
+        grid_in_pass: list[float] = []
+        before: dict[Any, list[float]] = {}
+        _price_round(pricer, sorted(sizes), before)
         for r in range(max(rounds, grid_rounds if grid else 0)):
             if r < rounds:
                 t0 = time.process_time()
@@ -316,19 +372,35 @@ def run_benchmark(n_runs: int = 16, rounds: int = 5, grid_seeds: int = 10, grid_
                 t0 = time.process_time()
                 _run_grid(specs)
                 grid_s.append(time.process_time() - t0)
-            _price_round(pricer, sorted(sizes), samples)
+            after: dict[Any, list[float]] = {}
+            _price_round(pricer, sorted(sizes), after)
+            # this round's floor at the prices measured on either side of it: the machine's speed
+            # drifts over seconds, and a round is compared with its own neighbourhood
+            bracket = _medians({key: before[key] + after[key] for key in after})
+            if r < rounds:
+                loop_ratios.append(loop_s[-1] / floor_seconds(batch, bracket))
+            if grid and r < grid_rounds:
+                grid_ratios.append(grid_s[-1] / floor_seconds(grid_count, bracket))
+            for key, values in after.items():
+                samples.setdefault(key, []).extend(values)
+            before = after
+            if r < rounds:
+                loop_in_pass.append(_in_pass_ratio(lambda: simulate_many(config, seeds, errors="return")))
+            if grid and r < grid_rounds:
+                grid_in_pass.append(_in_pass_ratio(lambda: _run_grid(specs)))
+            _price_round(pricer, sorted(sizes), before)  # the next round's "before"
     prices = _medians(samples)
     out: dict[str, Any] = {
         "config": {"controller": config.controller, "estimator": config.estimator, "preset": config.preset,
                    "reading": config.process_noise_on, "noise": config.process_noise},
         "prices": prices, "rounds": rounds, "grid_rounds": grid_rounds if grid else 0,
         "batch": dict(batch, loop_s=float(np.median(loop_s)), loop_s_all=loop_s,
-                      floor_s=floor_seconds(batch, prices)),
+                      floor_s=floor_seconds(batch, prices), ratios=loop_ratios,
+                      ratio=float(np.median(loop_ratios)), in_pass=loop_in_pass),
     }
-    out["batch"]["ratio"] = out["batch"]["loop_s"] / out["batch"]["floor_s"]
     if grid:
         out["grid"] = dict(grid_count, seeds=grid_seeds, loop_s=float(np.median(grid_s)), loop_s_all=grid_s,
-                           floor_s=floor_seconds(grid_count, prices))
-        out["grid"]["ratio"] = out["grid"]["loop_s"] / out["grid"]["floor_s"]
+                           floor_s=floor_seconds(grid_count, prices), ratios=grid_ratios,
+                           ratio=float(np.median(grid_ratios)), in_pass=grid_in_pass)
     out["targets"] = {"run": TARGET_RUN, "grid": TARGET_GRID}
     return out

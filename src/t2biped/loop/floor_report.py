@@ -11,8 +11,20 @@ def _us(seconds: float) -> str:
     return f"{seconds * 1e6:.2f} us"
 
 
-def _verdict(ratio: float, target: float) -> str:
-    return f"{ratio:.2f}x its ABA floor (target <= {target:g}x: {'met' if ratio <= target else 'MISSED'})"
+def _verdict(ratio: float, target: float, ratios: list[float] | None = None) -> str:
+    spread = f" (rounds {min(ratios):.2f}x to {max(ratios):.2f}x)" if ratios else ""
+    return (f"{ratio:.2f}x its ABA floor{spread} (median of the rounds' ratios; target <= {target:g}x: "
+            f"{'met' if ratio <= target else 'MISSED'})")
+
+
+def _in_pass(part: dict[str, Any]) -> list[str]:
+    values = part.get("in_pass") or []
+    if not values:
+        return []
+    values = sorted(values)
+    median = values[len(values) // 2] if len(values) % 2 else 0.5 * (values[len(values) // 2 - 1] + values[len(values) // 2])
+    return [f"  in-pass: CPU time over the time spent inside ABA in the same pass {median:.2f}x "
+            f"(rounds {values[0]:.2f}x to {values[-1]:.2f}x; evaluations priced as they ran, cold caches included)"]
 
 
 def _counted(b: dict[str, Any]) -> int:
@@ -28,7 +40,7 @@ def format_report(result: dict[str, Any]) -> str:
     per = max(1, b["run_samples"])
     lines = [
         "ABA floor of the loop (CPU time, time.process_time, one BLAS thread, one process; "
-        f"medians of {result['rounds']} interleaved rounds)",
+        f"{result['rounds']} interleaved rounds, each priced on either side of it; times and prices: medians)",
         "",
         f"one lockstep batch: {c['controller']} + {c['estimator']}, preset {c['preset']}, "
         f"{c['reading']} reading, B = {b['n_runs']} runs, {b['run_samples']} run-samples",
@@ -50,7 +62,8 @@ def format_report(result: dict[str, Any]) -> str:
         f"  pin.aba single: {_us(p['single'])}; pin.computeABADerivatives: {_us(p['derivatives'])}",
         "",
         f"  loop {b['loop_s'] * 1e3:.1f} ms CPU ({b['loop_s'] / b['n_runs'] * 1e3:.2f} ms per run), "
-        f"ABA floor {b['floor_s'] * 1e3:.1f} ms: {_verdict(b['ratio'], result['targets']['run'])}",
+        f"ABA floor {b['floor_s'] * 1e3:.1f} ms: {_verdict(b['ratio'], result['targets']['run'], b.get('ratios'))}",
+        *_in_pass(b),
     ]
     g = result.get("grid")
     if g:
@@ -61,6 +74,7 @@ def format_report(result: dict[str, Any]) -> str:
             f"  ABA evaluations {g['total']:,} ({len(g['sizes'])} batch sizes, {g['single']:,} single, "
             f"{g['derivatives']:,} derivative calls)",
             f"  grid {g['loop_s']:.2f} s CPU, ABA floor {g['floor_s']:.2f} s: "
-            f"{_verdict(g['ratio'], result['targets']['grid'])}",
+            f"{_verdict(g['ratio'], result['targets']['grid'], g.get('ratios'))}",
+            *_in_pass(g),
         ]
     return "\n".join(lines)
