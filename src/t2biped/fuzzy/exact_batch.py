@@ -129,35 +129,44 @@ def _t2_interval(c: dict, xh: np.ndarray, xa: np.ndarray) -> tuple[np.ndarray, n
     luh, llh = _log_it2(xh, c["sh"], c["kh"])
     lua, lla = _log_it2(xa, c["sa"], c["ka"])
     sh, sa = luh.max(axis=1, keepdims=True), lua.max(axis=1, keepdims=True)
-    nh = luh.shape[1]
-    grades = _exp(np.concatenate([luh - sh, llh - sh, lua - sa, lla - sa], axis=1))  # one pass of math.exp
-    uh, lh, ua, la = grades[:, :nh], grades[:, nh:2 * nh], grades[:, 2 * nh:-lua.shape[1]], grades[:, -lua.shape[1]:]
-    FU = _group_sums((ua[:, :, None] * uh[:, None, :]).reshape(B, -1), c["index"])
-    FL = _group_sums((la[:, :, None] * lh[:, None, :]).reshape(B, -1), c["index"])
+    nh, na = luh.shape[1], lua.shape[1]
+    # every shifted grade through one pass of math.exp: hip (upper, lower), then ankle (upper, lower)
+    grades = _exp(np.concatenate([luh - sh, llh - sh, lua - sa, lla - sa], axis=1))
+    hip = grades[:, :2 * nh].reshape(B, 2, nh)
+    ankle = grades[:, 2 * nh:].reshape(B, 2, na)
+    # the product t-norm, ankle-major, upper and lower together: (B, 2, na * nh)
+    firing = (ankle[:, :, :, None] * hip[:, :, None, :]).reshape(B, 2, na * nh)
+    padded = np.zeros((B, 2, na * nh + 1))
+    padded[:, :, :-1] = firing
+    sums = _seq_sums(0.0, padded[:, :, c["index"]])[..., -1]      # (B, 2, G): FU, FL
+    FU, FL = sums[:, 0], sums[:, 1]
     delta = FU - FL
-    den = _seq_sums(0.0, FL)[:, -1]
+    heads = _seq_sums(0.0, np.stack([FL, FL * c["cl"], FL * c["cr_by_left"]], axis=1))[..., -1]
+    den, num_l, num_r = heads[:, 0], heads[:, 1], heads[:, 2]
+    # Both end points in one sweep: the right one is the left one mirrored (-c, -num: negation is
+    # exact, so -(n + d c) = -n + d (-c) and -(n / d) = (-n) / d bit for bit).
     with np.errstate(divide="ignore", invalid="ignore"):
-        yl = _sweep(_seq_sums(0.0, FL * c["cl"])[:, -1], den, delta, c["cl"], math.inf, True)
-        yr = _sweep(_seq_sums(0.0, FL * c["cr_by_left"])[:, -1], den, delta[:, c["r_desc"]], c["cr_desc"],
-                    -math.inf, False)
-    return yl, yr
+        y = _sweep(np.concatenate([num_l, -num_r]), np.concatenate([den, den]),
+                   np.concatenate([delta, delta[:, c["r_desc"]]]),
+                   np.concatenate([np.broadcast_to(c["cl"], (B, c["cl"].size)),
+                                   np.broadcast_to(-c["cr_desc"], (B, c["cl"].size))]))
+    return y[:B], -y[B:]
 
 
-def _sweep(num: np.ndarray, den: np.ndarray, delta: np.ndarray, centroids: np.ndarray, empty: float,
-           left: bool) -> np.ndarray:
-    """One end point's switch sweep, all steps at once. The scalar loop gives group i its upper
-    firing (num += d_i c_i, den += d_i, y = num / den where den > 0) while c_i < y (left end;
-    c_i > y for the right), and stops at the first group where that fails. Here: the running
-    sums after every step (the same sequential additions), y after every step (carried where
-    den is not positive), and the value at the first stop."""
-    nums = _seq_sums(num, delta * centroids)            # (B, G + 1): after 0, 1, ..., G steps
+def _sweep(num: np.ndarray, den: np.ndarray, delta: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+    """The left end point's switch sweep, all steps at once, for rows with centroids of their own
+    ((R, G), ascending). The scalar loop gives group i its upper firing (num += d_i c_i,
+    den += d_i, y = num / den where den > 0) while c_i < y, and stops at the first group where
+    that fails. Here: the running sums after every step (the same sequential additions), y after
+    every step (carried where den is not positive), and the value at the first stop."""
+    nums = _seq_sums(num, delta * centroids)            # (R, G + 1): after 0, 1, ..., G steps
     dens = _seq_sums(den, delta)
-    rows = np.arange(num.size)[:, None]
+    rows = np.arange(num.size)
     ratio = np.where(dens > 0.0, nums / dens, np.nan)
-    ratio[:, 0] = np.where(den > 0.0, num / den, empty)
+    ratio[:, 0] = np.where(den > 0.0, num / den, math.inf)
     steps = np.arange(nums.shape[1])
     last = np.maximum.accumulate(np.where(dens > 0.0, steps, 0), axis=1)  # the step whose ratio y holds
-    y = ratio[rows, last]
-    stop = (centroids >= y[:, :-1]) if left else (centroids <= y[:, :-1])   # checked before step i + 1
-    first = np.where(stop.any(axis=1), stop.argmax(axis=1), centroids.size)
-    return y[np.arange(num.size), first]
+    y = ratio[rows[:, None], last]
+    stop = centroids >= y[:, :-1]                       # checked before step i + 1
+    first = np.where(stop.any(axis=1), stop.argmax(axis=1), centroids.shape[1])
+    return y[rows, first]

@@ -5,6 +5,7 @@ differ. Their files are :mod:`t2biped.records.run_files`.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import types
@@ -156,9 +157,10 @@ def _describe_bad(arr: np.ndarray, bad: np.ndarray) -> str:
     return f"{int(bad.sum())} non-finite value(s), first {arr[first]!r} at index {index}"
 
 
-def _reserved_names() -> set[str]:
-    """Names an array may not take because attribute access would hide it."""
-    return set(dir(RunRecord)) | {"arrays", "config", "seed", "meta"}
+@functools.lru_cache(maxsize=1)
+def _reserved_names() -> frozenset[str]:
+    """Names an array may not take because attribute access would hide it (the class's own, made once)."""
+    return frozenset(dir(RunRecord)) | {"arrays", "config", "seed", "meta"}
 
 
 def _check_arrays(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
