@@ -31,14 +31,14 @@ from typing import Any
 
 import numpy as np
 
+from .t1flc import T1FLC
+from .t2flc import T2FLC
+
 __all__ = ["supports", "many"]
 
 
 def supports(flc: Any) -> bool:
     """Whether :func:`many` reproduces ``flc``'s scalar path: a T1FLC, or a T2FLC with exact type reduction."""
-    from .t1flc import T1FLC
-    from .t2flc import T2FLC
-
     return type(flc) is T1FLC or (type(flc) is T2FLC and flc.method == "exact")
 
 
@@ -58,8 +58,6 @@ def _constants(flc: Any) -> dict[str, Any]:
     cached = flc.__dict__.get("_exact_batch")
     if cached is not None:
         return cached
-    from .t1flc import T1FLC
-
     type1 = type(flc) is T1FLC
     groups = flc._groups if type1 else flc._groups_l
     width = max(len(g) for g in groups)

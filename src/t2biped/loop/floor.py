@@ -70,7 +70,31 @@ TARGET_RUN = 1.3
 TARGET_GRID = 1.5
 
 
-class AbaCounter:
+#: The Pinocchio functions that evaluate ABA, which the counting and timing wrappers replace.
+_ABA_FUNCTIONS = ("abaInParallel", "aba", "computeABADerivatives")
+
+
+class _AbaPatch:
+    """Context manager replacing :data:`_ABA_FUNCTIONS` on ``pin`` by ``self._wrap(name, fn)`` while it
+    is entered, and putting the originals back on exit."""
+
+    _saved: dict[str, Any]
+
+    def _wrap(self, name: str, fn: Any) -> Any:
+        raise NotImplementedError
+
+    def __enter__(self):
+        self._saved = {name: getattr(pin, name) for name in _ABA_FUNCTIONS}
+        for name, fn in self._saved.items():
+            setattr(pin, name, self._wrap(name, fn))
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for name, fn in self._saved.items():
+            setattr(pin, name, fn)
+
+
+class AbaCounter(_AbaPatch):
     """Context manager counting ABA evaluations (one per state) while it is entered.
 
     ``parallel[(source, size)]``: ``pin.abaInParallel`` calls of ``size``
@@ -87,34 +111,24 @@ class AbaCounter:
         self.derivatives = 0
         self.stage = "outside the stages"
         self.by_stage: Counter = Counter()
-        self._saved: dict[str, Any] = {}
 
-    def __enter__(self) -> "AbaCounter":
-        self._saved = {name: getattr(pin, name) for name in ("abaInParallel", "aba", "computeABADerivatives")}
-        parallel, single, derivatives = (self._saved[n] for n in ("abaInParallel", "aba", "computeABADerivatives"))
+    def _wrap(self, name: str, fn: Any) -> Any:
+        if name == "abaInParallel":
+            def aba_in_parallel(threads, pool, q, *args):
+                size = int(np.shape(q)[1]) if np.ndim(q) == 2 else 1
+                self.parallel[(self.pools.get(id(pool), "other"), size)] += 1
+                self.by_stage[(self.stage, self.pools.get(id(pool), "other"))] += size
+                return fn(threads, pool, q, *args)
+            return aba_in_parallel
 
-        def aba_in_parallel(threads, pool, q, *args):
-            size = int(np.shape(q)[1]) if np.ndim(q) == 2 else 1
-            self.parallel[(self.pools.get(id(pool), "other"), size)] += 1
-            self.by_stage[(self.stage, self.pools.get(id(pool), "other"))] += size
-            return parallel(threads, pool, q, *args)
-
-        def aba(*args, **kwargs):
-            self.single += 1
-            self.by_stage[(self.stage, "pin.aba")] += 1
-            return single(*args, **kwargs)
-
-        def aba_derivatives(*args, **kwargs):
-            self.derivatives += 1
-            self.by_stage[(self.stage, "pin.computeABADerivatives")] += 1
-            return derivatives(*args, **kwargs)
-
-        pin.abaInParallel, pin.aba, pin.computeABADerivatives = aba_in_parallel, aba, aba_derivatives
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        for name, fn in self._saved.items():
-            setattr(pin, name, fn)
+        def one(*args, **kwargs):
+            if name == "aba":
+                self.single += 1
+            else:
+                self.derivatives += 1
+            self.by_stage[(self.stage, f"pin.{name}")] += 1
+            return fn(*args, **kwargs)
+        return one
 
     @property
     def sizes(self) -> Counter:
@@ -130,35 +144,24 @@ class AbaCounter:
         return sum(size * n for size, n in self.sizes.items()) + self.single + self.derivatives
 
 
-class AbaTimer:
+class AbaTimer(_AbaPatch):
     """Context manager adding up the CPU time spent inside ``pin.abaInParallel``, ``pin.aba`` and
     ``pin.computeABADerivatives`` while it is entered (``seconds``): the ABA evaluations a pass
     makes, priced in that very pass (its states, its caches, the machine's speed of that moment)."""
 
     def __init__(self) -> None:
         self.seconds = 0.0
-        self._saved: dict[str, Any] = {}
 
-    def __enter__(self) -> "AbaTimer":
-        self._saved = {name: getattr(pin, name) for name in ("abaInParallel", "aba", "computeABADerivatives")}
+    def _wrap(self, name: str, fn: Any) -> Any:
         clock = time.process_time
 
-        def timed(fn):
-            def call(*args, **kwargs):
-                t0 = clock()
-                try:
-                    return fn(*args, **kwargs)
-                finally:
-                    self.seconds += clock() - t0
-            return call
-
-        for name, fn in self._saved.items():
-            setattr(pin, name, timed(fn))
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        for name, fn in self._saved.items():
-            setattr(pin, name, fn)
+        def call(*args, **kwargs):
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.seconds += clock() - t0
+        return call
 
 
 def _in_pass_ratio(run: Any) -> float:
@@ -383,12 +386,12 @@ def run_benchmark(n_runs: int = 16, rounds: int = 5, grid_seeds: int = 10, grid_
                 grid_ratios.append(grid_s[-1] / floor_seconds(grid_count, bracket))
             for key, values in after.items():
                 samples.setdefault(key, []).extend(values)
-            before = after
             if r < rounds:
                 loop_in_pass.append(_in_pass_ratio(lambda: simulate_many(config, seeds, errors="return")))
             if grid and r < grid_rounds:
                 grid_in_pass.append(_in_pass_ratio(lambda: _run_grid(specs)))
-            _price_round(pricer, sorted(sizes), before)  # the next round's "before"
+            before = {}
+            _price_round(pricer, sorted(sizes), before)  # the next round's "before", just before it
     prices = _medians(samples)
     out: dict[str, Any] = {
         "config": {"controller": config.controller, "estimator": config.estimator, "preset": config.preset,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import statistics
 from typing import Any
 
 __all__ = ["format_report"]
@@ -21,10 +22,8 @@ def _in_pass(part: dict[str, Any]) -> list[str]:
     values = part.get("in_pass") or []
     if not values:
         return []
-    values = sorted(values)
-    median = values[len(values) // 2] if len(values) % 2 else 0.5 * (values[len(values) // 2 - 1] + values[len(values) // 2])
-    return [f"  in-pass: CPU time over the time spent inside ABA in the same pass {median:.2f}x "
-            f"(rounds {values[0]:.2f}x to {values[-1]:.2f}x; evaluations priced as they ran, cold caches included)"]
+    return [f"  in-pass: CPU time over the time spent inside ABA in the same pass {statistics.median(values):.2f}x "
+            f"(rounds {min(values):.2f}x to {max(values):.2f}x; evaluations priced as they ran, cold caches included)"]
 
 
 def _counted(b: dict[str, Any]) -> int:

@@ -131,7 +131,6 @@ def _draw_noise(configs: Sequence[SimConfig], seeds: Sequence[int], n_samples: i
 
 def _bank(configs: Sequence[SimConfig], process: Any, x0: np.ndarray, noise: _Noise, Q_process: list,
           wrap: EstimatorWrapper | None) -> EstimatorBank:
-    B = len(noise.filter_seqs)
     if estimator_kind(configs[0].estimator).batched:
         filter_ = make_run_batch_estimator(configs, process, x0.copy(), Q_process)
         return BatchedBank(wrap(filter_, True) if wrap else filter_)
@@ -139,7 +138,6 @@ def _bank(configs: Sequence[SimConfig], process: Any, x0: np.ndarray, noise: _No
     for config, seq, Q in zip(configs, noise.filter_seqs, Q_process):
         est = make_estimator(config, process, x0.copy(), seq, Q)
         filters.append(wrap(est, False) if (wrap and est is not None) else est)
-    assert len(filters) == B
     return PerRunBank(filters)
 
 

@@ -158,9 +158,8 @@ class RigidPlant(Plant):
             q, v = np.ascontiguousarray(x[run, :6]), np.ascontiguousarray(x[run, 6:])
             acc[run] = process.acceleration(q, v, tau[run])
             if wrench is not None:  # every batch size takes this path: a run is the same in any batch
-                force[run], cop[run], pressed = wrench.points(q, v, acc[run])
+                force[run], cop[run], pressed = wrench.points(q, v, acc[run])  # NaN where not pressed
                 fallen[run] = ~pressed
-                cop[run[~pressed]] = np.nan
             else:  # the plant's own model and data, made together: checked once, not per run and sample
                 for i in run:
                     force[i], moment = _ground_wrench_unchecked(model, data, x[i, :6], x[i, 6:], acc[i], constants)
