@@ -3,9 +3,9 @@ the base commit of issue 25 (45615df) by ``python tests/_loop_reference.py
 --write``; the tests in test_estimation_loop_reference.py compare today's
 numbers with them.
 
-Bit-for-bit only where the comparison is meaningful: the same numpy, scipy
-and processor as when they were saved (same kernels, same order of
-operations). Elsewhere OpenBLAS may pick other kernels, and the comparison
+Bit-for-bit only where the comparison is meaningful: the same numpy, scipy,
+Pinocchio, processor, SIMD targets and OpenBLAS kernels as when they were
+saved (:func:`fingerprint`; same kernels, same order of operations). Elsewhere OpenBLAS may pick other kernels, and the comparison
 falls back to a relative 1e-8 (11 samples of a stable closed loop; rounding
 differences of 1e-16 grow by far less than that).
 """
@@ -25,6 +25,10 @@ LOOP_ESTIMATORS = ("srukf", "ukf", "ekf", "pf")
 
 
 def fingerprint() -> str:
+    """What decides the kernels and so the last bits: the libraries' versions, the processor, the
+    SIMD targets numpy dispatches to on it (AVX-512 sin/exp kernels round differently from AVX2
+    ones) and OpenBLAS's kernel family. The model name alone is not enough: two EPYC generations
+    both read "AMD EPYC", and gave records 1e-14 apart."""
     cpu = ""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -33,7 +37,20 @@ def fingerprint() -> str:
                 break
     except OSError:
         pass
-    return f"numpy {np.__version__}; scipy {scipy.__version__}; {platform.machine()}; {cpu}"
+    try:
+        from numpy._core import _multiarray_umath as umath
+    except ImportError:  # numpy 1.x
+        from numpy.core import _multiarray_umath as umath
+    features = getattr(umath, "__cpu_features__", {})
+    simd = ",".join(t for t in getattr(umath, "__cpu_dispatch__", ()) if features.get(t))
+    import pinocchio
+    import scipy.linalg  # noqa: F401  (its OpenBLAS loaded, so that threadpool_info lists it)
+    from threadpoolctl import threadpool_info
+
+    blas = ",".join(sorted({f"{i.get('internal_api')} {i.get('architecture')}" for i in threadpool_info()
+                            if i.get("user_api") == "blas"}))
+    return (f"numpy {np.__version__}; scipy {scipy.__version__}; pin {pinocchio.__version__}; "
+            f"{platform.machine()}; {cpu}; simd {simd}; blas {blas}")
 
 
 def loop_config(estimator: str):
