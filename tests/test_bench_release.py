@@ -39,3 +39,14 @@ def test_an_unknown_commit_is_a_clear_error(tmp_path):
         pytest.skip("bench release needs a git checkout")
     with pytest.raises(release.ReleaseBenchError, match="cannot export"):
         release.export_release("no-such-commit-t2biped", tmp_path)
+
+
+def test_a_tree_is_byte_compiled_in_place_and_a_syntax_error_is_named(tmp_path):
+    src = tmp_path / "src"
+    (src / "pkg").mkdir(parents=True)
+    (src / "pkg" / "__init__.py").write_text("VALUE = 1\n")
+    release.compile_tree(src)
+    assert [p.relative_to(src).parts[:2] for p in src.rglob("*.pyc")] == [("pkg", "__pycache__")]
+    (src / "pkg" / "broken.py").write_text("def (:\n")
+    with pytest.raises(release.ReleaseBenchError, match="cannot byte-compile"):
+        release.compile_tree(src)

@@ -3,7 +3,12 @@
 Both versions run the same command, ``t2biped table3 --seeds N --jobs 1``,
 each in its own subprocess (the earlier one from its source tree, exported
 with ``git archive`` from this checkout), alternating old and new and
-flipping the order every round, with one BLAS thread. The measure is CPU
+flipping the order every round, with one BLAS thread. Both trees run from
+copies in a temporary directory (today's is copied from the working tree),
+byte-compiled there once before the rounds: a run reads its modules'
+bytecode as an installed package does, and where the environment forbids
+writing bytecode (``PYTHONDONTWRITEBYTECODE``) no round recompiles its
+modules (today's 160 against the release's fewer). The measure is CPU
 time (user + system of the child, ``resource.getrusage``) per run of the
 grid, so a shared machine's load moves it much less than wall time, and a
 version that runs more readings or seeds is compared per run. The result is
@@ -18,6 +23,7 @@ from __future__ import annotations
 import os
 import re
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -27,7 +33,7 @@ from pathlib import Path
 
 from ..errors import T2BipedError
 
-__all__ = ["ReleaseBenchError", "ReleaseBench", "run_benchmark", "format_report", "PREVIOUS_RELEASE"]
+__all__ = ["ReleaseBenchError", "ReleaseBench", "run_benchmark", "format_report", "compile_tree", "PREVIOUS_RELEASE"]
 
 #: The release the speed issue measures against (the last before the lockstep loop landed).
 PREVIOUS_RELEASE = "97c5fdc"
@@ -77,6 +83,14 @@ def export_release(ref: str, into: Path) -> Path:
     return into / "src"
 
 
+def compile_tree(src: Path) -> None:
+    """Byte-compile the source tree ``src`` in place (its ``__pycache__`` directories)."""
+    proc = subprocess.run([sys.executable, "-m", "compileall", "-q", str(src)], capture_output=True, text=True,
+                          timeout=600)
+    if proc.returncode != 0:
+        raise ReleaseBenchError(f"cannot byte-compile {src}: {(proc.stdout + proc.stderr).strip()[-500:]}")
+
+
 def _one(src: Path, seeds: int, out: Path) -> tuple[float, int]:
     """CPU seconds of one ``table3`` grid run from source tree ``src``, and its number of runs."""
     env = dict(os.environ, PYTHONPATH=str(src), OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
@@ -102,6 +116,10 @@ def run_benchmark(ref: str = PREVIOUS_RELEASE, seeds: int = 10, rounds: int = 3)
     result = ReleaseBench(ref=ref, seeds=seeds)
     with tempfile.TemporaryDirectory(prefix="t2biped-release-") as tmp:
         old_src = export_release(ref, Path(tmp))
+        today = shutil.copytree(today, Path(tmp) / "today" / "src",
+                                ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+        for src in (old_src, today):
+            compile_tree(src)
         for r in range(rounds):
             order = (("old", old_src), ("new", today)) if r % 2 == 0 else (("new", today), ("old", old_src))
             for name, src in order:
