@@ -43,3 +43,18 @@ def test_error_falls_at_the_method_order(rows):
     # global error of a 5th-order method over a fixed T ~ h^5: halving h divides it by ~2^5 = 32;
     # we ask for at least 2^4 (the states are not in the asymptotic regime everywhere)
     assert rows[1].max_angle_error / rows[2].max_angle_error > 16
+
+
+def test_the_wider_sample_reports_the_defaults_errors_per_reading():
+    from t2biped.dynamics.integration import measure_wide
+
+    wide = measure_wide(seeds=(0,), readings=("model",))
+    X, U = sample_states((0,), every=1, sigma_points=False, readings=("model",))
+    rows = {r.substeps: r for r in measure(X, U, candidates=[("dp5", DEFAULT_SUBSTEPS),
+                                                             ("dp5", SimConfig().plant_substeps)])}
+    assert [(w.substeps, w.bar) for w in wide] == [(SimConfig().plant_substeps, PLANT_BAR),
+                                                   (DEFAULT_SUBSTEPS, FILTER_BAR)]
+    for w in wide:
+        assert w.n_states == len(X) and w.max_angle_error == rows[w.substeps].max_angle_error
+        assert w.p99_angle_error <= w.max_angle_error
+        assert (w.n_over_bar > 0) == (w.max_angle_error > w.bar)

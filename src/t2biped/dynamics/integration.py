@@ -30,7 +30,7 @@ from ..sim import SimConfig, simulate_many
 from .process import BipedProcess
 
 __all__ = ["IntegratorError", "sample_states", "measure", "choose", "PLANT_BAR", "FILTER_BAR",
-           "run_benchmark", "format_report", "CANDIDATES"]
+           "run_benchmark", "format_report", "CANDIDATES", "WideRow", "measure_wide", "WIDE_SEEDS"]
 
 #: Largest per-sample joint-angle error of the true plant's integrator (rad).
 PLANT_BAR = 1e-8
@@ -57,12 +57,12 @@ class IntegratorError:
     n_states: int
 
 
-def sample_states(seeds: Sequence[int] = (0, 1), every: int = 4, sigma_points: bool = True
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def sample_states(seeds: Sequence[int] = (0, 1), every: int = 4, sigma_points: bool = True,
+                  readings: Sequence[str] = ("model", "state", "torque")) -> tuple[np.ndarray, np.ndarray]:
     """States and held torques (N, 12), (N, 6) from closed-loop runs (see module doc)."""
 
     X, U = [], []
-    for reading in ("model", "state", "torque"):
+    for reading in readings:
         for preset in ("calibrated", "paper"):
             config = SimConfig(preset=preset, process_noise_on=reading)
             for rec in simulate_many(config, list(seeds)):
@@ -116,11 +116,53 @@ def choose(rows: Sequence[IntegratorError], bar: float, integrator: str | None =
     return min(ok, key=lambda r: r.aba_calls)
 
 
+#: Seeds of the wider sample (:func:`measure_wide`): every sample of these runs, not every 4th of two.
+WIDE_SEEDS: tuple[int, ...] = tuple(range(6))
+
+
+@dataclass(frozen=True)
+class WideRow:
+    """One integrator's per-sample angle error over one reading's states of the wider sample."""
+
+    reading: str
+    integrator: str
+    substeps: int
+    bar: float
+    n_states: int
+    max_angle_error: float
+    p99_angle_error: float
+    n_over_bar: int
+    """States whose error exceeds ``bar``."""
+    max_rate_at_worst: float
+    """Largest joint rate |qd| (rad/s) of the worst state."""
+
+
+def measure_wide(seeds: Sequence[int] = WIDE_SEEDS, dt: float = 0.025,
+                 readings: Sequence[str] = ("model", "state", "torque")) -> list[WideRow]:
+    """The defaults (the plant's DP5 x ``plant_substeps``, the filters' DP5 x ``DEFAULT_SUBSTEPS``) against
+    DOP853 on every sample of ``seeds``' runs, per reading: the check of the bars beyond the states
+    they were chosen on (:func:`sample_states`' two seeds, every 4th sample)."""
+    from .process import DEFAULT_SUBSTEPS
+
+    model = stance_model()
+    rows = []
+    for reading in readings:
+        X, U = sample_states(seeds, every=1, sigma_points=False, readings=(reading,))
+        ref = _reference(model, X, U, dt)
+        for substeps, bar in ((SimConfig().plant_substeps, PLANT_BAR), (DEFAULT_SUBSTEPS, FILTER_BAR)):
+            err = np.abs(BipedProcess(model, dt=dt, substeps=substeps, integrator="dp5")(X, U) - ref)[:, :6].max(axis=1)
+            worst = int(np.argmax(err))
+            rows.append(WideRow(reading, "dp5", substeps, bar, len(X), float(err.max()),
+                                float(np.quantile(err, 0.99)), int((err > bar).sum()),
+                                float(np.abs(X[worst, 6:]).max())))
+    return rows
+
+
 def run_benchmark() -> dict:
     X, U = sample_states()
     rows = measure(X, U)
     return {"rows": rows, "plant": choose(rows, PLANT_BAR), "filter": choose(rows, FILTER_BAR),
-            "filter_any": choose(rows, FILTER_BAR, None)}
+            "filter_any": choose(rows, FILTER_BAR, None), "wide": measure_wide()}
 
 
 def format_report(result: dict) -> str:
@@ -137,4 +179,12 @@ def format_report(result: dict) -> str:
         a = result["filter_any"]
         lines.append(f"cheapest of any method within {FILTER_BAR:g} rad (filters): {a.integrator.upper()} "
                      f"x {a.substeps} ({a.aba_calls} ABA calls)")
+    if result.get("wide"):
+        lines += [f"the defaults on a wider sample: every sample of seeds {WIDE_SEEDS[0]}-{WIDE_SEEDS[-1]}, "
+                  "both presets, no sigma points, per reading:",
+                  "  reading  integrator  bar (rad)  states  max err   99th pct  over the bar  |qd| at worst"]
+        for w in result["wide"]:
+            lines.append(f"  {w.reading:<7}  DP5 x {w.substeps:<4}  {w.bar:>9.0e}  {w.n_states:>6}  "
+                         f"{w.max_angle_error:>7.1e}  {w.p99_angle_error:>8.1e}  {w.n_over_bar:>12}  "
+                         f"{w.max_rate_at_worst:>8.1f} rad/s")
     return "\n".join(lines)
