@@ -18,7 +18,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import scipy
 
 DATA = Path(__file__).with_name("data")
 LOOP_ESTIMATORS = ("srukf", "ukf", "ekf", "pf")
