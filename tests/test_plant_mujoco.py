@@ -300,3 +300,17 @@ def test_divergence_is_a_sticky_fall(tmp_path, monkeypatch):
     assert list(again.fallen) == [False, True] and again.fall_offset[1] == 0.0
     assert np.all(np.isnan(again.acceleration[1]))
     assert not list(tmp_path.iterdir())  # no MUJOCO_LOG.TXT
+
+
+def test_a_foot_turned_through_a_whole_turn_is_a_fall_not_a_flat_foot(plan, ff):
+    # A rotation by 2 pi is the identity: the sole's rotation matrix reads the foot flat, the
+    # root's unwrapped base_pitch hinge says it turned (a spinning foot, seen in a tipping walk).
+    k0 = 8
+    plant = MujocoPlant(n_runs=2)
+    plant.reset(np.repeat(_x(plan.q[k0], plan.qd[k0]), 2, axis=0))
+    plant.datas[1].qpos[2] += 2 * np.pi
+    out = plant.step(np.repeat(ff[k0][None], 2, axis=0))
+    assert np.allclose(out.x[0], out.x[1], atol=1e-9)  # the same physical state, hold and all
+    assert np.all(np.abs(out.foot_pose[:, 2]) < 1e-4)  # both read flat off the rotation
+    assert not out.fallen[0]
+    assert out.fallen[1] and "pitched +360" in out.fall_cause[1]

@@ -317,9 +317,14 @@ class MujocoPlant(Plant):
         if self.diverged[i] or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             return "diverged"
         mujoco.mj_kinematics(self.model, d)  # mj_step leaves xpos one substep behind qpos
-        pitch = self._sole_pose(d)[2]
-        if abs(pitch) > self.fall.max_foot_pitch:
-            return f"the stance foot pitched {math.degrees(pitch):+.1f} deg (limit {math.degrees(self.fall.max_foot_pitch):.0f})"
+        # The stance foot's pitch is the root's base_pitch hinge angle, which MuJoCo integrates
+        # unwrapped; the pitch read off its rotation is wrapped into (-pi, pi]. A foot spun through
+        # a whole turn within one hold reads as flat there (seen: a foot lifting off under a 5.6 N m
+        # ankle torque, spun to -6.1 rad at 1,354 rad/s), so the hinge angle is judged as well.
+        pitch, turned = self._sole_pose(d)[2], float(d.qpos[2])
+        if max(abs(pitch), abs(turned)) > self.fall.max_foot_pitch:
+            shown = pitch if abs(pitch) > self.fall.max_foot_pitch else turned
+            return f"the stance foot pitched {math.degrees(shown):+.1f} deg (limit {math.degrees(self.fall.max_foot_pitch):.0f})"
         hip_z = d.xpos[self._trunk][2]
         if hip_z < self.fall.min_hip_fraction * self.params.leg_length:
             return f"the hip sank to {hip_z:.3f} m (limit {self.fall.min_hip_fraction * self.params.leg_length:.3f})"
