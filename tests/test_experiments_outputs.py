@@ -272,3 +272,9 @@ def test_scaling_benchmark_runs():
     assert [r["workers"] for r in result["rows"]] == [1, 2] and result["rows"][0]["speedup"] == 1.0
     text = format_report(result)
     assert "speed-up" in text and "identical across worker counts: yes" in text
+    # bench runner's report: the 10-seed grid and the larger throughput grid, then the lockstep lines
+    small, large = result, run_scaling_benchmark(workers=(1,), n_seeds=2, presets=("paper",))
+    lockstep = {"n_runs": 600, "per_run_s": 13.1, "lockstep_s": 2.5, "speedup": 5.2, "identical": True,
+                "walk_runs": 200, "walk_s": 0.6, "tune_eval_s": 0.09}
+    report = format_report({"scaling": small, "scaling_large": large, "lockstep": lockstep})
+    assert report.index("x 1 seeds = 12 runs") < report.index("x 2 seeds = 24 runs") < report.index("lockstep runner")

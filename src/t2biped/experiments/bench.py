@@ -8,7 +8,13 @@ machine. The pool is started and its workers have imported the simulator
 before the clock starts (a warm-up grid), so the ratio measures throughput,
 not start-up. Reports wall time, runs per second, the speed-up over the
 first worker count and whether every run's summary is identical across
-worker counts (it must be).
+worker counts (it must be). Two grid sizes: 10 seeds (200 runs), the size
+the scaling target was set on, and :data:`THROUGHPUT_SEEDS` seeds. On a
+machine where the 10-seed grid takes a second serially, its 10 chunks
+(one per configuration, the two filtered ones ten times the others) leave
+one worker idle at the end and the dispatch weighs as much as the work
+(1.28x to 1.52x on 2 cores, against 1.98x at 40 seeds on the same
+machine); the larger grid measures the throughput the docstring promises.
 """
 
 from __future__ import annotations
@@ -26,7 +32,10 @@ from .runner import Backend, RunSpec, run_grid
 from .table3 import table3_specs
 from .walk import walk_specs
 
-__all__ = ["run_scaling_benchmark", "run_benchmark", "format_report"]
+__all__ = ["run_scaling_benchmark", "run_benchmark", "format_report", "THROUGHPUT_SEEDS"]
+
+#: Seeds of ``bench runner``'s second, larger scaling grid (20 runs per seed).
+THROUGHPUT_SEEDS = 40
 
 
 def _warm_up(backend: Backend) -> None:
@@ -116,7 +125,8 @@ def run_lockstep_benchmark(n_seeds: int = 10, *, readings: Sequence[str] = ("mod
 
 def run_benchmark() -> dict[str, Any]:
     """``t2biped bench runner``: worker scaling and the lockstep runner."""
-    return {"scaling": run_scaling_benchmark(), "lockstep": run_lockstep_benchmark()}
+    return {"scaling": run_scaling_benchmark(), "scaling_large": run_scaling_benchmark(n_seeds=THROUGHPUT_SEEDS),
+            "lockstep": run_lockstep_benchmark()}
 
 
 def format_report(result: dict[str, Any]) -> str:
@@ -125,6 +135,7 @@ def format_report(result: dict[str, Any]) -> str:
         full = 100 / 10 * lock["walk_s"] * 2 / 2  # x 10 seeds -> 100, 2 readings, 2 cores
         return "\n".join([
             format_report(result["scaling"]), "",
+            *([format_report(result["scaling_large"]), ""] if "scaling_large" in result else []),
             f"lockstep runner, serial, Table 3 grid of {lock['n_runs']} runs (3 readings):",
             f"  per-run path {lock['per_run_s']:.1f} s, lockstep + deduplicated {lock['lockstep_s']:.1f} s: "
             f"{lock['speedup']:.1f}x (target >= 8x); summaries identical: {'yes' if lock['identical'] else 'NO'}",
