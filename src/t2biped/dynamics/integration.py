@@ -27,7 +27,7 @@ from scipy.integrate import solve_ivp
 
 from ..robot.model import stance_model
 from ..sim import SimConfig, simulate_many
-from .process import BipedProcess
+from .process import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, BipedProcess
 
 __all__ = ["IntegratorError", "sample_states", "measure", "choose", "PLANT_BAR", "FILTER_BAR",
            "run_benchmark", "format_report", "CANDIDATES", "WideRow", "measure_wide", "WIDE_SEEDS"]
@@ -142,17 +142,16 @@ def measure_wide(seeds: Sequence[int] = WIDE_SEEDS, dt: float = 0.025,
     """The defaults (the plant's DP5 x ``plant_substeps``, the filters' DP5 x ``DEFAULT_SUBSTEPS``) against
     DOP853 on every sample of ``seeds``' runs, per reading: the check of the bars beyond the states
     they were chosen on (:func:`sample_states`' two seeds, every 4th sample)."""
-    from .process import DEFAULT_SUBSTEPS
-
     model = stance_model()
     rows = []
     for reading in readings:
         X, U = sample_states(seeds, every=1, sigma_points=False, readings=(reading,))
         ref = _reference(model, X, U, dt)
         for substeps, bar in ((SimConfig().plant_substeps, PLANT_BAR), (DEFAULT_SUBSTEPS, FILTER_BAR)):
-            err = np.abs(BipedProcess(model, dt=dt, substeps=substeps, integrator="dp5")(X, U) - ref)[:, :6].max(axis=1)
+            f = BipedProcess(model, dt=dt, substeps=substeps, integrator=DEFAULT_INTEGRATOR)
+            err = np.abs(f(X, U) - ref)[:, :6].max(axis=1)
             worst = int(np.argmax(err))
-            rows.append(WideRow(reading, "dp5", substeps, bar, len(X), float(err.max()),
+            rows.append(WideRow(reading, DEFAULT_INTEGRATOR, substeps, bar, len(X), float(err.max()),
                                 float(np.quantile(err, 0.99)), int((err > bar).sum()),
                                 float(np.abs(X[worst, 6:]).max())))
     return rows
@@ -184,7 +183,7 @@ def format_report(result: dict) -> str:
                   "both presets, no sigma points, per reading:",
                   "  reading  integrator  bar (rad)  states  max err   99th pct  over the bar  |qd| at worst"]
         for w in result["wide"]:
-            lines.append(f"  {w.reading:<7}  DP5 x {w.substeps:<4}  {w.bar:>9.0e}  {w.n_states:>6}  "
+            lines.append(f"  {w.reading:<7}  {w.integrator.upper()} x {w.substeps:<4}  {w.bar:>9.0e}  {w.n_states:>6}  "
                          f"{w.max_angle_error:>7.1e}  {w.p99_angle_error:>8.1e}  {w.n_over_bar:>12}  "
                          f"{w.max_rate_at_worst:>8.1f} rad/s")
     return "\n".join(lines)

@@ -319,8 +319,9 @@ class MujocoPlant(Plant):
         mujoco.mj_kinematics(self.model, d)  # mj_step leaves xpos one substep behind qpos
         # The stance foot's pitch is the root's base_pitch hinge angle, which MuJoCo integrates
         # unwrapped; the pitch read off its rotation is wrapped into (-pi, pi]. A foot spun through
-        # a whole turn within one hold reads as flat there (seen: a foot lifting off under a 5.6 N m
-        # ankle torque, spun to -6.1 rad at 1,354 rad/s), so the hinge angle is judged as well.
+        # a whole turn within one hold reads as flat there (seen: a stance foot lifting off under a
+        # 5.6 N m ankle torque spun through whole turns, its ankle at -6.1 rad and -1,354 rad/s at the
+        # hold's end), so the hinge angle is judged as well.
         pitch, turned = self._sole_pose(d)[2], float(d.qpos[2])
         if max(abs(pitch), abs(turned)) > self.fall.max_foot_pitch:
             shown = pitch if abs(pitch) > self.fall.max_foot_pitch else turned
