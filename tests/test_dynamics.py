@@ -68,7 +68,7 @@ def test_rk4_with_two_substeps_misses_the_bar_at_gait_rates(model, nominal_point
     assert max(err[:3]) < 1e-6 and max(err) > 1e-6, err
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "dp5", "rk2", "rk6"])
+@pytest.mark.parametrize("integrator", ["rk4", "dp5", "rk2", "rk6", "tsit5"])
 def test_convergence_order(model, nominal_points, references, integrator) -> None:
     """Over one sample, halving the step divides the error by about 2^order."""
     x, tau = nominal_points[4]
@@ -77,6 +77,30 @@ def test_convergence_order(model, nominal_points, references, integrator) -> Non
     e1 = np.abs(BipedProcess(model, substeps=4, integrator=integrator)(x, tau) - ref).max()
     e2 = np.abs(BipedProcess(model, substeps=8, integrator=integrator)(x, tau) - ref).max()
     assert 0.6 * 2 ** order < e1 / e2 < 1.5 * 2 ** order, (integrator, e1, e2)
+
+
+def _order_conditions(a: np.ndarray, b: np.ndarray) -> list[tuple[int, float, float]]:
+    """Butcher's order conditions up to order 5, (order, sum, its closed form), for an explicit tableau
+    with c_i = sum_j a_ij (the 1, 1, 2, 4 and 9 rooted trees of orders 1 to 5)."""
+    c = a.sum(axis=1)
+    Ac, Ac2, Ac3 = a @ c, a @ c ** 2, a @ c ** 3
+    AAc = a @ Ac
+    return [(1, b.sum(), 1), (2, b @ c, 1 / 2), (3, b @ c ** 2, 1 / 3), (3, b @ Ac, 1 / 6),
+            (4, b @ c ** 3, 1 / 4), (4, b @ (c * Ac), 1 / 8), (4, b @ Ac2, 1 / 12), (4, b @ AAc, 1 / 24),
+            (5, b @ c ** 4, 1 / 5), (5, b @ (c ** 2 * Ac), 1 / 10), (5, b @ Ac ** 2, 1 / 20),
+            (5, b @ (c * Ac2), 1 / 15), (5, b @ Ac3, 1 / 20), (5, b @ (c * AAc), 1 / 30),
+            (5, b @ (a @ (c * Ac)), 1 / 40), (5, b @ (a @ Ac2), 1 / 60), (5, b @ (a @ AAc), 1 / 120)]
+
+
+@pytest.mark.parametrize("name", sorted(TABLEAUS))
+def test_every_tableau_satisfies_the_order_conditions_of_its_order(name) -> None:
+    tab = TABLEAUS[name]
+    conditions = _order_conditions(tab.a, tab.b)
+    for order, value, exact in conditions:
+        if order <= tab.order:
+            assert value == pytest.approx(exact, rel=1e-13, abs=1e-14), (name, order, value, exact)
+    if tab.order < 5:  # and fails one of the next order (the order given is the order it has)
+        assert any(abs(v - e) > 1e-6 for o, v, e in conditions if o == tab.order + 1), name
 
 
 def test_dp5_tableau_is_dormand_prince() -> None:

@@ -3,7 +3,7 @@
 import pytest
 
 from t2biped.dynamics.process import DEFAULT_SUBSTEPS
-from t2biped.dynamics.integration import FILTER_BAR, PLANT_BAR, choose, measure, sample_states
+from t2biped.dynamics.integration import BAR_MARGIN, FILTER_BAR, PLANT_BAR, choose, measure, sample_states
 from t2biped.sim import SimConfig
 
 
@@ -18,25 +18,28 @@ def rows():
 def cheaper():
     """The candidates cheaper than DP5 x 2 (12 ABA evaluations per state) of any method."""
     X, U = sample_states()
-    return measure(X, U, candidates=[("rk4", 1), ("rk4", 2), ("dp5", 1), ("rk6", 1), ("dp5", 2)])
+    return measure(X, U, candidates=[("rk4", 1), ("rk4", 2), ("dp5", 1), ("rk6", 1), ("tsit5", 1), ("dp5", 2)])
 
 
-def test_nothing_cheaper_than_dp5_x2_meets_the_filter_bar(cheaper):
-    # issue 24: the filters' integrator re-chosen by its bar, over every method: RK6 x 1 (7 ABA)
-    # misses it by 5x, DP5 x 1 (6) by 1.2x, RK4 x 2 (8) by 7x
-    best = choose(cheaper, FILTER_BAR, None)
+def test_nothing_cheaper_than_dp5_x2_meets_the_filter_bar_with_the_defaults_margin(cheaper):
+    # issue 24: the filters' integrator re-chosen by its bar, over every method, with the 2x margin the
+    # defaults keep: RK6 x 1 (7 ABA) misses the bar by 5x, DP5 x 1 (6) by 1.2x, RK4 x 2 (8) by 7x;
+    # Tsit5 x 1 (6) is within the bar (8.5e-7 rad) but not within half of it
+    best = choose(cheaper, FILTER_BAR / BAR_MARGIN, None)
     assert (best.integrator, best.substeps, best.aba_calls) == ("dp5", DEFAULT_SUBSTEPS, 12)
+    tsit5 = next(r for r in cheaper if r.integrator == "tsit5")
+    assert tsit5.aba_calls == 6 and tsit5.max_angle_error > FILTER_BAR / BAR_MARGIN
 
 
 def test_plant_default_meets_its_bar_with_margin(rows):
-    assert rows[SimConfig().plant_substeps].max_angle_error <= PLANT_BAR / 2
+    assert rows[SimConfig().plant_substeps].max_angle_error <= PLANT_BAR / BAR_MARGIN
 
 
 def test_filter_default_meets_its_bar_and_one_substep_fewer_has_no_margin(rows):
     # DP5 x 1 sits at the bar (1.0-1.2e-6 rad, depending on the states); x 2 has a 17x margin
     assert rows[DEFAULT_SUBSTEPS].max_angle_error <= FILTER_BAR / 10
     assert rows[DEFAULT_SUBSTEPS - 1].max_angle_error > FILTER_BAR / 2
-    assert choose(list(rows.values()), FILTER_BAR / 2).substeps == DEFAULT_SUBSTEPS
+    assert choose(list(rows.values()), FILTER_BAR / BAR_MARGIN).substeps == DEFAULT_SUBSTEPS
 
 
 def test_error_falls_at_the_method_order(rows):

@@ -30,7 +30,7 @@ from ..sim import SimConfig, simulate_many
 from .process import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, BipedProcess
 
 __all__ = ["IntegratorError", "sample_states", "measure", "choose", "PLANT_BAR", "FILTER_BAR",
-           "run_benchmark", "format_report", "CANDIDATES", "WideRow", "measure_wide", "WIDE_SEEDS"]
+           "run_benchmark", "format_report", "CANDIDATES", "BAR_MARGIN", "WideRow", "measure_wide", "WIDE_SEEDS"]
 
 #: Largest per-sample joint-angle error of the true plant's integrator (rad).
 PLANT_BAR = 1e-8
@@ -39,9 +39,13 @@ FILTER_BAR = 1e-6
 #: (integrator, substeps) candidates, cheapest first within each method.
 #: RK6 x 1 (7 ABA evaluations) is the one candidate between DP5 x 1 (6) and DP5 x 2 (12) with an
 #: order above 5: cheaper than the filters' default if it passed their bar (issue 24).
+#: Tsitouras' tsit5 x 1 (6) is the other: within the filters' bar, not with the default's margin.
 CANDIDATES: tuple[tuple[str, int], ...] = (
     ("rk4", 1), ("rk4", 2), ("rk4", 4), ("dp5", 1), ("dp5", 2), ("dp5", 3), ("dp5", 4), ("dp5", 5),
-    ("dp5", 10), ("rk6", 1), ("rk6", 2))
+    ("dp5", 10), ("rk6", 1), ("rk6", 2), ("tsit5", 1), ("tsit5", 2))
+#: The share of its bar an integrator may use to be chosen as a default: errors measured on a sample of
+#: states must leave room for the states it did not hold (tests/test_integration_accuracy.py asks it).
+BAR_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -161,23 +165,34 @@ def run_benchmark() -> dict:
     X, U = sample_states()
     rows = measure(X, U)
     return {"rows": rows, "plant": choose(rows, PLANT_BAR), "filter": choose(rows, FILTER_BAR),
-            "filter_any": choose(rows, FILTER_BAR, None), "wide": measure_wide()}
+            "filter_any": choose(rows, FILTER_BAR, None),
+            "filter_any_margin": choose(rows, FILTER_BAR / BAR_MARGIN, None),
+            "plant_margin": choose(rows, PLANT_BAR / BAR_MARGIN), "wide": measure_wide()}
 
 
 def format_report(result: dict) -> str:
     lines = [f"one 25 ms sample against DOP853 (rtol 1e-11) on {result['rows'][0].n_states} states "
              "from closed-loop runs and sigma points:",
-             "  integrator  ABA/state  max angle err (rad)  max rate err (rad/s)"]
+             "  integrator   ABA/state  max angle err (rad)  max rate err (rad/s)"]
     for r in result["rows"]:
-        lines.append(f"  {r.integrator.upper()} x {r.substeps:<3} {r.aba_calls:>8}  {r.max_angle_error:>19.2e}  "
+        name = f"{r.integrator.upper()} x {r.substeps}"
+        lines.append(f"  {name:<10} {r.aba_calls:>10}  {r.max_angle_error:>19.2e}  "
                      f"{r.max_rate_error:>20.2e}")
     p, f = result["plant"], result["filter"]
     lines.append(f"cheapest DP5 within {PLANT_BAR:g} rad (plant): x {p.substeps} ({p.aba_calls} ABA calls)")
+    if "plant_margin" in result:
+        m = result["plant_margin"]
+        lines.append(f"cheapest DP5 within {PLANT_BAR / BAR_MARGIN:g} rad (the plant's bar with the default's "
+                     f"{BAR_MARGIN:g}x margin): x {m.substeps} ({m.aba_calls} ABA calls)")
     lines.append(f"cheapest DP5 within {FILTER_BAR:g} rad (filters): x {f.substeps} ({f.aba_calls} ABA calls)")
     if "filter_any" in result:
         a = result["filter_any"]
         lines.append(f"cheapest of any method within {FILTER_BAR:g} rad (filters): {a.integrator.upper()} "
                      f"x {a.substeps} ({a.aba_calls} ABA calls)")
+    if "filter_any_margin" in result:
+        a = result["filter_any_margin"]
+        lines.append(f"cheapest of any method within {FILTER_BAR / BAR_MARGIN:g} rad (the filters' bar with the "
+                     f"default's {BAR_MARGIN:g}x margin): {a.integrator.upper()} x {a.substeps} ({a.aba_calls} ABA calls)")
     if result.get("wide"):
         lines += [f"the defaults on a wider sample: every sample of seeds {WIDE_SEEDS[0]}-{WIDE_SEEDS[-1]}, "
                   "both presets, no sigma points, per reading:",

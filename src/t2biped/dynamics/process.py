@@ -115,7 +115,7 @@ def _tableau(name: str, rows: list[list[float]], b: list[float], order: int) -> 
 #: Available integrators: forward Euler (order 1), explicit midpoint (2),
 #: classic RK4 (4), Dormand-Prince 5 (the 5th-order solution of
 #: DOPRI5(4), Dormand and Prince 1980; 6 stages, no error estimate: fixed step)
-#: and Butcher's 7-stage 6th-order method (rk6).
+#: Butcher's 7-stage 6th-order method (rk6) and Tsitouras' 5th-order solution (tsit5).
 TABLEAUS: dict[str, RungeKuttaTableau] = {
     "euler": _tableau("euler", [[]], [1.0], 1),
     "rk2": _tableau("rk2", [[], [0.5]], [0.0, 1.0], 2),
@@ -140,6 +140,21 @@ TABLEAUS: dict[str, RungeKuttaTableau] = {
         [0.0, 9 / 8, -3 / 8, -3 / 4, 1 / 2],
         [9 / 44, -9 / 11, 63 / 44, 18 / 11, 0.0, -16 / 11],
     ], [11 / 120, 0.0, 27 / 40, 27 / 40, -4 / 15, -4 / 15, 11 / 120], 6),
+    # Tsitouras (2011), "Runge-Kutta pairs of order 5(4) satisfying only the first column simplifying
+    # assumption", Comput. Math. Appl. 62: the 5th-order solution of his pair, 6 stages like DP5's,
+    # with a smaller error constant. A candidate for the filters' bar (t2biped.dynamics.integration):
+    # within it at x 1, but not with the margin the default keeps.
+    "tsit5": _tableau("tsit5", [
+        [],
+        [0.161],
+        [-0.008480655492356988544427, 0.3354806554923569885444269],
+        [2.897153057105493432130433, -6.359448489975074843148160, 4.362295432869581411017727],
+        [5.325864828439256604428878, -11.74888356406282787774717, 7.495539342889836208304605,
+         -0.09249506636175524925650208],
+        [5.861455442946420028659251, -12.92096931784710929170612, 8.159367898576158643180401,
+         -0.07158497328140099722453054, -0.02826905039406838290900306],
+    ], [0.09646076681806522951816731, 0.01, 0.4798896504144995747752495, 1.379008574103741893192275,
+        -3.290069515436080679901048, 2.324710524099773982415356], 5),
 }
 
 #: Batched ABA backends: "pool" = ``pin.abaInParallel`` over a ``pin.ModelPool``
@@ -187,7 +202,7 @@ class BipedProcess:
         Sample time T (s) over which the torque is held (default 0.025 s).
     substeps : int
         Equal integrator steps per sample (default :data:`DEFAULT_SUBSTEPS`).
-    integrator : {"dp5", "rk6", "rk4", "rk2", "euler"}
+    integrator : {"dp5", "tsit5", "rk6", "rk4", "rk2", "euler"}
         Explicit Runge-Kutta method (default :data:`DEFAULT_INTEGRATOR`).
     aba_backend : {"auto", "pool", "loop"}
         How a batch of ABA evaluations is run (see :data:`ABA_BACKENDS`).
