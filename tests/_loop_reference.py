@@ -26,30 +26,15 @@ LOOP_ESTIMATORS = ("srukf", "ukf", "ekf", "pf")
 def fingerprint() -> str:
     """What decides the kernels and so the last bits: the libraries' versions, the processor, the
     SIMD targets numpy dispatches to on it (AVX-512 sin/exp kernels round differently from AVX2
-    ones) and OpenBLAS's kernel family. The model name alone is not enough: two EPYC generations
-    both read "AMD EPYC", and gave records 1e-14 apart."""
-    cpu = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        from numpy._core import _multiarray_umath as umath
-    except ImportError:  # numpy 1.x
-        from numpy.core import _multiarray_umath as umath
-    features = getattr(umath, "__cpu_features__", {})
-    simd = ",".join(t for t in getattr(umath, "__cpu_dispatch__", ()) if features.get(t))
+    ones) and OpenBLAS's kernel family (:mod:`t2biped.benchmarks.machine`). The model name alone
+    is not enough: two EPYC generations both read "AMD EPYC", and gave records 1e-14 apart."""
     import pinocchio
-    import scipy.linalg  # noqa: F401  (its OpenBLAS loaded, so that threadpool_info lists it)
-    from threadpoolctl import threadpool_info
+    import scipy
 
-    blas = ",".join(sorted({f"{i.get('internal_api')} {i.get('architecture')}" for i in threadpool_info()
-                            if i.get("user_api") == "blas"}))
+    from t2biped.benchmarks.machine import blas_kernels, cpu_model, simd_targets
+
     return (f"numpy {np.__version__}; scipy {scipy.__version__}; pin {pinocchio.__version__}; "
-            f"{platform.machine()}; {cpu}; simd {simd}; blas {blas}")
+            f"{platform.machine()}; {cpu_model()}; simd {simd_targets()}; blas {blas_kernels()}")
 
 
 def loop_config(estimator: str):

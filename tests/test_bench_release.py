@@ -50,3 +50,18 @@ def test_a_tree_is_byte_compiled_in_place_and_a_syntax_error_is_named(tmp_path):
     (src / "pkg" / "broken.py").write_text("def (:\n")
     with pytest.raises(release.ReleaseBenchError, match="cannot byte-compile"):
         release.compile_tree(src)
+
+
+def test_the_machine_line_names_what_decides_a_benchmarks_speed():
+    import platform
+
+    import numpy as np
+    import pinocchio
+
+    from t2biped.benchmarks import machine
+
+    line = machine.describe()
+    for part in (platform.machine(), f"NumPy {np.__version__}", f"Pinocchio {pinocchio.__version__}",
+                 machine.cpu_model(), machine.simd_targets(), machine.blas_kernels()):
+        assert part in line, (part, line)
+    assert machine.blas_kernels()  # NumPy and SciPy each load a BLAS; threadpoolctl lists them

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import T2BipedError
+from .machine import describe
 
 __all__ = ["ReleaseBenchError", "ReleaseBench", "run_benchmark", "format_report", "compile_tree", "PREVIOUS_RELEASE"]
 
@@ -55,6 +56,8 @@ class ReleaseBench:
     new_per_run: list[float] = field(default_factory=list)
     old_runs: int = 0
     new_runs: int = 0
+    machine: str = ""
+    """:func:`t2biped.benchmarks.machine.describe` of the machine it ran on."""
 
     @property
     def ratios(self) -> list[float]:
@@ -113,7 +116,7 @@ def run_benchmark(ref: str = PREVIOUS_RELEASE, seeds: int = 10, rounds: int = 3)
     if seeds < 1 or rounds < 1:
         raise ValueError(f"seeds and rounds must be >= 1, got {seeds}, {rounds}")
     today = Path(__file__).resolve().parents[2]
-    result = ReleaseBench(ref=ref, seeds=seeds)
+    result = ReleaseBench(ref=ref, seeds=seeds, machine=describe())
     with tempfile.TemporaryDirectory(prefix="t2biped-release-") as tmp:
         old_src = export_release(ref, Path(tmp))
         today = shutil.copytree(today, Path(tmp) / "today" / "src",
@@ -135,6 +138,7 @@ def format_report(result: ReleaseBench) -> str:
     return "\n".join([
         f"Table 3 grid, {result.seeds} seeds, serial, one BLAS thread; CPU time per run of the grid, "
         f"{len(ratios)} interleaved rounds",
+        *([f"  machine: {result.machine}"] if result.machine else []),
         f"  release {result.ref}: {result.old_runs} runs, {1000 * old:.2f} ms CPU a run (median)",
         f"  today:           {result.new_runs} runs, {1000 * new:.2f} ms CPU a run (median)",
         f"  today is {statistics.median(ratios):.2f}x faster per run (median; range {min(ratios):.2f}x to "

@@ -24,6 +24,7 @@ import platform
 import time
 from typing import Any, Sequence
 
+from ..benchmarks.machine import describe
 from ..sim import SimConfig
 from ..tuning.objective import Objective
 from ..tuning.params import ParamSpace
@@ -77,7 +78,7 @@ def run_scaling_benchmark(workers: Sequence[int] = (1, 2), n_seeds: int = 10, *,
     for row in rows:
         row["speedup"] = row["runs_per_s"] / base
     return {"n_runs": len(specs), "n_seeds": n_seeds, "cpu_count": os.cpu_count(),
-            "machine": f"{platform.processor() or platform.machine()}, {platform.system()}",
+            "machine": f"{describe()}; {platform.system()}",
             "rows": rows, "identical_summaries": identical,
             "grid": f"Table 3 configurations x {len(noises)} noise levels x {n_seeds} seeds"}
 
@@ -143,7 +144,7 @@ def format_report(result: dict[str, Any]) -> str:
             f"serial; the 100-seed, 2-reading grid on 2 cores would take ~{full:.0f} s (target < 600 s)",
             f"  one tuning evaluation (4 seeds, T2FLC + SRUKF, paper noise): {lock['tune_eval_s']:.2f} s"])
     lines = [f"runner scaling: {result['grid']} = {result['n_runs']} runs; "
-             f"{result['cpu_count']} CPUs ({result['machine']})",
+             f"{result['cpu_count']} CPUs", f"  machine: {result['machine']}",
              f"{'workers':>7}  {'wall (s)':>9}  {'runs/s':>8}  {'speed-up':>8}  {'failed':>6}  backend"]
     for row in result["rows"]:
         lines.append(f"{row['workers']:>7}  {row['wall_s']:>9.2f}  {row['runs_per_s']:>8.1f}  "

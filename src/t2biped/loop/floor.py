@@ -52,6 +52,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
+from ..benchmarks.machine import describe
 from ..choices import NOISE_READINGS
 from ..control.joint import feedforward_torques
 from ..experiments.configs import PAPER_NOISE, table3_configs
@@ -396,7 +397,7 @@ def run_benchmark(n_runs: int = 16, rounds: int = 5, grid_seeds: int = 10, grid_
     out: dict[str, Any] = {
         "config": {"controller": config.controller, "estimator": config.estimator, "preset": config.preset,
                    "reading": config.process_noise_on, "noise": config.process_noise},
-        "prices": prices, "rounds": rounds, "grid_rounds": grid_rounds if grid else 0,
+        "prices": prices, "rounds": rounds, "grid_rounds": grid_rounds if grid else 0, "machine": describe(),
         "batch": dict(batch, loop_s=float(np.median(loop_s)), loop_s_all=loop_s,
                       floor_s=floor_seconds(batch, prices), ratios=loop_ratios,
                       ratio=float(np.median(loop_ratios)), in_pass=loop_in_pass),

@@ -40,6 +40,7 @@ def format_report(result: dict[str, Any]) -> str:
     lines = [
         "ABA floor of the loop (CPU time, time.process_time, one BLAS thread, one process; "
         f"{result['rounds']} interleaved rounds, each priced on either side of it; times and prices: medians)",
+        *([f"machine: {result['machine']}"] if "machine" in result else []),
         "",
         f"one lockstep batch: {c['controller']} + {c['estimator']}, preset {c['preset']}, "
         f"{c['reading']} reading, B = {b['n_runs']} runs, {b['run_samples']} run-samples",
