@@ -5,8 +5,9 @@ numbers with them.
 
 Bit-for-bit only where the comparison is meaningful: the same numpy, scipy,
 Pinocchio, processor, SIMD targets and OpenBLAS kernels as when they were
-saved (:func:`fingerprint`; same kernels, same order of operations). Elsewhere OpenBLAS may pick other kernels, and the comparison
-falls back to a relative 1e-8 (11 samples of a stable closed loop; rounding
+saved (:func:`fingerprint`; same kernels, same order of operations).
+Elsewhere other kernels round differently, and the comparison falls back
+to a relative 1e-8 (11 samples of a stable closed loop; rounding
 differences of 1e-16 grow by far less than that).
 """
 

@@ -143,8 +143,7 @@ def format_report(result: dict[str, Any]) -> str:
             f"  10-step walk grid cell, {lock['walk_runs']} runs (1 reading, 2 plants): {lock['walk_s']:.1f} s "
             f"serial; the 100-seed, 2-reading grid on 2 cores would take ~{full:.0f} s (target < 600 s)",
             f"  one tuning evaluation (4 seeds, T2FLC + SRUKF, paper noise): {lock['tune_eval_s']:.2f} s"])
-    lines = [f"runner scaling: {result['grid']} = {result['n_runs']} runs; "
-             f"{result['cpu_count']} CPUs", f"  machine: {result['machine']}",
+    lines = [f"runner scaling: {result['grid']} = {result['n_runs']} runs", f"  machine: {result['machine']}",
              f"{'workers':>7}  {'wall (s)':>9}  {'runs/s':>8}  {'speed-up':>8}  {'failed':>6}  backend"]
     for row in result["rows"]:
         lines.append(f"{row['workers']:>7}  {row['wall_s']:>9.2f}  {row['runs_per_s']:>8.1f}  "

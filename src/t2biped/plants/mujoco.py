@@ -322,10 +322,9 @@ class MujocoPlant(Plant):
         # a whole turn within one hold reads as flat there (seen: a stance foot lifting off under a
         # 5.6 N m ankle torque spun through whole turns, its ankle at -6.1 rad and -1,354 rad/s at the
         # hold's end), so the hinge angle is judged as well.
-        pitch, turned = self._sole_pose(d)[2], float(d.qpos[2])
-        if max(abs(pitch), abs(turned)) > self.fall.max_foot_pitch:
-            shown = pitch if abs(pitch) > self.fall.max_foot_pitch else turned
-            return f"the stance foot pitched {math.degrees(shown):+.1f} deg (limit {math.degrees(self.fall.max_foot_pitch):.0f})"
+        pitch = max(self._sole_pose(d)[2], float(d.qpos[2]), key=abs)
+        if abs(pitch) > self.fall.max_foot_pitch:
+            return f"the stance foot pitched {math.degrees(pitch):+.1f} deg (limit {math.degrees(self.fall.max_foot_pitch):.0f})"
         hip_z = d.xpos[self._trunk][2]
         if hip_z < self.fall.min_hip_fraction * self.params.leg_length:
             return f"the hip sank to {hip_z:.3f} m (limit {self.fall.min_hip_fraction * self.params.leg_length:.3f})"
